@@ -1,0 +1,114 @@
+// Broad phase: a periodic grid of cells holding, for each cluster, the boxes swept by its
+// bounding circles over its prediction window. Cells are sized by the clusters (about one
+// per cell), never by the box. Correctness argument (DESIGN.md §3): if A and B first touch
+// at t*, both are inside their swept boxes at t*, so whichever was inserted last shared a
+// cell with the other when it queried, and predicted the pair over a window holding t*.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "fractal/vec.hpp"
+
+namespace fractal {
+
+struct Box {
+  Vec2 lo;
+  Vec2 hi;
+};
+
+class BroadPhase {
+ public:
+  static constexpr std::uint32_t kNull = UINT32_MAX;
+
+  // An empty grid over a box of side box_size with cells of at least cell_size.
+  BroadPhase(double box_size, double cell_size, std::size_t clusters);
+
+  // Drops every entry and re-grids with a new cell size; clusters must be inserted again.
+  void reset(double cell_size);
+
+  double cell_size() const { return cell_size_; }
+  std::size_t cells_per_side() const { return cells_per_side_; }
+
+  // Records cluster c in every cell its boxes cover (boxes in world coordinates, which may
+  // lie outside [0, L): cells wrap). c must not be present.
+  void insert(std::uint32_t c, std::span<const Box> boxes);
+  void remove(std::uint32_t c);
+  bool contains(std::uint32_t c) const { return first_entry_[c] != kNull; }
+
+  // Calls visit(cluster) once for every cluster sharing a cell with the boxes, in an order
+  // fixed by the insertion history.
+  template <class Visit>
+  void query(std::span<const Box> boxes, Visit&& visit);
+
+  std::size_t entry_count() const { return entries_.size() - free_entries_.size(); }
+
+ private:
+  struct Entry {  // 20 bytes
+    std::uint32_t cluster;
+    std::uint32_t cell;
+    std::uint32_t next_in_cell;
+    std::uint32_t prev_in_cell;
+    std::uint32_t next_of_cluster;
+  };
+
+  struct CellRange {
+    long x0, x1, y0, y1;  // inclusive, unwrapped cell indices
+  };
+  CellRange cells_of(const Box& box) const;
+  std::uint32_t wrap_cell(long i) const;
+  std::uint32_t new_stamp(std::vector<std::uint32_t>& stamps);
+
+  double box_size_;
+  double cell_size_ = 0.0;
+  std::uint32_t cells_per_side_ = 1;
+  std::vector<std::uint32_t> cell_head_;
+  std::vector<std::uint32_t> cell_stamp_;
+  std::vector<Entry> entries_;
+  std::vector<std::uint32_t> free_entries_;
+  std::vector<std::uint32_t> first_entry_;  // per cluster
+  std::vector<std::uint32_t> cluster_stamp_;
+  std::uint32_t cell_generation_ = 0;
+  std::uint32_t cluster_generation_ = 0;
+};
+
+inline BroadPhase::CellRange BroadPhase::cells_of(const Box& box) const {
+  CellRange r{static_cast<long>(std::floor(box.lo.x() / cell_size_)),
+              static_cast<long>(std::floor(box.hi.x() / cell_size_)),
+              static_cast<long>(std::floor(box.lo.y() / cell_size_)),
+              static_cast<long>(std::floor(box.hi.y() / cell_size_))};
+  const long n = cells_per_side_;
+  if (r.x1 - r.x0 + 1 >= n) { r.x0 = 0; r.x1 = n - 1; }
+  if (r.y1 - r.y0 + 1 >= n) { r.y0 = 0; r.y1 = n - 1; }
+  return r;
+}
+
+inline std::uint32_t BroadPhase::wrap_cell(long i) const {
+  const long n = cells_per_side_;
+  long w = i % n;
+  if (w < 0) w += n;
+  return static_cast<std::uint32_t>(w);
+}
+
+template <class Visit>
+void BroadPhase::query(std::span<const Box> boxes, Visit&& visit) {
+  const std::uint32_t stamp = new_stamp(cluster_stamp_);
+  for (const Box& box : boxes) {
+    const CellRange r = cells_of(box);
+    for (long iy = r.y0; iy <= r.y1; ++iy) {
+      const std::uint32_t row = wrap_cell(iy) * cells_per_side_;
+      for (long ix = r.x0; ix <= r.x1; ++ix) {
+        for (std::uint32_t e = cell_head_[row + wrap_cell(ix)]; e != kNull;
+             e = entries_[e].next_in_cell) {
+          const std::uint32_t c = entries_[e].cluster;
+          if (cluster_stamp_[c] == stamp) continue;
+          cluster_stamp_[c] = stamp;
+          visit(c);
+        }
+      }
+    }
+  }
+}
+
+}  // namespace fractal

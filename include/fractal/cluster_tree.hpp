@@ -1,0 +1,71 @@
+// Bounding-circle trees (BVHs) of every cluster's particles in body coordinates, kept in
+// one pool of nodes. Leaf i is particle i (its centre is the particle's body offset);
+// internal nodes are allocated after the leaves. Invariant: every node's circle encloses
+// the disks (radius 1/2) of all particles below it; rotations keep the height O(log S).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "fractal/vec.hpp"
+
+namespace fractal {
+
+class ClusterForest {
+ public:
+  static constexpr std::uint32_t kNull = UINT32_MAX;
+  static constexpr double kParticleRadius = 0.5;
+
+  // 56 bytes: centre 16, radius 8, links 12, height 4 (+padding).
+  struct Node {
+    Vec2 centre = Vec2::Zero();
+    double radius = kParticleRadius;
+    std::uint32_t parent = kNull;
+    std::uint32_t child1 = kNull;
+    std::uint32_t child2 = kNull;
+    std::int32_t height = 0;
+  };
+
+  explicit ClusterForest(std::size_t particles);
+
+  std::size_t leaf_count() const { return leaf_count_; }
+  bool is_leaf(std::uint32_t node) const { return node < leaf_count_; }
+  const Node& node(std::uint32_t index) const { return nodes_[index]; }
+  // The body offset of particle p.
+  const Vec2& offset(std::uint32_t particle) const { return nodes_[particle].centre; }
+  void set_offset(std::uint32_t particle, const Vec2& offset);
+
+  // Moves every leaf of tree `from` into tree `into` after translating it by `shift`
+  // (the change from the other cluster's body frame into this one's) and returns the root
+  // of the merged tree. The internal nodes of `from` are recycled. Cost O(S_from log S).
+  std::uint32_t merge(std::uint32_t into, std::uint32_t from, const Vec2& shift);
+
+  // Appends the leaves (particle ids) below `root` to `out`, in depth-first order.
+  void collect_leaves(std::uint32_t root, std::vector<std::uint32_t>& out) const;
+
+  // Checks enclosure, parent links and heights below `root`; throws std::logic_error.
+  void validate(std::uint32_t root) const;
+
+ private:
+  std::uint32_t allocate_internal();
+  void release_internal(std::uint32_t node);
+  void insert_leaf(std::uint32_t& root, std::uint32_t leaf);
+  std::uint32_t balance(std::uint32_t node, std::uint32_t& root);
+  void refit(std::uint32_t node);
+
+  std::size_t leaf_count_;
+  std::vector<Node> nodes_;
+  std::vector<std::uint32_t> free_internal_;
+  std::vector<std::uint32_t> scratch_;
+  std::vector<std::uint32_t> stack_;
+};
+
+// The smallest circle enclosing two circles, grown by a tiny slack so that round-off can
+// never make a parent fail to enclose its children.
+struct Circle {
+  Vec2 centre;
+  double radius;
+};
+Circle enclose(const Circle& a, const Circle& b);
+
+}  // namespace fractal

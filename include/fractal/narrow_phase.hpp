@@ -1,0 +1,41 @@
+// First contact between two clusters within a prediction window, by branch and bound over
+// pairs of bounding-circle tree nodes, for every periodic image of the second cluster that
+// the relative path can reach. Invariant: the result is the earliest contact in
+// [0, horizon] under the order (time, particle of A, particle of B), whatever the visit order.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "fractal/cluster_tree.hpp"
+#include "fractal/contact_time.hpp"
+
+namespace fractal {
+
+struct Contact {
+  double time = kNever;  // relative to the start of the window
+  std::uint32_t particle_a = 0;
+  std::uint32_t particle_b = 0;
+  bool found() const { return time != kNever; }
+};
+
+// Reusable working memory; one per thread.
+struct NarrowPhaseScratch {
+  struct NodePair {
+    double entry;
+    std::uint32_t a;
+    std::uint32_t b;
+    Vec2 shift;  // B's body origin relative to A's, this image
+  };
+  std::vector<NodePair> heap;
+  std::uint64_t node_pairs = 0;  // visited, for the counters
+};
+
+// Tree root_a belongs to cluster A, root_b to cluster B. `offset` is B's body origin minus
+// A's body origin at the window start, `relative_velocity` is V_B - V_A, `horizon` the window
+// length and `box_size` the period.
+Contact first_contact(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b,
+                      const Vec2& offset, const Vec2& relative_velocity, double horizon,
+                      double box_size, NarrowPhaseScratch& scratch);
+
+}  // namespace fractal

@@ -1,0 +1,101 @@
+// The serial event loop: pops the next event, drops stale ones, applies the collision rule
+// to the clusters involved and re-predicts only those. Invariant: every future contact of
+// two clusters is in the queue (DESIGN.md §3, the window argument in broad_phase.hpp).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "fractal/particle_state.hpp"
+
+namespace fractal {
+
+enum class CollisionRule : std::uint8_t { elastic, sticking };
+
+// Why a phase ended.
+enum class StopReason : std::uint8_t {
+  done,            // thermalized / one cluster left
+  no_more_events,  // nothing can ever touch again
+  stalled,         // no collision for a long run of events (see Simulation::stall_events)
+  max_events,      // limit reached
+};
+
+const char* to_string(StopReason reason);
+
+struct SimulationCounters {
+  std::uint64_t events = 0;            // popped, stale included
+  std::uint64_t stale_events = 0;      // popped and dropped
+  std::uint64_t elastic_collisions = 0;
+  std::uint64_t merges = 0;
+  std::uint64_t refreshes = 0;
+  std::uint64_t predictions = 0;       // cluster re-predictions
+  std::uint64_t candidate_pairs = 0;   // narrow phases run
+  std::uint64_t node_pairs = 0;        // narrow-phase node pairs visited
+  std::uint64_t grid_rebuilds = 0;
+};
+
+struct TimeSample {
+  double time = 0.0;
+  std::uint32_t clusters = 0;
+  double mean_cluster_size = 0.0;
+  double kinetic_energy_per_particle = 0.0;
+};
+
+struct Progress {
+  const char* phase = "";
+  double time = 0.0;
+  std::size_t clusters = 0;
+  std::uint64_t events = 0;
+  std::uint64_t collisions = 0;  // elastic collisions or merges, by phase
+};
+
+struct SimulationOptions {
+  bool log_merges = false;
+  std::uint64_t max_events = UINT64_MAX;
+  // Called every few thousand events; the caller decides whether to print.
+  std::function<void(const Progress&)> progress;
+  // Time-series sampling: samples_per_decade log-spaced samples from first_sample_time.
+  double first_sample_time = 1e-2;
+  int samples_per_decade = 10;
+};
+
+class Simulation {
+ public:
+  Simulation(const ParticleState& initial, CollisionRule rule, SimulationOptions options = {});
+  ~Simulation();
+  Simulation(const Simulation&) = delete;
+  Simulation& operator=(const Simulation&) = delete;
+
+  // Elastic phase: runs until every particle has collided at least `collisions` times.
+  StopReason thermalize(std::uint32_t collisions);
+  // Sticking phase: runs until one cluster is left. Time series and merges are recorded.
+  StopReason aggregate();
+
+  double time() const;
+  std::size_t particle_count() const;
+  std::size_t cluster_count() const;
+  // Positions wrapped into [0, L) and velocities at the current time.
+  ParticleState state() const;
+  // Cluster id of each particle: a merged cluster keeps the id of the larger of the two
+  // (the lower id when sizes are equal); a single particle's cluster id is its own id.
+  std::vector<std::uint32_t> cluster_ids() const;
+  const std::vector<MergeRecord>& merges() const;
+  const std::vector<TimeSample>& time_series() const;
+  const SimulationCounters& counters() const;
+  double kinetic_energy() const;
+  Vec2 momentum() const;
+  // Hex digest of positions, velocities, cluster ids and time.
+  std::string state_hash() const;
+  // Checks every internal invariant; throws std::logic_error naming the first breach.
+  void validate() const;
+
+  struct Engine;
+
+ private:
+  std::unique_ptr<Engine> engine_;
+};
+
+}  // namespace fractal

@@ -1,0 +1,31 @@
+// Two-dimensional vectors and the periodic geometry of the square box.
+// Invariant: wrap() returns a value in [0, L); minimum_image() a vector in [-L/2, L/2]^2.
+#pragma once
+
+#include <Eigen/Core>
+#include <cmath>
+
+namespace fractal {
+
+using Vec2 = Eigen::Vector2d;
+
+// Wraps a coordinate into [0, L). The second test guards against x + L rounding to L.
+inline double wrap(double x, double box_size) {
+  double w = x - box_size * std::floor(x / box_size);
+  return (w >= box_size || w < 0.0) ? 0.0 : w;
+}
+
+inline Vec2 wrap(const Vec2& p, double box_size) {
+  return {wrap(p.x(), box_size), wrap(p.y(), box_size)};
+}
+
+// Shortest periodic image of a displacement.
+inline double minimum_image(double d, double box_size) {
+  return d - box_size * std::nearbyint(d / box_size);
+}
+
+inline Vec2 minimum_image(const Vec2& d, double box_size) {
+  return {minimum_image(d.x(), box_size), minimum_image(d.y(), box_size)};
+}
+
+}  // namespace fractal

@@ -1,0 +1,86 @@
+// Periodic cell grid with intrusive doubly linked lists per cell; entries live in one pool
+// and are recycled, so insertion and removal allocate nothing once the pool has grown.
+#include "fractal/broad_phase.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace fractal {
+
+namespace {
+// A grid finer than this many cells per side is never useful and would cost memory.
+constexpr double kMaxCellsPerSide = 32768.0;
+}  // namespace
+
+BroadPhase::BroadPhase(double box_size, double cell_size, std::size_t clusters)
+    : box_size_(box_size), first_entry_(clusters, kNull), cluster_stamp_(clusters, 0) {
+  reset(cell_size);
+}
+
+void BroadPhase::reset(double cell_size) {
+  const double per_side = std::clamp(std::floor(box_size_ / cell_size), 1.0, kMaxCellsPerSide);
+  cells_per_side_ = static_cast<std::uint32_t>(per_side);
+  cell_size_ = box_size_ / per_side;
+  const std::size_t cells = static_cast<std::size_t>(cells_per_side_) * cells_per_side_;
+  cell_head_.assign(cells, kNull);
+  cell_stamp_.assign(cells, 0);
+  cell_generation_ = 0;
+  entries_.clear();
+  free_entries_.clear();
+  std::fill(first_entry_.begin(), first_entry_.end(), kNull);
+}
+
+std::uint32_t BroadPhase::new_stamp(std::vector<std::uint32_t>& stamps) {
+  std::uint32_t& generation = (&stamps == &cell_stamp_) ? cell_generation_ : cluster_generation_;
+  if (++generation == 0) {  // wrapped: clear so that old stamps cannot match
+    std::fill(stamps.begin(), stamps.end(), 0);
+    generation = 1;
+  }
+  return generation;
+}
+
+void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {
+  const std::uint32_t stamp = new_stamp(cell_stamp_);
+  for (const Box& box : boxes) {
+    const CellRange r = cells_of(box);
+    for (long iy = r.y0; iy <= r.y1; ++iy) {
+      const std::uint32_t row = wrap_cell(iy) * cells_per_side_;
+      for (long ix = r.x0; ix <= r.x1; ++ix) {
+        const std::uint32_t cell = row + wrap_cell(ix);
+        if (cell_stamp_[cell] == stamp) continue;
+        cell_stamp_[cell] = stamp;
+        std::uint32_t e;
+        if (!free_entries_.empty()) {
+          e = free_entries_.back();
+          free_entries_.pop_back();
+        } else {
+          e = static_cast<std::uint32_t>(entries_.size());
+          entries_.emplace_back();
+        }
+        const std::uint32_t head = cell_head_[cell];
+        entries_[e] = {c, cell, head, kNull, first_entry_[c]};
+        if (head != kNull) entries_[head].prev_in_cell = e;
+        cell_head_[cell] = e;
+        first_entry_[c] = e;
+      }
+    }
+  }
+}
+
+void BroadPhase::remove(std::uint32_t c) {
+  std::uint32_t e = first_entry_[c];
+  while (e != kNull) {
+    const Entry& entry = entries_[e];
+    if (entry.prev_in_cell != kNull) {
+      entries_[entry.prev_in_cell].next_in_cell = entry.next_in_cell;
+    } else {
+      cell_head_[entry.cell] = entry.next_in_cell;
+    }
+    if (entry.next_in_cell != kNull) entries_[entry.next_in_cell].prev_in_cell = entry.prev_in_cell;
+    free_entries_.push_back(e);
+    e = entry.next_of_cluster;
+  }
+  first_entry_[c] = kNull;
+}
+
+}  // namespace fractal

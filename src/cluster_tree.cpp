@@ -1,0 +1,223 @@
+// Bounding-circle trees: insertion by least enlargement with AVL rotations, the scheme of
+// Box2D's dynamic tree with circles in place of boxes and radius as the cost.
+#include "fractal/cluster_tree.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace fractal {
+
+namespace {
+// Absolute slack added to every parent circle: far above the round-off of coordinates
+// up to ~1e6 (1e-10), far below anything that changes pruning.
+constexpr double kEnclosureSlack = 1e-9;
+}  // namespace
+
+Circle enclose(const Circle& a, const Circle& b) {
+  const Vec2 delta = b.centre - a.centre;
+  const double distance = delta.norm();
+  if (distance + b.radius <= a.radius) return {a.centre, a.radius + kEnclosureSlack};
+  if (distance + a.radius <= b.radius) return {b.centre, b.radius + kEnclosureSlack};
+  const double radius = 0.5 * (distance + a.radius + b.radius);
+  const Vec2 centre = a.centre + delta * ((radius - a.radius) / distance);
+  return {centre, radius + kEnclosureSlack};
+}
+
+ClusterForest::ClusterForest(std::size_t particles) : leaf_count_(particles) {
+  nodes_.resize(particles);
+  nodes_.reserve(2 * particles);
+}
+
+void ClusterForest::set_offset(std::uint32_t particle, const Vec2& offset) {
+  nodes_[particle].centre = offset;
+}
+
+std::uint32_t ClusterForest::allocate_internal() {
+  if (!free_internal_.empty()) {
+    const std::uint32_t node = free_internal_.back();
+    free_internal_.pop_back();
+    nodes_[node] = Node{};
+    return node;
+  }
+  nodes_.emplace_back();
+  return static_cast<std::uint32_t>(nodes_.size() - 1);
+}
+
+void ClusterForest::release_internal(std::uint32_t node) { free_internal_.push_back(node); }
+
+void ClusterForest::collect_leaves(std::uint32_t root, std::vector<std::uint32_t>& out) const {
+  if (root == kNull) return;
+  std::vector<std::uint32_t> stack{root};
+  while (!stack.empty()) {
+    const std::uint32_t n = stack.back();
+    stack.pop_back();
+    if (is_leaf(n)) {
+      out.push_back(n);
+    } else {
+      stack.push_back(nodes_[n].child2);
+      stack.push_back(nodes_[n].child1);
+    }
+  }
+}
+
+std::uint32_t ClusterForest::merge(std::uint32_t into, std::uint32_t from, const Vec2& shift) {
+  // Depth-first walk of `from`: recycle internal nodes, keep the leaves in order.
+  std::vector<std::uint32_t>& leaves = scratch_;
+  std::vector<std::uint32_t>& stack = stack_;
+  leaves.clear();
+  stack.clear();
+  if (from != kNull) stack.push_back(from);
+  while (!stack.empty()) {
+    const std::uint32_t n = stack.back();
+    stack.pop_back();
+    if (is_leaf(n)) {
+      leaves.push_back(n);
+    } else {
+      stack.push_back(nodes_[n].child2);
+      stack.push_back(nodes_[n].child1);
+      release_internal(n);
+    }
+  }
+  for (const std::uint32_t leaf : leaves) {
+    Node& l = nodes_[leaf];
+    l.centre += shift;
+    l.parent = kNull;
+    insert_leaf(into, leaf);
+  }
+  return into;
+}
+
+void ClusterForest::refit(std::uint32_t n) {
+  Node& node = nodes_[n];
+  const Node& a = nodes_[node.child1];
+  const Node& b = nodes_[node.child2];
+  const Circle c = enclose({a.centre, a.radius}, {b.centre, b.radius});
+  node.centre = c.centre;
+  node.radius = c.radius;
+  node.height = 1 + std::max(a.height, b.height);
+}
+
+void ClusterForest::insert_leaf(std::uint32_t& root, std::uint32_t leaf) {
+  if (root == kNull) {
+    root = leaf;
+    nodes_[leaf].parent = kNull;
+    return;
+  }
+  const Circle leaf_circle{nodes_[leaf].centre, nodes_[leaf].radius};
+  // Descend to the sibling whose enlargement (plus that of its ancestors) is least.
+  std::uint32_t index = root;
+  while (!is_leaf(index)) {
+    const Node& n = nodes_[index];
+    const double combined = enclose({n.centre, n.radius}, leaf_circle).radius;
+    const double cost_here = combined;
+    const double inheritance = combined - n.radius;
+    auto descend_cost = [&](std::uint32_t child) {
+      const Node& c = nodes_[child];
+      const double grown = enclose({c.centre, c.radius}, leaf_circle).radius;
+      return (is_leaf(child) ? grown : grown - c.radius) + inheritance;
+    };
+    const double cost1 = descend_cost(n.child1);
+    const double cost2 = descend_cost(n.child2);
+    if (cost_here < cost1 && cost_here < cost2) break;
+    index = cost1 <= cost2 ? n.child1 : n.child2;
+  }
+  const std::uint32_t sibling = index;
+  const std::uint32_t old_parent = nodes_[sibling].parent;
+  const std::uint32_t new_parent = allocate_internal();
+  {
+    Node& p = nodes_[new_parent];
+    p.parent = old_parent;
+    p.child1 = sibling;
+    p.child2 = leaf;
+  }
+  refit(new_parent);
+  if (old_parent == kNull) {
+    root = new_parent;
+  } else if (nodes_[old_parent].child1 == sibling) {
+    nodes_[old_parent].child1 = new_parent;
+  } else {
+    nodes_[old_parent].child2 = new_parent;
+  }
+  nodes_[sibling].parent = new_parent;
+  nodes_[leaf].parent = new_parent;
+
+  for (std::uint32_t n = nodes_[new_parent].parent; n != kNull; n = nodes_[n].parent) {
+    n = balance(n, root);
+    refit(n);
+  }
+}
+
+// AVL rotation at node a when its children's heights differ by more than one; returns
+// the node that now stands where a stood.
+std::uint32_t ClusterForest::balance(std::uint32_t a, std::uint32_t& root) {
+  if (is_leaf(a) || nodes_[a].height < 2) return a;
+  const std::uint32_t b = nodes_[a].child1;
+  const std::uint32_t c = nodes_[a].child2;
+  const int difference = nodes_[c].height - nodes_[b].height;
+  if (difference >= -1 && difference <= 1) return a;
+
+  // Lift the taller child `up` into a's place; a keeps its shorter child and takes the
+  // shorter grandchild; `up` keeps the taller grandchild.
+  const bool lift_c = difference > 1;
+  const std::uint32_t up = lift_c ? c : b;
+  const std::uint32_t f = nodes_[up].child1;
+  const std::uint32_t g = nodes_[up].child2;
+  const std::uint32_t parent = nodes_[a].parent;
+
+  nodes_[up].child1 = a;
+  nodes_[up].parent = parent;
+  nodes_[a].parent = up;
+  if (parent == kNull) {
+    root = up;
+  } else if (nodes_[parent].child1 == a) {
+    nodes_[parent].child1 = up;
+  } else {
+    nodes_[parent].child2 = up;
+  }
+
+  const bool keep_f = nodes_[f].height > nodes_[g].height;
+  const std::uint32_t taller = keep_f ? f : g;
+  const std::uint32_t shorter = keep_f ? g : f;
+  nodes_[up].child2 = taller;
+  if (lift_c) {
+    nodes_[a].child2 = shorter;
+  } else {
+    nodes_[a].child1 = shorter;
+  }
+  nodes_[shorter].parent = a;
+  refit(a);
+  refit(up);
+  return up;
+}
+
+void ClusterForest::validate(std::uint32_t root) const {
+  if (root == kNull) return;
+  if (nodes_[root].parent != kNull) throw std::logic_error("cluster tree: root has a parent");
+  std::vector<std::uint32_t> stack{root};
+  while (!stack.empty()) {
+    const std::uint32_t n = stack.back();
+    stack.pop_back();
+    const Node& node = nodes_[n];
+    if (is_leaf(n)) {
+      if (node.height != 0 || node.radius != kParticleRadius)
+        throw std::logic_error("cluster tree: malformed leaf " + std::to_string(n));
+      continue;
+    }
+    for (const std::uint32_t child : {node.child1, node.child2}) {
+      const Node& c = nodes_[child];
+      if (c.parent != n)
+        throw std::logic_error("cluster tree: broken parent link at node " + std::to_string(n));
+      if ((c.centre - node.centre).norm() + c.radius > node.radius + 1e-9)
+        throw std::logic_error("cluster tree: node " + std::to_string(n) +
+                               " does not enclose child " + std::to_string(child));
+      stack.push_back(child);
+    }
+    const int h1 = nodes_[node.child1].height, h2 = nodes_[node.child2].height;
+    if (node.height != 1 + std::max(h1, h2))
+      throw std::logic_error("cluster tree: wrong height at node " + std::to_string(n));
+  }
+}
+
+}  // namespace fractal

@@ -1,0 +1,124 @@
+// Buffered CSV writers with exact (round-trip) number formatting and atomic replacement.
+#include "fractal/output_files.hpp"
+
+#include <unistd.h>
+
+#include <charconv>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <system_error>
+
+#include "fractal/initial_state.hpp"
+
+namespace fractal {
+
+namespace fs = std::filesystem;
+
+void ensure_output_directory(const std::string& directory) {
+  std::error_code ec;
+  if (fs::exists(directory, ec) && !fs::is_directory(directory, ec))
+    throw InputError("--out " + directory + ": exists and is not a directory");
+  fs::create_directories(directory, ec);
+  if (ec) throw InputError("--out " + directory + ": cannot create directory: " + ec.message());
+  if (::access(directory.c_str(), W_OK | X_OK) != 0)
+    throw InputError("--out " + directory + ": directory is not writable");
+}
+
+void write_atomically(const std::string& path, const std::function<void(std::ostream&)>& write) {
+  const std::string temporary = path + ".tmp." + std::to_string(::getpid());
+  {
+    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
+    if (!out) throw InputError(path + ": cannot open for writing");
+    write(out);
+    out.flush();
+    if (!out) {
+      std::remove(temporary.c_str());
+      throw InputError(path + ": write failed (disk full?)");
+    }
+  }
+  std::error_code ec;
+  fs::rename(temporary, path, ec);
+  if (ec) {
+    std::remove(temporary.c_str());
+    throw InputError(path + ": cannot rename into place: " + ec.message());
+  }
+}
+
+std::string format_double(double value) {
+  char buffer[32];
+  const auto result = std::to_chars(buffer, buffer + sizeof buffer, value);
+  return std::string(buffer, result.ptr);
+}
+
+namespace {
+
+// Appends fields to a line buffer without iostream formatting.
+class Row {
+ public:
+  Row& add(double v) {
+    sep();
+    const auto r = std::to_chars(buf_ + len_, buf_ + sizeof buf_, v);
+    len_ = static_cast<std::size_t>(r.ptr - buf_);
+    return *this;
+  }
+  Row& add(std::uint64_t v) {
+    sep();
+    const auto r = std::to_chars(buf_ + len_, buf_ + sizeof buf_, v);
+    len_ = static_cast<std::size_t>(r.ptr - buf_);
+    return *this;
+  }
+  void write(std::ostream& out) {
+    if (len_ >= sizeof buf_) len_ = sizeof buf_ - 1;
+    buf_[len_++] = '\n';
+    out.write(buf_, static_cast<std::streamsize>(len_));
+    len_ = 0;
+  }
+
+ private:
+  void sep() {
+    if (len_ > 0 && len_ < sizeof buf_) buf_[len_++] = ',';
+  }
+  char buf_[256];
+  std::size_t len_ = 0;
+};
+
+}  // namespace
+
+void write_particles_csv(std::ostream& out, const ParticleState& s) {
+  out << "id,x,y,vx,vy\n";
+  Row row;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    row.add(std::uint64_t{i}).add(s.position[i].x()).add(s.position[i].y());
+    row.add(s.velocity[i].x()).add(s.velocity[i].y()).write(out);
+  }
+}
+
+void write_final_csv(std::ostream& out, const ParticleState& s, const std::vector<std::uint32_t>& cluster_of) {
+  out << "id,x,y,cluster\n";
+  Row row;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    row.add(std::uint64_t{i}).add(s.position[i].x()).add(s.position[i].y());
+    row.add(std::uint64_t{cluster_of[i]}).write(out);
+  }
+}
+
+void write_time_series_csv(std::ostream& out, const std::vector<TimeSample>& series) {
+  out << "time,clusters,mean_cluster_size,kinetic_energy_per_particle\n";
+  Row row;
+  for (const TimeSample& t : series) {
+    row.add(t.time).add(std::uint64_t{t.clusters}).add(t.mean_cluster_size);
+    row.add(t.kinetic_energy_per_particle).write(out);
+  }
+}
+
+void write_merges_csv(std::ostream& out, const std::vector<MergeRecord>& merges) {
+  out << "time,particle_i,particle_j,cluster_size\n";
+  Row row;
+  for (const MergeRecord& m : merges) {
+    row.add(m.time).add(std::uint64_t{m.particle_i}).add(std::uint64_t{m.particle_j});
+    row.add(std::uint64_t{m.cluster_size}).write(out);
+  }
+}
+
+}  // namespace fractal

@@ -1,0 +1,499 @@
+// The event loop and the rules it applies. Clusters are stored by id (the id of the
+// particle that founded them); a merge keeps the larger cluster's frame and moves the
+// smaller one's particles into it (union by size: O(N log N) moves in a run). Positions are
+// lazy: a cluster is brought up to date (re-anchored) only when an event involves it.
+#include "fractal/simulation.hpp"
+
+#include <xxhash.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
+
+#include "fractal/broad_phase.hpp"
+#include "fractal/cluster_tree.hpp"
+#include "fractal/event_queue.hpp"
+#include "fractal/narrow_phase.hpp"
+#include "fractal/overlap.hpp"
+
+namespace fractal {
+
+namespace {
+constexpr std::uint32_t kNull = UINT32_MAX;
+constexpr std::uint32_t kVersionMask = 0xFFFFFF;  // Event::version_b has 24 bits
+// Cell side in units of the mean cluster spacing L / sqrt(M), and the smallest cell side.
+constexpr double kCellsPerSpacing = 1.0;
+constexpr double kMinCellSize = 1.0;
+// A prediction window lets a cluster move this many cells.
+constexpr double kWindowCells = 1.0;
+// Events between two collisions after which a run is declared stalled: generous, since
+// each refresh moves a cluster by about a cell.
+constexpr std::uint64_t kStallEventsBase = 1'000'000;
+constexpr std::uint64_t kStallEventsPerCluster = 1000;
+constexpr std::uint64_t kProgressEvery = 4096;
+}  // namespace
+
+const char* to_string(StopReason reason) {
+  switch (reason) {
+    case StopReason::done: return "done";
+    case StopReason::no_more_events: return "no_more_events";
+    case StopReason::stalled: return "stalled";
+    case StopReason::max_events: return "max_events";
+  }
+  return "unknown";
+}
+
+struct Simulation::Engine {
+  // Hot per-cluster motion, 48 bytes: position of the body origin at anchor_time.
+  struct Motion {
+    Vec2 anchor;
+    Vec2 velocity;
+    double anchor_time;
+    double window_end;
+  };
+
+  Engine(const ParticleState& initial, CollisionRule rule_, SimulationOptions options_)
+      : box(initial.box_size),
+        rule(rule_),
+        options(std::move(options_)),
+        n(initial.size()),
+        forest(n),
+        cluster_of(n),
+        next_member(n, kNull),
+        motion(n),
+        size(n, 1),
+        root(n),
+        version(n, 0),
+        first_member(n),
+        last_member(n),
+        live(n),
+        grid(box, target_cell_size(n), n),
+        batch_stamp(n, 0),
+        collisions_of(n, 0),
+        below_target(0) {
+    for (std::uint32_t p = 0; p < n; ++p) {
+      cluster_of[p] = p;
+      root[p] = p;
+      first_member[p] = last_member[p] = p;
+      motion[p] = {wrap(initial.position[p], box), initial.velocity[p], 0.0, 0.0};
+    }
+    initial_momentum = momentum();
+    for (std::uint32_t p = 0; p < n; ++p) momentum_scale += initial.velocity[p].norm();
+    kinetic = kinetic_energy();
+    clusters_at_grid = live;
+    queue.reserve(4 * n);
+    std::vector<std::uint32_t> all(n);
+    for (std::uint32_t p = 0; p < n; ++p) all[p] = p;
+    repredict(all);
+  }
+
+  double target_cell_size(std::size_t clusters) const {
+    const double spacing = box / std::sqrt(static_cast<double>(std::max<std::size_t>(clusters, 1)));
+    return std::max(kMinCellSize, kCellsPerSpacing * spacing);
+  }
+
+  Vec2 position_of(std::uint32_t p) const {
+    const Motion& m = motion[cluster_of[p]];
+    return m.anchor + m.velocity * (now - m.anchor_time) + forest.offset(p);
+  }
+
+  void anchor(std::uint32_t c) {
+    Motion& m = motion[c];
+    m.anchor = wrap(Vec2(m.anchor + m.velocity * (now - m.anchor_time)), box);
+    m.anchor_time = now;
+  }
+
+  // Boxes swept over [from, to] by the nodes of c's tree no larger than a cell.
+  void footprint(std::uint32_t c, double from, double to) {
+    const Motion& m = motion[c];
+    const Vec2 origin = m.anchor + m.velocity * (from - m.anchor_time);
+    const Vec2 sweep = std::isfinite(to) ? Vec2(m.velocity * (to - from)) : Vec2(Vec2::Zero());
+    const double cell = grid.cell_size();
+    boxes.clear();
+    stack.clear();
+    stack.push_back(root[c]);
+    while (!stack.empty()) {
+      const std::uint32_t node = stack.back();
+      stack.pop_back();
+      const ClusterForest::Node& nd = forest.node(node);
+      if (forest.is_leaf(node) || nd.radius <= cell) {
+        const Vec2 start = origin + nd.centre;
+        const Vec2 end = start + sweep;
+        const Vec2 r = Vec2::Constant(nd.radius);
+        boxes.push_back({start.cwiseMin(end) - r, start.cwiseMax(end) + r});
+      } else {
+        stack.push_back(nd.child2);
+        stack.push_back(nd.child1);
+      }
+    }
+  }
+
+  void open_window(std::uint32_t c) {
+    Motion& m = motion[c];
+    const double speed = m.velocity.norm();
+    m.window_end = speed > 0.0 ? now + kWindowCells * grid.cell_size() / speed : kNever;
+    footprint(c, now, m.window_end);
+    if (grid.contains(c)) grid.remove(c);
+    grid.insert(c, boxes);
+  }
+
+  // Re-predicts the clusters of `changed` (all anchored at `now`, versions bumped): opens
+  // their windows, then predicts each against the candidates that share a cell, each
+  // unordered pair once.
+  void repredict(std::span<const std::uint32_t> changed) {
+    if (++batch_generation == 0) {
+      std::fill(batch_stamp.begin(), batch_stamp.end(), 0);
+      batch_generation = 1;
+    }
+    for (const std::uint32_t c : changed) {
+      batch_stamp[c] = batch_generation;
+      open_window(c);
+    }
+    for (const std::uint32_t a : changed) {
+      ++counters.predictions;
+      if (changed.size() > 1) footprint(a, now, motion[a].window_end);  // else still in boxes
+      grid.query(boxes, [&](std::uint32_t b) {
+        if (b == a || (batch_stamp[b] == batch_generation && b < a)) return;
+        predict_pair(a, b);
+      });
+      if (std::isfinite(motion[a].window_end)) {
+        queue.push({motion[a].window_end, a, kNull, kNull, kNull, version[a], 0,
+                    EventKind::refresh});
+      }
+    }
+  }
+
+  void predict_pair(std::uint32_t a, std::uint32_t b) {
+    ++counters.candidate_pairs;
+    const Motion& ma = motion[a];
+    const Motion& mb = motion[b];
+    const double horizon = std::max(0.0, std::min(ma.window_end, mb.window_end) - now);
+    const Vec2 u = mb.velocity - ma.velocity;
+    const Vec2 position_b = mb.anchor + mb.velocity * (now - mb.anchor_time);
+    const Vec2 offset = minimum_image(Vec2(position_b - ma.anchor), box);
+    const Contact contact = first_contact(forest, root[a], root[b], offset, u, horizon, box, scratch);
+    if (!contact.found()) return;
+    const bool a_first = a < b;
+    const std::uint32_t lo = a_first ? a : b, hi = a_first ? b : a;
+    queue.push({now + contact.time, lo, hi, a_first ? contact.particle_a : contact.particle_b,
+                a_first ? contact.particle_b : contact.particle_a, version[lo],
+                version[hi] & kVersionMask, EventKind::contact});
+  }
+
+  bool stale(const Event& e) const {
+    if (size[e.cluster_a] == 0 || version[e.cluster_a] != e.version_a) return true;
+    if (e.kind == EventKind::refresh) return false;
+    return size[e.cluster_b] == 0 || (version[e.cluster_b] & kVersionMask) != e.version_b;
+  }
+
+  void collide_elastically(const Event& e) {
+    const std::uint32_t a = e.cluster_a, b = e.cluster_b;
+    anchor(a);
+    anchor(b);
+    const Vec2 d = minimum_image(Vec2(position_of(e.particle_b) - position_of(e.particle_a)), box);
+    const Vec2 normal = d / d.norm();
+    const Vec2 delta = (motion[a].velocity - motion[b].velocity).dot(normal) * normal;
+    motion[a].velocity -= delta;
+    motion[b].velocity += delta;
+    ++version[a];
+    ++version[b];
+    ++counters.elastic_collisions;
+    for (const std::uint32_t p : {e.particle_a, e.particle_b}) {
+      if (++collisions_of[p] == collision_target) --below_target;
+    }
+    const std::uint32_t changed[2] = {a, b};
+    repredict(changed);
+  }
+
+  void merge(const Event& e) {
+    const std::uint32_t a = e.cluster_a, b = e.cluster_b;
+    anchor(a);
+    anchor(b);
+    // Keep the larger cluster's frame (the lower id when equal).
+    const bool keep_a = size[a] >= size[b];
+    const std::uint32_t keeper = keep_a ? a : b, other = keep_a ? b : a;
+    const std::uint32_t p_keep = keep_a ? e.particle_a : e.particle_b;
+    const std::uint32_t p_other = keep_a ? e.particle_b : e.particle_a;
+    // Place the other body frame so that the touching pair is adjacent in body coordinates.
+    const Vec2 d = minimum_image(Vec2(position_of(p_other) - position_of(p_keep)), box);
+    const Vec2 shift = forest.offset(p_keep) + d - forest.offset(p_other);
+    for (std::uint32_t p = first_member[other]; p != kNull; p = next_member[p]) cluster_of[p] = keeper;
+    next_member[last_member[keeper]] = first_member[other];
+    last_member[keeper] = last_member[other];
+    root[keeper] = forest.merge(root[keeper], root[other], shift);
+
+    const double mk = size[keeper], mo = size[other];
+    const Vec2 relative = motion[other].velocity - motion[keeper].velocity;
+    kinetic -= 0.5 * (mk * mo / (mk + mo)) * relative.squaredNorm();
+    motion[keeper].velocity = (mk * motion[keeper].velocity + mo * motion[other].velocity) / (mk + mo);
+    size[keeper] += size[other];
+    size[other] = 0;
+    ++version[keeper];
+    ++version[other];
+    grid.remove(other);
+    --live;
+    ++counters.merges;
+    if (options.log_merges) {
+      merges.push_back({now, e.particle_a, e.particle_b, size[keeper]});
+    }
+    if (live <= clusters_at_grid / 2) rebuild_grid();
+    const std::uint32_t changed[1] = {keeper};
+    repredict(changed);
+  }
+
+  // Re-grids for the current number of clusters; windows and events stay as they are.
+  void rebuild_grid() {
+    clusters_at_grid = live;
+    const double cell = target_cell_size(live);
+    if (cell <= grid.cell_size()) return;
+    ++counters.grid_rebuilds;
+    grid.reset(cell);
+    for (std::uint32_t c = 0; c < n; ++c) {
+      if (size[c] == 0) continue;
+      footprint(c, now, motion[c].window_end);
+      grid.insert(c, boxes);
+    }
+  }
+
+  void record_sample(double t) {
+    series.push_back({t, static_cast<std::uint32_t>(live),
+                      static_cast<double>(n) / static_cast<double>(live),
+                      kinetic / static_cast<double>(n)});
+  }
+
+  void sample_until(double t) {
+    while (next_sample < t) {
+      record_sample(next_sample);
+      ++sample_index;
+      next_sample = options.first_sample_time *
+                    std::pow(10.0, static_cast<double>(sample_index) / options.samples_per_decade);
+    }
+  }
+
+  StopReason run(bool (Engine::*finished)() const, const char* phase) {
+    std::uint64_t since_contact = 0;
+    while (!(this->*finished)()) {
+      if (queue.empty()) return StopReason::no_more_events;
+      if (counters.events >= options.max_events) return StopReason::max_events;
+      const Event e = queue.pop();
+      ++counters.events;
+      if (options.progress && counters.events % kProgressEvery == 0) {
+        options.progress({phase, e.time, live, counters.events,
+                          rule == CollisionRule::elastic ? counters.elastic_collisions : counters.merges});
+      }
+      if (stale(e)) {
+        ++counters.stale_events;
+        continue;
+      }
+      if (rule == CollisionRule::sticking) sample_until(e.time);
+      now = e.time;
+      if (e.kind == EventKind::refresh) {
+        ++counters.refreshes;
+        anchor(e.cluster_a);
+        ++version[e.cluster_a];
+        const std::uint32_t changed[1] = {e.cluster_a};
+        repredict(changed);
+        if (++since_contact > kStallEventsBase + kStallEventsPerCluster * live) return StopReason::stalled;
+        continue;
+      }
+      since_contact = 0;
+      if (rule == CollisionRule::elastic) {
+        collide_elastically(e);
+      } else {
+        merge(e);
+      }
+    }
+    return StopReason::done;
+  }
+
+  bool thermalized() const { return below_target == 0; }
+  bool one_cluster() const { return live <= 1; }
+
+  Vec2 momentum() const {
+    Vec2 total = Vec2::Zero();
+    for (std::uint32_t c = 0; c < n; ++c) {
+      if (size[c] != 0) total += static_cast<double>(size[c]) * motion[c].velocity;
+    }
+    return total;
+  }
+
+  double kinetic_energy() const {
+    double total = 0.0;
+    for (std::uint32_t c = 0; c < n; ++c) {
+      if (size[c] != 0) total += 0.5 * static_cast<double>(size[c]) * motion[c].velocity.squaredNorm();
+    }
+    return total;
+  }
+
+  void validate() const;
+
+  double box;
+  CollisionRule rule;
+  SimulationOptions options;
+  std::size_t n;
+
+  ClusterForest forest;  // leaf centres are the particles' body offsets
+  std::vector<std::uint32_t> cluster_of;
+  std::vector<std::uint32_t> next_member;
+
+  std::vector<Motion> motion;
+  std::vector<std::uint32_t> size;  // 0 for a cluster that merged into another
+  std::vector<std::uint32_t> root;
+  std::vector<std::uint32_t> version;
+  std::vector<std::uint32_t> first_member;
+  std::vector<std::uint32_t> last_member;
+  std::size_t live;
+  std::size_t clusters_at_grid = 0;
+
+  BroadPhase grid;
+  EventQueue queue;
+  NarrowPhaseScratch scratch;
+  std::vector<Box> boxes;
+  std::vector<std::uint32_t> stack;
+  std::vector<std::uint32_t> batch_stamp;
+  std::uint32_t batch_generation = 0;
+  double now = 0.0;
+  SimulationCounters counters;
+
+  std::vector<std::uint32_t> collisions_of;
+  std::size_t below_target;
+  std::uint32_t collision_target = 0;
+
+  std::vector<MergeRecord> merges;
+  std::vector<TimeSample> series;
+  double next_sample = 0.0;
+  int sample_index = 0;
+  double kinetic = 0.0;
+
+  Vec2 initial_momentum = Vec2::Zero();
+  double momentum_scale = 0.0;
+  mutable double validated_energy = kNever;
+};
+
+void Simulation::Engine::validate() const {
+  auto fail = [](const std::string& what) { throw std::logic_error("validate: " + what); };
+  std::size_t particles = 0, clusters = 0;
+  std::vector<std::uint32_t> leaves;
+  for (std::uint32_t c = 0; c < n; ++c) {
+    if (size[c] == 0) continue;
+    ++clusters;
+    std::size_t members = 0;
+    for (std::uint32_t p = first_member[c]; p != kNull; p = next_member[p]) {
+      if (cluster_of[p] != c) fail("particle " + std::to_string(p) + " listed in cluster " + std::to_string(c));
+      ++members;
+    }
+    if (members != size[c]) fail("cluster " + std::to_string(c) + " size " + std::to_string(size[c]) +
+                                 " but " + std::to_string(members) + " members");
+    particles += members;
+    forest.validate(root[c]);
+    leaves.clear();
+    forest.collect_leaves(root[c], leaves);
+    if (leaves.size() != members) fail("cluster " + std::to_string(c) + " tree has wrong leaf count");
+    for (const std::uint32_t p : leaves) {
+      if (cluster_of[p] != c) fail("cluster " + std::to_string(c) + " tree holds particle of another");
+    }
+    if (!grid.contains(c)) fail("cluster " + std::to_string(c) + " missing from the broad phase");
+  }
+  if (particles != n || clusters != live) fail("cluster bookkeeping: counts disagree");
+
+  const Vec2 p = momentum();
+  if ((p - initial_momentum).norm() > 1e-12 * std::max(1.0, momentum_scale))
+    fail("momentum not conserved");
+  const double e = kinetic_energy();
+  if (rule == CollisionRule::sticking) {
+    if (validated_energy != kNever && e > validated_energy * (1 + 1e-12) + 1e-300) fail("kinetic energy rose");
+    validated_energy = e;
+  }
+
+  ParticleState snapshot;
+  snapshot.box_size = box;
+  snapshot.position.resize(n);
+  for (std::uint32_t i = 0; i < n; ++i) snapshot.position[i] = wrap(position_of(i), box);
+  if (const auto overlap = find_overlap(snapshot, &cluster_of)) {
+    fail("particles " + std::to_string(overlap->i) + " and " + std::to_string(overlap->j) +
+         " of different clusters overlap at distance " + std::to_string(overlap->distance) +
+         " (time " + std::to_string(now) + ")");
+  }
+}
+
+Simulation::Simulation(const ParticleState& initial, CollisionRule rule, SimulationOptions options) {
+  if (initial.size() == 0) throw std::invalid_argument("a simulation needs at least one particle");
+  if (initial.size() >= kNull) throw std::invalid_argument("too many particles");
+  engine_ = std::make_unique<Engine>(initial, rule, std::move(options));
+}
+
+Simulation::~Simulation() = default;
+
+StopReason Simulation::thermalize(std::uint32_t collisions) {
+  Engine& e = *engine_;
+  if (e.rule != CollisionRule::elastic) throw std::logic_error("thermalize needs the elastic rule");
+  e.collision_target = collisions;
+  e.below_target = 0;
+  for (const std::uint32_t c : e.collisions_of) e.below_target += c < collisions ? 1 : 0;
+  if (e.n < 2) return collisions == 0 ? StopReason::done : StopReason::no_more_events;
+  return e.run(&Engine::thermalized, "thermalize");
+}
+
+StopReason Simulation::aggregate() {
+  Engine& e = *engine_;
+  if (e.rule != CollisionRule::sticking) throw std::logic_error("aggregate needs the sticking rule");
+  if (e.series.empty()) {
+    e.record_sample(e.now);
+    e.next_sample = e.now + e.options.first_sample_time;
+    e.sample_index = 0;
+  }
+  const StopReason reason = e.run(&Engine::one_cluster, "aggregate");
+  if (e.series.back().time != e.now) e.record_sample(e.now);
+  return reason;
+}
+
+double Simulation::time() const { return engine_->now; }
+std::size_t Simulation::particle_count() const { return engine_->n; }
+std::size_t Simulation::cluster_count() const { return engine_->live; }
+
+ParticleState Simulation::state() const {
+  const Engine& e = *engine_;
+  ParticleState s;
+  s.box_size = e.box;
+  s.position.resize(e.n);
+  s.velocity.resize(e.n);
+  for (std::uint32_t p = 0; p < e.n; ++p) {
+    s.position[p] = wrap(e.position_of(p), e.box);
+    s.velocity[p] = e.motion[e.cluster_of[p]].velocity;
+  }
+  return s;
+}
+
+std::vector<std::uint32_t> Simulation::cluster_ids() const { return engine_->cluster_of; }
+const std::vector<MergeRecord>& Simulation::merges() const { return engine_->merges; }
+const std::vector<TimeSample>& Simulation::time_series() const { return engine_->series; }
+const SimulationCounters& Simulation::counters() const {
+  engine_->counters.node_pairs = engine_->scratch.node_pairs;
+  return engine_->counters;
+}
+double Simulation::kinetic_energy() const { return engine_->kinetic_energy(); }
+Vec2 Simulation::momentum() const { return engine_->momentum(); }
+void Simulation::validate() const { engine_->validate(); }
+
+std::string Simulation::state_hash() const {
+  const ParticleState s = state();
+  XXH3_state_t* h = XXH3_createState();
+  XXH3_128bits_reset(h);
+  const double t = engine_->now;
+  XXH3_128bits_update(h, &t, sizeof t);
+  for (std::uint32_t p = 0; p < s.size(); ++p) {
+    const double values[4] = {s.position[p].x(), s.position[p].y(), s.velocity[p].x(), s.velocity[p].y()};
+    XXH3_128bits_update(h, values, sizeof values);
+    XXH3_128bits_update(h, &engine_->cluster_of[p], sizeof(std::uint32_t));
+  }
+  const XXH128_hash_t digest = XXH3_128bits_digest(h);
+  XXH3_freeState(h);
+  char text[33];
+  std::snprintf(text, sizeof text, "%016llx%016llx", static_cast<unsigned long long>(digest.high64),
+                static_cast<unsigned long long>(digest.low64));
+  return text;
+}
+
+}  // namespace fractal

@@ -1,0 +1,27 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(fractal_reference STATIC reference/brute_force.cpp)
+target_include_directories(fractal_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(fractal_reference PUBLIC fractal::engine)
+
+set(FRACTAL_UNIT_TESTS
+  broad_phase_test
+  cluster_tree_test
+  contact_time_test
+  event_queue_test
+  initial_state_test
+  narrow_phase_test
+  output_files_test
+  simulation_test
+  simulation_reference_test
+)
+foreach(name IN LISTS FRACTAL_UNIT_TESTS)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE fractal::engine fractal_reference GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+endforeach()
+
+# The command line, as a user runs it: exit codes, error lines, output files.
+add_test(NAME cli_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:fractal-ed>)
+set_tests_properties(cli_test PROPERTIES LABELS cli)
