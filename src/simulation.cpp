@@ -33,6 +33,8 @@ constexpr double kWindowCells = 1.0;
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerCluster = 1000;
 constexpr std::uint64_t kProgressEvery = 4096;
+// After this many refreshes without a contact, look (O(M)) for a state with no relative motion.
+constexpr std::uint64_t kMotionCheckEvery = 65536;
 }  // namespace
 
 const char* to_string(StopReason reason) {
@@ -274,7 +276,12 @@ struct Simulation::Engine {
 
   StopReason run(bool (Engine::*finished)() const, const char* phase) {
     std::uint64_t since_contact = 0;
+    std::uint64_t validated_at = counters.events;
     while (!(this->*finished)()) {
+      if (options.validate_every != 0 && counters.events - validated_at >= options.validate_every) {
+        validate();
+        validated_at = counters.events;
+      }
       if (queue.empty()) return StopReason::no_more_events;
       if (counters.events >= options.max_events) return StopReason::max_events;
       const Event e = queue.pop();
@@ -295,7 +302,8 @@ struct Simulation::Engine {
         ++version[e.cluster_a];
         const std::uint32_t changed[1] = {e.cluster_a};
         repredict(changed);
-        if (++since_contact > kStallEventsBase + kStallEventsPerCluster * live) return StopReason::stalled;
+        if (++since_contact % kMotionCheckEvery == 0 && all_velocities_equal()) return StopReason::no_more_events;
+        if (since_contact > kStallEventsBase + kStallEventsPerCluster * live) return StopReason::stalled;
         continue;
       }
       since_contact = 0;
@@ -305,7 +313,18 @@ struct Simulation::Engine {
         merge(e);
       }
     }
+    if (options.validate_every != 0) validate();
     return StopReason::done;
+  }
+
+  bool all_velocities_equal() const {
+    const Vec2* first = nullptr;
+    for (std::uint32_t c = 0; c < n; ++c) {
+      if (size[c] == 0) continue;
+      if (first == nullptr) first = &motion[c].velocity;
+      if (motion[c].velocity != *first) return false;
+    }
+    return true;
   }
 
   bool thermalized() const { return below_target == 0; }

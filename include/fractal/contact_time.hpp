@@ -1,5 +1,7 @@
 // Contact times of unit-diameter disks and of bounding circles moving with constant
-// relative velocity. The forms avoid cancellation (DESIGN.md §4): t = c / (-b + sqrt(b² - ac)).
+// relative velocity. The forms avoid cancellation (DESIGN.md §4): t = c / (-b + sqrt(b² - ac)),
+// with the discriminant written as b² - ac = a R² - (r × u)² (Lagrange's identity), whose
+// round-off scales with |u|² instead of |r|²|u|²: grazing contacts at a distance stay accurate.
 #pragma once
 
 #include <limits>
@@ -17,10 +19,10 @@ inline constexpr double kNever = std::numeric_limits<double>::infinity();
 inline double contact_time(const Vec2& r, const Vec2& u) {
   const double b = r.dot(u);
   if (b >= 0.0) return kNever;
-  const double a = u.dot(u);
   const double c = r.dot(r) - 1.0;
   if (c <= 0.0) return 0.0;
-  const double discriminant = b * b - a * c;
+  const double cross = r.x() * u.y() - r.y() * u.x();
+  const double discriminant = u.dot(u) - cross * cross;
   if (discriminant < 0.0) return kNever;
   return c / (-b + std::sqrt(discriminant));
 }
@@ -33,7 +35,8 @@ inline double overlap_entry_time(const Vec2& r, const Vec2& u, double radius_sum
   if (c <= 0.0) return 0.0;
   const double b = r.dot(u);
   if (b >= 0.0) return kNever;
-  const double discriminant = b * b - u.dot(u) * c;
+  const double cross = r.x() * u.y() - r.y() * u.x();
+  const double discriminant = u.dot(u) * (radius_sum * radius_sum) - cross * cross;
   if (discriminant < 0.0) return kNever;
   return c / (-b + std::sqrt(discriminant));
 }

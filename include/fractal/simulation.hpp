@@ -55,6 +55,8 @@ struct Progress {
 struct SimulationOptions {
   bool log_merges = false;
   std::uint64_t max_events = UINT64_MAX;
+  // Validation mode: run validate() every this many events (0: never). O(N) each time.
+  std::uint64_t validate_every = 0;
   // Called every few thousand events; the caller decides whether to print.
   std::function<void(const Progress&)> progress;
   // Time-series sampling: samples_per_decade log-spaced samples from first_sample_time.

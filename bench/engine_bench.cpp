@@ -1,0 +1,95 @@
+// Microbenchmarks of the engine's kernels: contact time, narrow phase between clusters of
+// S particles, event-queue push/pop, and a whole small aggregation.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <random>
+
+#include "fractal/contact_time.hpp"
+#include "fractal/event_queue.hpp"
+#include "fractal/initial_state.hpp"
+#include "fractal/narrow_phase.hpp"
+#include "fractal/simulation.hpp"
+
+namespace fractal {
+namespace {
+
+void BM_ContactTime(benchmark::State& state) {
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(-3, 3);
+  std::vector<Vec2> r(1024), v(1024);
+  for (int i = 0; i < 1024; ++i) {
+    r[i] = {u(rng), u(rng)};
+    v[i] = {u(rng), u(rng)};
+  }
+  std::size_t i = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(contact_time(r[i & 1023], v[i & 1023]));
+    ++i;
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+}
+BENCHMARK(BM_ContactTime);
+
+// Two random-walk clusters of S particles each, approaching each other.
+void BM_NarrowPhase(benchmark::State& state) {
+  const auto s = static_cast<std::size_t>(state.range(0));
+  ClusterForest forest(2 * s);
+  std::mt19937_64 rng(2);
+  std::uniform_real_distribution<double> angle(0, 6.283185307179586);
+  std::uint32_t roots[2];
+  double extent = 0.0;
+  for (int c = 0; c < 2; ++c) {
+    Vec2 p = Vec2::Zero();
+    roots[c] = static_cast<std::uint32_t>(c * s);
+    for (std::size_t k = 0; k < s; ++k) {
+      const double phi = angle(rng);
+      if (k > 0) p += Vec2(std::cos(phi), std::sin(phi)) * 1.01;
+      const auto id = static_cast<std::uint32_t>(c * s + k);
+      forest.set_offset(id, p);
+      if (k > 0) roots[c] = forest.merge(roots[c], id, Vec2::Zero());
+    }
+    extent = std::max(extent, forest.node(roots[c]).radius);
+  }
+  const Vec2 offset(2.5 * extent, 0.3 * extent);
+  NarrowPhaseScratch scratch;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(first_contact(forest, roots[0], roots[1], offset, {-1.0, 0.0}, 10 * extent, 1e9, scratch));
+  }
+  state.counters["node_pairs_per_call"] =
+      static_cast<double>(scratch.node_pairs) / static_cast<double>(state.iterations());
+}
+BENCHMARK(BM_NarrowPhase)->RangeMultiplier(10)->Range(10, 100000);
+
+void BM_EventQueuePushPop(benchmark::State& state) {
+  const auto n = static_cast<std::size_t>(state.range(0));
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(0, 1);
+  EventQueue q;
+  q.reserve(n);
+  double now = 0.0;
+  for (std::size_t i = 0; i < n; ++i) q.push({u(rng), 1, 2, 0, 0, 0, 0, EventKind::contact});
+  for (auto _ : state) {  // hold model: pop the earliest, push one later event
+    const Event e = q.pop();
+    now = e.time;
+    q.push({now + u(rng), 1, 2, 0, 0, 0, 0, EventKind::contact});
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+}
+BENCHMARK(BM_EventQueuePushPop)->Arg(1000000);
+
+void BM_Aggregate(benchmark::State& state) {
+  const auto n = static_cast<std::size_t>(state.range(0));
+  ParticleState start = make_lattice(n, box_size_for(n, 0.0078), Lattice::square);
+  assign_random_velocities(start, 1);
+  for (auto _ : state) {
+    Simulation sim(start, CollisionRule::sticking);
+    sim.aggregate();
+    benchmark::DoNotOptimize(sim.cluster_count());
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * n));
+}
+BENCHMARK(BM_Aggregate)->Arg(10000)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace fractal

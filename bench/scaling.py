@@ -1,0 +1,72 @@
+#!/usr/bin/env python3
+"""Whole-run timing of `fractal-ed simulate` over N at a fixed packing fraction.
+
+Runs each N once under /usr/bin/time -v (wall time, peak memory), reads summary.json and
+prints a Markdown table with the machine, command and date, ready for bench/RESULTS.md.
+Benchmarks, not tests: CI never runs this.
+"""
+import argparse, datetime, json, math, os, platform, subprocess, sys, tempfile
+
+
+def machine():
+    model = "unknown CPU"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def run(binary, n, nu, seed, threads, workdir):
+    out = os.path.join(workdir, f"n{n}")
+    cmd = [binary, "simulate", "--particles", str(n), "--packing-fraction", str(nu), "--seed", str(seed),
+           "--threads", str(threads), "--quiet", "--out", out]
+    timed = ["/usr/bin/time", "-v"] + cmd
+    proc = subprocess.run(timed, capture_output=True, text=True)
+    if proc.returncode != 0:
+        sys.exit(f"run failed: {' '.join(cmd)}\n{proc.stderr}")
+    rss_kb = next(int(l.split(":")[1]) for l in proc.stderr.splitlines() if "Maximum resident" in l)
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    return cmd, summary, rss_kb * 1024
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--binary", default="build/release/fractal-ed")
+    p.add_argument("--sizes", default="1000,10000,100000,1000000")
+    p.add_argument("--packing-fraction", type=float, default=0.0078)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--threads", type=int, default=2)
+    a = p.parse_args()
+    sizes = [int(s) for s in a.sizes.split(",")]
+    rows = []
+    with tempfile.TemporaryDirectory() as work:
+        for n in sizes:
+            cmd, s, rss = run(a.binary, n, a.packing_fraction, a.seed, a.threads, work)
+            w = s["wall_seconds"]
+            rows.append((n, w["thermalize"], w["aggregate"], w["total"], rss, s["elastic_collisions"], s["merges"],
+                         s["events"], s["clusters"]))
+            print(f"N={n}: {w['total']:.2f} s", file=sys.stderr)
+    print(f"Machine: {machine()}  ")
+    print(f"Date: {datetime.date.today().isoformat()}  ")
+    print(f"Command: `bench/scaling.py --sizes {a.sizes} --packing-fraction {a.packing_fraction} "
+          f"--seed {a.seed} --threads {a.threads}` (each row: `fractal-ed simulate --particles N "
+          f"--packing-fraction {a.packing_fraction} --seed {a.seed} --threads {a.threads} --quiet`)\n")
+    print("| N | thermalize s | aggregate s | total s | peak RSS MB | bytes/particle | elastic collisions | merges | events | clusters left |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for n, th, ag, tot, rss, ec, m, ev, cl in rows:
+        print(f"| {n} | {th:.3f} | {ag:.3f} | {tot:.3f} | {rss/1e6:.1f} | {rss/n:.0f} | {ec} | {m} | {ev} | {cl} |")
+    if len(rows) >= 2:
+        print()
+        for (n0, *_r0), (n1, *_r1) in zip(rows, rows[1:]):
+            t0 = next(r[3] for r in rows if r[0] == n0)
+            t1 = next(r[3] for r in rows if r[0] == n1)
+            if t0 > 0 and t1 > 0:
+                print(f"- total-time exponent N={n0}→{n1}: {math.log(t1 / t0) / math.log(n1 / n0):.2f}")
+
+
+if __name__ == "__main__":
+    main()

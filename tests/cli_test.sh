@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+# The command line as a user meets it: a small run writes every documented file; each bad
+# input gives exit status 2 and exactly one line on stderr; --initial reproduces a run.
+set -u
+bin=$1
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+failures=0
+pass() { echo "ok: $1"; }
+fail() { echo "FAIL: $1"; failures=$((failures + 1)); }
+
+# A small complete run.
+if "$bin" simulate --particles 400 --packing-fraction 0.05 --quiet --log-merges --out "$work/run" > "$work/stdout"; then
+  pass "small run exits 0"
+else
+  fail "small run exited $?"
+fi
+for f in summary.json initial.csv final.csv timeseries.csv merges.csv; do
+  [ -s "$work/run/$f" ] && pass "$f written" || fail "$f missing"
+done
+head -1 "$work/run/initial.csv" | grep -qx "id,x,y,vx,vy" && pass "initial.csv header" || fail "initial.csv header"
+head -1 "$work/run/final.csv" | grep -qx "id,x,y,cluster" && pass "final.csv header" || fail "final.csv header"
+head -1 "$work/run/timeseries.csv" | grep -qx "time,clusters,mean_cluster_size,kinetic_energy_per_particle" &&
+  pass "timeseries.csv header" || fail "timeseries.csv header"
+head -1 "$work/run/merges.csv" | grep -qx "time,particle_i,particle_j,cluster_size" && pass "merges.csv header" || fail "merges.csv header"
+[ "$(($(wc -l < "$work/run/merges.csv") - 1))" -eq 399 ] && pass "399 merges logged" || fail "merge count"
+python3 - "$work/run/summary.json" <<'PY' && pass "summary.json fields" || fail "summary.json fields"
+import json, sys
+s = json.load(open(sys.argv[1]))
+need = ["particles", "box_size", "packing_fraction", "seed", "threads", "lattice", "final_time", "clusters", "merges",
+        "elastic_collisions", "events", "wall_seconds", "peak_rss_bytes", "state_hash", "version"]
+missing = [k for k in need if k not in s]
+assert not missing, missing
+assert all(k in s["wall_seconds"] for k in ("thermalize", "aggregate", "total"))
+assert s["particles"] == 400 and s["clusters"] == 1 and s["merges"] == 399
+PY
+grep -q "state hash" "$work/stdout" && pass "summary paragraph on stdout" || fail "summary paragraph"
+ls "$work/run" | grep -q tmp && fail "temporary file left" || pass "no temporary files"
+
+# --initial from the written initial state reproduces the aggregation bit for bit.
+box=$(python3 -c "import json;print(repr(json.load(open('$work/run/summary.json'))['box_size']))")
+"$bin" simulate --initial "$work/run/initial.csv" --box-size "$box" --quiet --log-merges --out "$work/again" > /dev/null
+cmp -s "$work/run/merges.csv" "$work/again/merges.csv" && pass "--initial reproduces the merges" || fail "--initial differs"
+h1=$(python3 -c "import json;print(json.load(open('$work/run/summary.json'))['state_hash'])")
+h2=$(python3 -c "import json;print(json.load(open('$work/again/summary.json'))['state_hash'])")
+[ "$h1" = "$h2" ] && pass "--initial reproduces the hash" || fail "hash differs"
+
+# Bad input: status 2 and one line on stderr.
+expect_error() {
+  local what=$1; shift
+  "$bin" "$@" > /dev/null 2> "$work/err"
+  local status=$?
+  local lines
+  lines=$(wc -l < "$work/err")
+  if [ "$status" -eq 2 ] && [ "$lines" -eq 1 ]; then
+    pass "$what: $(cat "$work/err")"
+  else
+    fail "$what: status $status, $lines lines: $(cat "$work/err")"
+  fi
+}
+printf 'x,y,vx,vy\n1,1,0,0\n1,nan,0,0\n' > "$work/nan.csv"
+printf 'x,y,vx\n1,1,0\n' > "$work/nocol.csv"
+touch "$work/a_file"
+expect_error "zero particles" simulate --particles 0 --out "$work/e"
+expect_error "negative particles" simulate --particles -5 --out "$work/e"
+expect_error "non-numeric particles" simulate --particles lots --out "$work/e"
+expect_error "packing fraction above the square limit" simulate --particles 100 --packing-fraction 0.8 --out "$work/e"
+expect_error "non-positive packing fraction" simulate --packing-fraction 0 --out "$work/e"
+expect_error "both nu and L" simulate --packing-fraction 0.1 --box-size 100 --out "$work/e"
+expect_error "unknown flag" simulate --frobnicate --out "$work/e"
+expect_error "unknown lattice" simulate --lattice triangular --out "$work/e"
+expect_error "zero threads" simulate --threads 0 --out "$work/e"
+expect_error "out is a file" simulate --particles 10 --out "$work/a_file"
+expect_error "missing initial file" simulate --initial "$work/none.csv" --box-size 10 --out "$work/e"
+expect_error "initial without box" simulate --initial "$work/nan.csv" --out "$work/e"
+expect_error "NaN in initial" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e"
+expect_error "missing column" simulate --initial "$work/nocol.csv" --box-size 10 --out "$work/e"
+expect_error "no subcommand"
+grep -q ":3:" "$work/err" 2>/dev/null || true
+"$bin" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e" 2>&1 | grep -q "nan.csv:3:" &&
+  pass "NaN error names the line" || fail "NaN error names no line"
+
+# --help documents every flag.
+help=$("$bin" simulate --help)
+for flag in --particles --packing-fraction --box-size --seed --lattice --thermalize-collisions --initial --threads \
+  --out --log-merges --quiet; do
+  grep -q -- "$flag" <<< "$help" && pass "help shows $flag" || fail "help lacks $flag"
+done
+
+echo "$((failures == 0 ? 1 : 0)) passed, $failures failed" > /dev/null
+[ "$failures" -eq 0 ] && echo "cli_test: all passed" || echo "cli_test: $failures failed"
+exit $((failures > 0))

@@ -1,0 +1,106 @@
+// Narrow phase against brute force: for random pairs of clusters (some larger than the box,
+// many images, long windows) the branch and bound finds the same first contact as trying
+// every particle pair in every image.
+#include "fractal/narrow_phase.hpp"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+namespace fractal {
+namespace {
+
+struct TwoClusters {
+  ClusterForest forest;
+  std::uint32_t root_a = 0, root_b = 0;
+  std::vector<std::uint32_t> a, b;
+  explicit TwoClusters(std::size_t n) : forest(n) {}
+};
+
+// Particles of cluster A are 0..na-1, of B na..na+nb-1, at random body offsets (a random
+// walk of unit steps, so clusters are string-like and extend over several diameters).
+TwoClusters make(std::mt19937_64& rng, std::size_t na, std::size_t nb) {
+  TwoClusters t(na + nb);
+  std::uniform_real_distribution<double> angle(0, 6.283185307179586);
+  for (int side = 0; side < 2; ++side) {
+    const std::size_t first = side == 0 ? 0 : na, count = side == 0 ? na : nb;
+    Vec2 p = Vec2::Zero();
+    std::uint32_t root = static_cast<std::uint32_t>(first);
+    for (std::size_t k = 0; k < count; ++k) {
+      const double phi = angle(rng);
+      if (k > 0) p += Vec2(std::cos(phi), std::sin(phi)) * 1.01;
+      const auto id = static_cast<std::uint32_t>(first + k);
+      t.forest.set_offset(id, p);
+      (side == 0 ? t.a : t.b).push_back(id);
+      if (k > 0) root = t.forest.merge(root, id, Vec2::Zero());
+    }
+    (side == 0 ? t.root_a : t.root_b) = root;
+  }
+  return t;
+}
+
+Contact brute_force(const TwoClusters& t, const Vec2& offset, const Vec2& u, double horizon, double box) {
+  Contact best;
+  for (const std::uint32_t p : t.a) {
+    for (const std::uint32_t q : t.b) {
+      for (int kx = -6; kx <= 6; ++kx) {
+        for (int ky = -6; ky <= 6; ++ky) {
+          const Vec2 r = offset + Vec2(kx * box, ky * box) + t.forest.offset(q) - t.forest.offset(p);
+          const double time = contact_time(r, u);
+          if (time > horizon) continue;
+          if (time < best.time || (time == best.time && (p < best.particle_a || (p == best.particle_a && q < best.particle_b)))) {
+            best = {time, p, q};
+          }
+        }
+      }
+    }
+  }
+  return best;
+}
+
+TEST(NarrowPhase, AgreesWithBruteForceOverManyPairsAndImages) {
+  std::mt19937_64 rng(2024);
+  std::uniform_real_distribution<double> unit(0, 1);
+  int found = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const std::size_t na = 1 + rng() % 40, nb = 1 + rng() % 40;
+    const TwoClusters t = make(rng, na, nb);
+    const double box = 10.0 + 20.0 * unit(rng);
+    const Vec2 offset(box * (unit(rng) - 0.5), box * (unit(rng) - 0.5));
+    const Vec2 u(unit(rng) - 0.5, unit(rng) - 0.5);
+    const double horizon = 40.0 * unit(rng);
+    NarrowPhaseScratch scratch;
+    const Contact fast = first_contact(t.forest, t.root_a, t.root_b, offset, u, horizon, box, scratch);
+    const Contact slow = brute_force(t, offset, u, horizon, box);
+    ASSERT_EQ(fast.found(), slow.found()) << "trial " << trial;
+    if (!slow.found()) continue;
+    ++found;
+    EXPECT_EQ(fast.particle_a, slow.particle_a) << "trial " << trial;
+    EXPECT_EQ(fast.particle_b, slow.particle_b) << "trial " << trial;
+    EXPECT_DOUBLE_EQ(fast.time, slow.time) << "trial " << trial;
+  }
+  EXPECT_GT(found, 100);  // the trials exercise contacts, not only misses
+}
+
+TEST(NarrowPhase, EqualVelocitiesNeverTouch) {
+  std::mt19937_64 rng(1);
+  const TwoClusters t = make(rng, 10, 10);
+  NarrowPhaseScratch scratch;
+  EXPECT_FALSE(first_contact(t.forest, t.root_a, t.root_b, {3, 0}, {0, 0}, 1e9, 50.0, scratch).found());
+}
+
+TEST(NarrowPhase, ContactAcrossTheBoundaryUsesTheNearImage) {
+  ClusterForest forest(2);
+  NarrowPhaseScratch scratch;
+  // B sits 19 to the right of A in a box of 20: its near image is 1 to the left, touching
+  // now; moving left it recedes from that image and meets the far one when 19 - t = 1.
+  const Contact c = first_contact(forest, 0, 1, {19.0, 0.0}, {-1.0, 0.0}, 100.0, 20.0, scratch);
+  ASSERT_TRUE(c.found());
+  EXPECT_NEAR(c.time, 18.0, 1e-12);
+  const Contact d = first_contact(forest, 0, 1, {19.0, 0.0}, {1.0, 0.0}, 100.0, 20.0, scratch);
+  ASSERT_TRUE(d.found());
+  EXPECT_EQ(d.time, 0.0);  // touching the image at distance 1 and approaching it
+}
+
+}  // namespace
+}  // namespace fractal

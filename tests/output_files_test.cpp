@@ -1,0 +1,81 @@
+// Output files: numbers round-trip exactly and a failed write leaves the target untouched.
+#include "fractal/output_files.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <charconv>
+#include <cstring>
+#include <cmath>
+
+#include "fractal/initial_state.hpp"
+
+namespace fractal {
+namespace {
+
+TEST(FormatDouble, RoundTripsExactly) {
+  std::mt19937_64 rng(9);
+  for (int i = 0; i < 10000; ++i) {
+    double v;
+    const std::uint64_t bits = rng();
+    std::memcpy(&v, &bits, sizeof v);
+    if (!std::isfinite(v)) continue;
+    const std::string text = format_double(v);
+    double back = 0.0;
+    std::from_chars(text.data(), text.data() + text.size(), back);
+    EXPECT_EQ(back, v) << text;
+  }
+}
+
+TEST(WriteAtomically, ReplacesTheFileAndLeavesNoTemporary) {
+  const std::string dir = ::testing::TempDir() + "fractal_out_test";
+  std::filesystem::remove_all(dir);
+  ensure_output_directory(dir);
+  const std::string path = dir + "/a.csv";
+  write_atomically(path, [](std::ostream& out) { out << "first\n"; });
+  write_atomically(path, [](std::ostream& out) { out << "second\n"; });
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "second");
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), {}), 1);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(WriteAtomically, FailureKeepsTheOldFile) {
+  const std::string dir = ::testing::TempDir() + "fractal_out_fail";
+  std::filesystem::remove_all(dir);
+  ensure_output_directory(dir);
+  const std::string path = dir + "/keep.csv";
+  write_atomically(path, [](std::ostream& out) { out << "kept\n"; });
+  EXPECT_THROW(write_atomically(path, [](std::ostream& out) { out.setstate(std::ios::badbit); }), InputError);
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "kept");
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), {}), 1);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(EnsureOutputDirectory, AFileInTheWayIsAnError) {
+  const std::string file = ::testing::TempDir() + "fractal_not_a_dir";
+  std::ofstream(file) << "x";
+  EXPECT_THROW(ensure_output_directory(file), InputError);
+  std::filesystem::remove(file);
+}
+
+TEST(ParticlesCsv, HasTheDocumentedHeader) {
+  ParticleState s;
+  s.box_size = 10;
+  s.position = {Vec2(1, 2)};
+  s.velocity = {Vec2(0.25, -0.5)};
+  std::ostringstream out;
+  write_particles_csv(out, s);
+  EXPECT_EQ(out.str(), "id,x,y,vx,vy\n0,1,2,0.25,-0.5\n");
+}
+
+}  // namespace
+}  // namespace fractal
