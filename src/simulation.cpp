@@ -48,13 +48,18 @@ const char* to_string(StopReason reason) {
 }
 
 struct Simulation::Engine {
-  // Hot per-cluster motion, 48 bytes: position of the body origin at anchor_time.
-  struct Motion {
+  // Hot per-cluster state in one 64-byte cache line: the body origin is at `anchor` at
+  // anchor_time; size 0 marks a cluster that merged into another.
+  struct alignas(64) Motion {
     Vec2 anchor;
     Vec2 velocity;
     double anchor_time;
     double window_end;
+    std::uint32_t size;
+    std::uint32_t root;
+    std::uint32_t version;
   };
+  static_assert(sizeof(Motion) == 64);
 
   Engine(const ParticleState& initial, CollisionRule rule_, SimulationOptions options_)
       : box(initial.box_size),
@@ -65,9 +70,6 @@ struct Simulation::Engine {
         cluster_of(n),
         next_member(n, kNull),
         motion(n),
-        size(n, 1),
-        root(n),
-        version(n, 0),
         first_member(n),
         last_member(n),
         live(n),
@@ -77,9 +79,8 @@ struct Simulation::Engine {
         below_target(0) {
     for (std::uint32_t p = 0; p < n; ++p) {
       cluster_of[p] = p;
-      root[p] = p;
       first_member[p] = last_member[p] = p;
-      motion[p] = {wrap(initial.position[p], box), initial.velocity[p], 0.0, 0.0};
+      motion[p] = {wrap(initial.position[p], box), initial.velocity[p], 0.0, 0.0, 1, p, 0};
     }
     initial_momentum = momentum();
     for (std::uint32_t p = 0; p < n; ++p) momentum_scale += initial.velocity[p].norm();
@@ -115,7 +116,7 @@ struct Simulation::Engine {
     const double cell = grid.cell_size();
     boxes.clear();
     stack.clear();
-    stack.push_back(root[c]);
+    stack.push_back(motion[c].root);
     while (!stack.empty()) {
       const std::uint32_t node = stack.back();
       stack.pop_back();
@@ -161,7 +162,7 @@ struct Simulation::Engine {
         predict_pair(a, b);
       });
       if (std::isfinite(motion[a].window_end)) {
-        queue.push({motion[a].window_end, a, kNull, kNull, kNull, version[a], 0,
+        queue.push({motion[a].window_end, a, kNull, kNull, kNull, motion[a].version, 0,
                     EventKind::refresh});
       }
     }
@@ -175,19 +176,29 @@ struct Simulation::Engine {
     const Vec2 u = mb.velocity - ma.velocity;
     const Vec2 position_b = mb.anchor + mb.velocity * (now - mb.anchor_time);
     const Vec2 offset = minimum_image(Vec2(position_b - ma.anchor), box);
-    const Contact contact = first_contact(forest, root[a], root[b], offset, u, horizon, box, scratch);
+    Contact contact;
+    // Two single particles whose relative path is shorter than half the box can meet only
+    // in the nearest image: solve directly, without the tree machinery. (A single
+    // particle's body offset is zero.) Otherwise the general narrow phase.
+    const double reach = 0.5 * box - 1.0;  // how far the relative path may go
+    if (ma.size == 1 && mb.size == 1 && reach > 0.0 && u.squaredNorm() * horizon * horizon < reach * reach) {
+      const double t = contact_time(offset, u);
+      if (t <= horizon) contact = {t, a, b};
+    } else {
+      contact = first_contact(forest, ma.root, mb.root, offset, u, horizon, box, scratch);
+    }
     if (!contact.found()) return;
     const bool a_first = a < b;
     const std::uint32_t lo = a_first ? a : b, hi = a_first ? b : a;
     queue.push({now + contact.time, lo, hi, a_first ? contact.particle_a : contact.particle_b,
-                a_first ? contact.particle_b : contact.particle_a, version[lo],
-                version[hi] & kVersionMask, EventKind::contact});
+                a_first ? contact.particle_b : contact.particle_a, motion[lo].version,
+                motion[hi].version & kVersionMask, EventKind::contact});
   }
 
   bool stale(const Event& e) const {
-    if (size[e.cluster_a] == 0 || version[e.cluster_a] != e.version_a) return true;
+    if (motion[e.cluster_a].size == 0 || motion[e.cluster_a].version != e.version_a) return true;
     if (e.kind == EventKind::refresh) return false;
-    return size[e.cluster_b] == 0 || (version[e.cluster_b] & kVersionMask) != e.version_b;
+    return motion[e.cluster_b].size == 0 || (motion[e.cluster_b].version & kVersionMask) != e.version_b;
   }
 
   void collide_elastically(const Event& e) {
@@ -199,8 +210,8 @@ struct Simulation::Engine {
     const Vec2 delta = (motion[a].velocity - motion[b].velocity).dot(normal) * normal;
     motion[a].velocity -= delta;
     motion[b].velocity += delta;
-    ++version[a];
-    ++version[b];
+    ++motion[a].version;
+    ++motion[b].version;
     ++counters.elastic_collisions;
     for (const std::uint32_t p : {e.particle_a, e.particle_b}) {
       if (++collisions_of[p] == collision_target) --below_target;
@@ -214,7 +225,7 @@ struct Simulation::Engine {
     anchor(a);
     anchor(b);
     // Keep the larger cluster's frame (the lower id when equal).
-    const bool keep_a = size[a] >= size[b];
+    const bool keep_a = motion[a].size >= motion[b].size;
     const std::uint32_t keeper = keep_a ? a : b, other = keep_a ? b : a;
     const std::uint32_t p_keep = keep_a ? e.particle_a : e.particle_b;
     const std::uint32_t p_other = keep_a ? e.particle_b : e.particle_a;
@@ -224,21 +235,21 @@ struct Simulation::Engine {
     for (std::uint32_t p = first_member[other]; p != kNull; p = next_member[p]) cluster_of[p] = keeper;
     next_member[last_member[keeper]] = first_member[other];
     last_member[keeper] = last_member[other];
-    root[keeper] = forest.merge(root[keeper], root[other], shift);
+    motion[keeper].root = forest.merge(motion[keeper].root, motion[other].root, shift);
 
-    const double mk = size[keeper], mo = size[other];
+    const double mk = motion[keeper].size, mo = motion[other].size;
     const Vec2 relative = motion[other].velocity - motion[keeper].velocity;
     kinetic -= 0.5 * (mk * mo / (mk + mo)) * relative.squaredNorm();
     motion[keeper].velocity = (mk * motion[keeper].velocity + mo * motion[other].velocity) / (mk + mo);
-    size[keeper] += size[other];
-    size[other] = 0;
-    ++version[keeper];
-    ++version[other];
+    motion[keeper].size += motion[other].size;
+    motion[other].size = 0;
+    ++motion[keeper].version;
+    ++motion[other].version;
     grid.remove(other);
     --live;
     ++counters.merges;
     if (options.log_merges) {
-      merges.push_back({now, e.particle_a, e.particle_b, size[keeper]});
+      merges.push_back({now, e.particle_a, e.particle_b, motion[keeper].size});
     }
     if (live <= clusters_at_grid / 2) rebuild_grid();
     const std::uint32_t changed[1] = {keeper};
@@ -253,7 +264,7 @@ struct Simulation::Engine {
     ++counters.grid_rebuilds;
     grid.reset(cell);
     for (std::uint32_t c = 0; c < n; ++c) {
-      if (size[c] == 0) continue;
+      if (motion[c].size == 0) continue;
       footprint(c, now, motion[c].window_end);
       grid.insert(c, boxes);
     }
@@ -299,7 +310,7 @@ struct Simulation::Engine {
       if (e.kind == EventKind::refresh) {
         ++counters.refreshes;
         anchor(e.cluster_a);
-        ++version[e.cluster_a];
+        ++motion[e.cluster_a].version;
         const std::uint32_t changed[1] = {e.cluster_a};
         repredict(changed);
         if (++since_contact % kMotionCheckEvery == 0 && all_velocities_equal()) return StopReason::no_more_events;
@@ -320,7 +331,7 @@ struct Simulation::Engine {
   bool all_velocities_equal() const {
     const Vec2* first = nullptr;
     for (std::uint32_t c = 0; c < n; ++c) {
-      if (size[c] == 0) continue;
+      if (motion[c].size == 0) continue;
       if (first == nullptr) first = &motion[c].velocity;
       if (motion[c].velocity != *first) return false;
     }
@@ -333,7 +344,7 @@ struct Simulation::Engine {
   Vec2 momentum() const {
     Vec2 total = Vec2::Zero();
     for (std::uint32_t c = 0; c < n; ++c) {
-      if (size[c] != 0) total += static_cast<double>(size[c]) * motion[c].velocity;
+      if (motion[c].size != 0) total += static_cast<double>(motion[c].size) * motion[c].velocity;
     }
     return total;
   }
@@ -341,7 +352,7 @@ struct Simulation::Engine {
   double kinetic_energy() const {
     double total = 0.0;
     for (std::uint32_t c = 0; c < n; ++c) {
-      if (size[c] != 0) total += 0.5 * static_cast<double>(size[c]) * motion[c].velocity.squaredNorm();
+      if (motion[c].size != 0) total += 0.5 * static_cast<double>(motion[c].size) * motion[c].velocity.squaredNorm();
     }
     return total;
   }
@@ -358,9 +369,6 @@ struct Simulation::Engine {
   std::vector<std::uint32_t> next_member;
 
   std::vector<Motion> motion;
-  std::vector<std::uint32_t> size;  // 0 for a cluster that merged into another
-  std::vector<std::uint32_t> root;
-  std::vector<std::uint32_t> version;
   std::vector<std::uint32_t> first_member;
   std::vector<std::uint32_t> last_member;
   std::size_t live;
@@ -396,19 +404,19 @@ void Simulation::Engine::validate() const {
   std::size_t particles = 0, clusters = 0;
   std::vector<std::uint32_t> leaves;
   for (std::uint32_t c = 0; c < n; ++c) {
-    if (size[c] == 0) continue;
+    if (motion[c].size == 0) continue;
     ++clusters;
     std::size_t members = 0;
     for (std::uint32_t p = first_member[c]; p != kNull; p = next_member[p]) {
       if (cluster_of[p] != c) fail("particle " + std::to_string(p) + " listed in cluster " + std::to_string(c));
       ++members;
     }
-    if (members != size[c]) fail("cluster " + std::to_string(c) + " size " + std::to_string(size[c]) +
+    if (members != motion[c].size) fail("cluster " + std::to_string(c) + " size " + std::to_string(motion[c].size) +
                                  " but " + std::to_string(members) + " members");
     particles += members;
-    forest.validate(root[c]);
+    forest.validate(motion[c].root);
     leaves.clear();
-    forest.collect_leaves(root[c], leaves);
+    forest.collect_leaves(motion[c].root, leaves);
     if (leaves.size() != members) fail("cluster " + std::to_string(c) + " tree has wrong leaf count");
     for (const std::uint32_t p : leaves) {
       if (cluster_of[p] != c) fail("cluster " + std::to_string(c) + " tree holds particle of another");

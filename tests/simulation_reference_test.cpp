@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <iterator>
+#include <ostream>
 #include <random>
 #include <sstream>
 #include <stdexcept>
@@ -448,6 +449,12 @@ ParticleState build(const SceneSpec& spec) {
                                        : lattice_scene(spec.particles, spec.packing, spec.seed);
 }
 
+// GoogleTest would otherwise print the structs' bytes, padding included.
+void PrintTo(const SceneSpec& s, std::ostream* os) {
+  *os << "{packing " << s.packing << ", N " << s.particles << ", seed " << s.seed << ", "
+      << (s.layout == Layout::random ? "random" : "lattice") << "}";
+}
+
 std::string scene_name(const ::testing::TestParamInfo<SceneSpec>& info) {
   const SceneSpec& s = info.param;
   std::string nu = std::to_string(static_cast<int>(std::lround(s.packing * 100)));
@@ -524,6 +531,11 @@ struct SmallBoxSpec {
   std::uint64_t seed;
   Layout layout;
 };
+
+void PrintTo(const SmallBoxSpec& s, std::ostream* os) {
+  *os << "{N " << s.particles << ", L " << s.box_size << ", seed " << s.seed << ", "
+      << (s.layout == Layout::random ? "random" : "lattice") << "}";
+}
 
 class ClustersLargerThanHalfTheBox : public ::testing::TestWithParam<SmallBoxSpec> {};
 

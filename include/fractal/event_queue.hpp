@@ -34,26 +34,53 @@ inline bool precedes(const Event& x, const Event& y) {
   return x.particle_b < y.particle_b;
 }
 
+// A 4-ary implicit heap: half the levels of a binary heap, and the four children of a node
+// share two cache lines, which matters once the queue outgrows the caches (N ~ 10^6).
 class EventQueue {
  public:
   bool empty() const { return heap_.empty(); }
   std::size_t size() const { return heap_.size(); }
   void clear() { heap_.clear(); }
   void reserve(std::size_t n) { heap_.reserve(n); }
-  void push(const Event& e) {
-    heap_.push_back(e);
-    std::push_heap(heap_.begin(), heap_.end(), later);
-  }
   const Event& top() const { return heap_.front(); }
+
+  void push(const Event& e) {
+    std::size_t i = heap_.size();
+    heap_.push_back(e);
+    while (i > 0) {
+      const std::size_t parent = (i - 1) / kArity;
+      if (!precedes(e, heap_[parent])) break;
+      heap_[i] = heap_[parent];
+      i = parent;
+    }
+    heap_[i] = e;
+  }
+
   Event pop() {
-    std::pop_heap(heap_.begin(), heap_.end(), later);
-    const Event e = heap_.back();
+    const Event top = heap_.front();
+    const Event last = heap_.back();
     heap_.pop_back();
-    return e;
+    const std::size_t n = heap_.size();
+    if (n == 0) return top;
+    std::size_t i = 0;
+    while (true) {
+      const std::size_t first = kArity * i + 1;
+      if (first >= n) break;
+      std::size_t best = first;
+      const std::size_t end = std::min(first + kArity, n);
+      for (std::size_t c = first + 1; c < end; ++c) {
+        if (precedes(heap_[c], heap_[best])) best = c;
+      }
+      if (!precedes(heap_[best], last)) break;
+      heap_[i] = heap_[best];
+      i = best;
+    }
+    heap_[i] = last;
+    return top;
   }
 
  private:
-  static bool later(const Event& x, const Event& y) { return precedes(y, x); }
+  static constexpr std::size_t kArity = 4;
   std::vector<Event> heap_;
 };
 
