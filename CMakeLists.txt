@@ -34,6 +34,7 @@ add_library(fractal_engine
   src/output_files.cpp
   src/overlap.cpp
   src/simulation.cpp
+  src/spatial_order.cpp
 )
 add_library(fractal::engine ALIAS fractal_engine)
 target_include_directories(fractal_engine PUBLIC include)

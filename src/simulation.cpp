@@ -157,10 +157,15 @@ struct Simulation::Engine {
     for (const std::uint32_t a : changed) {
       ++counters.predictions;
       if (changed.size() > 1) footprint(a, now, motion[a].window_end);  // else still in boxes
+      // Gather first, then predict: the candidates' cache lines are fetched in parallel
+      // instead of one miss after another (the event loop is bound by memory latency).
+      candidates.clear();
       grid.query(boxes, [&](std::uint32_t b) {
         if (b == a || (batch_stamp[b] == batch_generation && b < a)) return;
-        predict_pair(a, b);
+        __builtin_prefetch(&motion[b]);
+        candidates.push_back(b);
       });
+      for (const std::uint32_t b : candidates) predict_pair(a, b);
       if (std::isfinite(motion[a].window_end)) {
         queue.push({motion[a].window_end, a, kNull, kNull, kNull, motion[a].version, 0,
                     EventKind::refresh});
@@ -379,6 +384,7 @@ struct Simulation::Engine {
   NarrowPhaseScratch scratch;
   std::vector<Box> boxes;
   std::vector<std::uint32_t> stack;
+  std::vector<std::uint32_t> candidates;
   std::vector<std::uint32_t> batch_stamp;
   std::uint32_t batch_generation = 0;
   double now = 0.0;

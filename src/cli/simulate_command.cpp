@@ -10,6 +10,7 @@
 
 #include "fractal/output_files.hpp"
 #include "fractal/simulation.hpp"
+#include "fractal/spatial_order.hpp"
 #include "progress_line.hpp"
 
 #ifndef FRACTAL_VERSION
@@ -70,14 +71,15 @@ int run_simulate(const SimulateOptions& o) {
       const auto t0 = Clock::now();
       SimulationOptions options;
       options.progress = report;
-      Simulation gas(initial, CollisionRule::elastic, options);
+      const std::vector<std::uint32_t> order = spatial_order(initial);
+      Simulation gas(reordered(initial, order), CollisionRule::elastic, options);
       thermal_stop = gas.thermalize(o.thermalize_collisions);
       progress.finish_phase();
       if (thermal_stop != StopReason::done && !o.quiet) {
         std::fprintf(stderr, "fractal-ed: warning: thermalization ended early (%s): not every particle collided %u times\n",
                      to_string(thermal_stop), o.thermalize_collisions);
       }
-      initial = gas.state();
+      initial = restored(gas.state(), order);
       thermal_counters = gas.counters();
       thermalize_seconds = seconds_since(t0);
     }
