@@ -13,7 +13,7 @@ constexpr double kMaxCellsPerSide = 32768.0;
 }  // namespace
 
 BroadPhase::BroadPhase(double box_size, double cell_size, std::size_t clusters)
-    : box_size_(box_size), first_entry_(clusters, kNull), cluster_stamp_(clusters, 0) {
+    : box_size_(box_size), first_entry_(clusters, kNull) {
   reset(cell_size);
 }
 
@@ -30,17 +30,34 @@ void BroadPhase::reset(double cell_size) {
   std::fill(first_entry_.begin(), first_entry_.end(), kNull);
 }
 
-std::uint32_t BroadPhase::new_stamp(std::vector<std::uint32_t>& stamps) {
-  std::uint32_t& generation = (&stamps == &cell_stamp_) ? cell_generation_ : cluster_generation_;
-  if (++generation == 0) {  // wrapped: clear so that old stamps cannot match
-    std::fill(stamps.begin(), stamps.end(), 0);
-    generation = 1;
+std::uint32_t BroadPhase::new_cell_stamp() {
+  if (++cell_generation_ == 0) {  // wrapped: clear so that old stamps cannot match
+    std::fill(cell_stamp_.begin(), cell_stamp_.end(), 0);
+    cell_generation_ = 1;
   }
-  return generation;
+  return cell_generation_;
+}
+
+void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& out) const {
+  const std::size_t first = out.size();
+  for (const Box& box : boxes) {
+    const CellRange r = cells_of(box);
+    for (long iy = r.y0; iy <= r.y1; ++iy) {
+      const std::uint32_t row = wrap_cell(iy) * cells_per_side_;
+      for (long ix = r.x0; ix <= r.x1; ++ix) {
+        for (std::uint32_t e = cell_head_[row + wrap_cell(ix)]; e != kNull; e = entries_[e].next_in_cell) {
+          out.push_back(entries_[e].cluster);
+        }
+      }
+    }
+  }
+  // A cluster in several of the cells is listed once.
+  std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());
+  out.erase(std::unique(out.begin() + static_cast<std::ptrdiff_t>(first), out.end()), out.end());
 }
 
 void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {
-  const std::uint32_t stamp = new_stamp(cell_stamp_);
+  const std::uint32_t stamp = new_cell_stamp();
   for (const Box& box : boxes) {
     const CellRange r = cells_of(box);
     for (long iy = r.y0; iy <= r.y1; ++iy) {

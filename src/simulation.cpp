@@ -4,9 +4,14 @@
 // lazy: a cluster is brought up to date (re-anchored) only when an event involves it.
 #include "fractal/simulation.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/global_control.h>
 #include <xxhash.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
@@ -33,6 +38,11 @@ constexpr double kWindowCells = 1.0;
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerCluster = 1000;
 constexpr std::uint64_t kProgressEvery = 4096;
+// Re-predictions with less estimated work (candidates x log2 of the cluster size) than this
+// stay serial; see bench/RESULTS.md for the measurement behind it.
+constexpr double kParallelWork = 256.0;
+// Clusters per task in the initial prediction of all clusters.
+constexpr std::size_t kInitialChunk = 1024;
 // After this many refreshes without a contact, look (O(M)) for a state with no relative motion.
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 }  // namespace
@@ -87,9 +97,7 @@ struct Simulation::Engine {
     kinetic = kinetic_energy();
     clusters_at_grid = live;
     queue.reserve(4 * n);
-    std::vector<std::uint32_t> all(n);
-    for (std::uint32_t p = 0; p < n; ++p) all[p] = p;
-    repredict(all);
+    predict_all();
   }
 
   double target_cell_size(std::size_t clusters) const {
@@ -109,7 +117,10 @@ struct Simulation::Engine {
   }
 
   // Boxes swept over [from, to] by the nodes of c's tree no larger than a cell.
-  void footprint(std::uint32_t c, double from, double to) {
+  void footprint(std::uint32_t c, double from, double to) { footprint_into(c, from, to, boxes, stack); }
+
+  void footprint_into(std::uint32_t c, double from, double to, std::vector<Box>& boxes,
+                      std::vector<std::uint32_t>& stack) const {
     const Motion& m = motion[c];
     const Vec2 origin = m.anchor + m.velocity * (from - m.anchor_time);
     const Vec2 sweep = std::isfinite(to) ? Vec2(m.velocity * (to - from)) : Vec2(Vec2::Zero());
@@ -144,7 +155,8 @@ struct Simulation::Engine {
 
   // Re-predicts the clusters of `changed` (all anchored at `now`, versions bumped): opens
   // their windows, then predicts each against the candidates that share a cell, each
-  // unordered pair once.
+  // unordered pair once. The set of events pushed does not depend on the order of the
+  // pushes (the queue's order is total), so neither does anything that follows.
   void repredict(std::span<const std::uint32_t> changed) {
     if (++batch_generation == 0) {
       std::fill(batch_stamp.begin(), batch_stamp.end(), 0);
@@ -157,24 +169,54 @@ struct Simulation::Engine {
     for (const std::uint32_t a : changed) {
       ++counters.predictions;
       if (changed.size() > 1) footprint(a, now, motion[a].window_end);  // else still in boxes
-      // Gather first, then predict: the candidates' cache lines are fetched in parallel
-      // instead of one miss after another (the event loop is bound by memory latency).
       candidates.clear();
-      grid.query(boxes, [&](std::uint32_t b) {
-        if (b == a || (batch_stamp[b] == batch_generation && b < a)) return;
-        __builtin_prefetch(&motion[b]);
-        candidates.push_back(b);
+      grid.query(boxes, candidates);
+      std::erase_if(candidates, [&](std::uint32_t b) {
+        return b == a || (batch_stamp[b] == batch_generation && b < a);
       });
-      for (const std::uint32_t b : candidates) predict_pair(a, b);
-      if (std::isfinite(motion[a].window_end)) {
-        queue.push({motion[a].window_end, a, kNull, kNull, kNull, motion[a].version, 0,
-                    EventKind::refresh});
-      }
+      predict_candidates(a);
+      push_refresh(a);
     }
   }
 
-  void predict_pair(std::uint32_t a, std::uint32_t b) {
-    ++counters.candidate_pairs;
+  void push_refresh(std::uint32_t a) {
+    if (std::isfinite(motion[a].window_end)) {
+      queue.push({motion[a].window_end, a, kNull, kNull, kNull, motion[a].version, 0, EventKind::refresh});
+    }
+  }
+
+  // Narrow phase of `a` against every cluster in `candidates`. Each candidate writes its own
+  // result slot; pushes follow serially in slot order. Small batches stay on this thread: a
+  // task costs microseconds, a single-particle pair tens of nanoseconds.
+  void predict_candidates(std::uint32_t a) {
+    const std::size_t k = candidates.size();
+    counters.candidate_pairs += k;
+    // Gather, then predict: the candidates' cache lines are fetched together instead of one
+    // miss after another (the serial loop is bound by memory latency).
+    for (const std::uint32_t b : candidates) __builtin_prefetch(&motion[b]);
+    const double work = static_cast<double>(k) * std::log2(2.0 + motion[a].size);
+    if (parallel && k >= 2 && work >= kParallelWork) {
+      const auto t0 = std::chrono::steady_clock::now();
+      slots.resize(k);
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, k, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+        NarrowPhaseScratch& local = thread_scratch.local();
+        for (std::size_t i = r.begin(); i != r.end(); ++i) slots[i].found = predict_pair(a, candidates[i], local, slots[i].event);
+      });
+      for (std::size_t i = 0; i < k; ++i) {
+        if (slots[i].found) queue.push(slots[i].event);
+      }
+      parallel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      ++counters.parallel_predictions;
+      return;
+    }
+    Event e;
+    for (const std::uint32_t b : candidates) {
+      if (predict_pair(a, b, scratch, e)) queue.push(e);
+    }
+  }
+
+  // The first contact of a and b from `now` within both windows, as an event. Reads only.
+  bool predict_pair(std::uint32_t a, std::uint32_t b, NarrowPhaseScratch& work, Event& out) const {
     const Motion& ma = motion[a];
     const Motion& mb = motion[b];
     const double horizon = std::max(0.0, std::min(ma.window_end, mb.window_end) - now);
@@ -190,14 +232,49 @@ struct Simulation::Engine {
       const double t = contact_time(offset, u);
       if (t <= horizon) contact = {t, a, b};
     } else {
-      contact = first_contact(forest, ma.root, mb.root, offset, u, horizon, box, scratch);
+      contact = first_contact(forest, ma.root, mb.root, offset, u, horizon, box, work);
     }
-    if (!contact.found()) return;
+    if (!contact.found()) return false;
     const bool a_first = a < b;
     const std::uint32_t lo = a_first ? a : b, hi = a_first ? b : a;
-    queue.push({now + contact.time, lo, hi, a_first ? contact.particle_a : contact.particle_b,
-                a_first ? contact.particle_b : contact.particle_a, motion[lo].version,
-                motion[hi].version & kVersionMask, EventKind::contact});
+    out = {now + contact.time, lo, hi, a_first ? contact.particle_a : contact.particle_b,
+           a_first ? contact.particle_b : contact.particle_a, motion[lo].version,
+           motion[hi].version & kVersionMask, EventKind::contact};
+    return true;
+  }
+
+  // Every cluster against every candidate at once (the start of a phase), in fixed chunks
+  // of clusters whose events are pushed in chunk order.
+  void predict_all() {
+    for (std::uint32_t c = 0; c < n; ++c) open_window(c);
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::size_t chunks = (n + kInitialChunk - 1) / kInitialChunk;
+    std::vector<std::vector<Event>> events(chunks);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+      NarrowPhaseScratch& local = thread_scratch.local();
+      std::vector<std::uint32_t> found;
+      std::vector<Box> own;
+      std::vector<std::uint32_t> own_stack;
+      for (std::size_t chunk = r.begin(); chunk != r.end(); ++chunk) {
+        const auto first = static_cast<std::uint32_t>(chunk * kInitialChunk);
+        const auto last = static_cast<std::uint32_t>(std::min<std::size_t>(n, first + kInitialChunk));
+        for (std::uint32_t a = first; a < last; ++a) {
+          footprint_into(a, now, motion[a].window_end, own, own_stack);
+          found.clear();
+          grid.query(own, found);
+          Event e;
+          for (const std::uint32_t b : found) {
+            if (b > a && predict_pair(a, b, local, e)) events[chunk].push_back(e);
+          }
+        }
+      }
+    });
+    for (const auto& chunk : events) {
+      for (const Event& e : chunk) queue.push(e);
+    }
+    for (std::uint32_t c = 0; c < n; ++c) push_refresh(c);
+    counters.predictions += n;
+    parallel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
 
   bool stale(const Event& e) const {
@@ -385,6 +462,14 @@ struct Simulation::Engine {
   std::vector<Box> boxes;
   std::vector<std::uint32_t> stack;
   std::vector<std::uint32_t> candidates;
+  struct Slot {
+    Event event;
+    bool found;
+  };
+  std::vector<Slot> slots;
+  tbb::enumerable_thread_specific<NarrowPhaseScratch> thread_scratch;
+  bool parallel = tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
+  double parallel_seconds = 0.0;
   std::vector<std::uint32_t> batch_stamp;
   std::uint32_t batch_generation = 0;
   double now = 0.0;
@@ -503,9 +588,12 @@ std::vector<std::uint32_t> Simulation::cluster_ids() const { return engine_->clu
 const std::vector<MergeRecord>& Simulation::merges() const { return engine_->merges; }
 const std::vector<TimeSample>& Simulation::time_series() const { return engine_->series; }
 const SimulationCounters& Simulation::counters() const {
-  engine_->counters.node_pairs = engine_->scratch.node_pairs;
+  std::uint64_t pairs = engine_->scratch.node_pairs;
+  for (const NarrowPhaseScratch& s : engine_->thread_scratch) pairs += s.node_pairs;
+  engine_->counters.node_pairs = pairs;
   return engine_->counters;
 }
+double Simulation::parallel_seconds() const { return engine_->parallel_seconds; }
 double Simulation::kinetic_energy() const { return engine_->kinetic_energy(); }
 Vec2 Simulation::momentum() const { return engine_->momentum(); }
 void Simulation::validate() const { engine_->validate(); }

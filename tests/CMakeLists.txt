@@ -22,6 +22,12 @@ foreach(name IN LISTS FRACTAL_UNIT_TESTS)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 endforeach()
 
+add_executable(determinism_test determinism_test.cpp)
+target_link_libraries(determinism_test PRIVATE fractal::engine GTest::gtest_main)
+gtest_discover_tests(determinism_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS determinism)
+add_test(NAME determinism_cli_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/determinism_cli_test.sh $<TARGET_FILE:fractal-ed>)
+set_tests_properties(determinism_cli_test PROPERTIES LABELS determinism)
+
 # The command line, as a user runs it: exit codes, error lines, output files.
 add_test(NAME cli_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:fractal-ed>)
 set_tests_properties(cli_test PROPERTIES LABELS cli)

@@ -13,8 +13,9 @@ namespace {
 std::vector<std::uint32_t> found(BroadPhase& grid, const Box& box) {
   std::vector<std::uint32_t> out;
   const Box boxes[1] = {box};
-  grid.query(boxes, [&](std::uint32_t c) { out.push_back(c); });
-  std::sort(out.begin(), out.end());
+  grid.query(boxes, out);
+  EXPECT_TRUE(std::is_sorted(out.begin(), out.end()));
+  EXPECT_EQ(std::adjacent_find(out.begin(), out.end()), out.end());  // each once
   return out;
 }
 

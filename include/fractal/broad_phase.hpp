@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <cmath>
 #include <span>
 #include <vector>
 
@@ -37,10 +38,9 @@ class BroadPhase {
   void remove(std::uint32_t c);
   bool contains(std::uint32_t c) const { return first_entry_[c] != kNull; }
 
-  // Calls visit(cluster) once for every cluster sharing a cell with the boxes, in an order
-  // fixed by the insertion history.
-  template <class Visit>
-  void query(std::span<const Box> boxes, Visit&& visit);
+  // Appends to `out` every cluster sharing a cell with the boxes, each once, in increasing
+  // id order. Const and thread-safe: concurrent queries may run while nothing is inserted.
+  void query(std::span<const Box> boxes, std::vector<std::uint32_t>& out) const;
 
   std::size_t entry_count() const { return entries_.size() - free_entries_.size(); }
 
@@ -58,7 +58,7 @@ class BroadPhase {
   };
   CellRange cells_of(const Box& box) const;
   std::uint32_t wrap_cell(long i) const;
-  std::uint32_t new_stamp(std::vector<std::uint32_t>& stamps);
+  std::uint32_t new_cell_stamp();
 
   double box_size_;
   double cell_size_ = 0.0;
@@ -68,9 +68,7 @@ class BroadPhase {
   std::vector<Entry> entries_;
   std::vector<std::uint32_t> free_entries_;
   std::vector<std::uint32_t> first_entry_;  // per cluster
-  std::vector<std::uint32_t> cluster_stamp_;
   std::uint32_t cell_generation_ = 0;
-  std::uint32_t cluster_generation_ = 0;
 };
 
 inline BroadPhase::CellRange BroadPhase::cells_of(const Box& box) const {
@@ -89,26 +87,6 @@ inline std::uint32_t BroadPhase::wrap_cell(long i) const {
   long w = i % n;
   if (w < 0) w += n;
   return static_cast<std::uint32_t>(w);
-}
-
-template <class Visit>
-void BroadPhase::query(std::span<const Box> boxes, Visit&& visit) {
-  const std::uint32_t stamp = new_stamp(cluster_stamp_);
-  for (const Box& box : boxes) {
-    const CellRange r = cells_of(box);
-    for (long iy = r.y0; iy <= r.y1; ++iy) {
-      const std::uint32_t row = wrap_cell(iy) * cells_per_side_;
-      for (long ix = r.x0; ix <= r.x1; ++ix) {
-        for (std::uint32_t e = cell_head_[row + wrap_cell(ix)]; e != kNull;
-             e = entries_[e].next_in_cell) {
-          const std::uint32_t c = entries_[e].cluster;
-          if (cluster_stamp_[c] == stamp) continue;
-          cluster_stamp_[c] = stamp;
-          visit(c);
-        }
-      }
-    }
-  }
 }
 
 }  // namespace fractal

@@ -35,6 +35,7 @@ struct SimulationCounters {
   std::uint64_t candidate_pairs = 0;   // narrow phases run
   std::uint64_t node_pairs = 0;        // narrow-phase node pairs visited
   std::uint64_t grid_rebuilds = 0;
+  std::uint64_t parallel_predictions = 0;  // re-predictions run on the task pool
 };
 
 struct TimeSample {
@@ -87,6 +88,8 @@ class Simulation {
   const std::vector<MergeRecord>& merges() const;
   const std::vector<TimeSample>& time_series() const;
   const SimulationCounters& counters() const;
+  // Wall time spent in parallel prediction (initial prediction and large re-predictions).
+  double parallel_seconds() const;
   double kinetic_energy() const;
   Vec2 momentum() const;
   // Hex digest of positions, velocities, cluster ids and time.

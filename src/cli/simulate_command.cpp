@@ -38,7 +38,7 @@ nlohmann::json to_json(const SimulationCounters& c) {
           {"elastic_collisions", c.elastic_collisions}, {"merges", c.merges},
           {"refreshes", c.refreshes},     {"predictions", c.predictions},
           {"candidate_pairs", c.candidate_pairs}, {"node_pairs", c.node_pairs},
-          {"grid_rebuilds", c.grid_rebuilds}};
+          {"grid_rebuilds", c.grid_rebuilds}, {"parallel_predictions", c.parallel_predictions}};
 }
 
 double mean_speed(const ParticleState& s) {
@@ -60,6 +60,7 @@ int run_simulate(const SimulateOptions& o) {
   ParticleState initial;
   SimulationCounters thermal_counters;
   double thermalize_seconds = 0.0;
+  double thermal_parallel_seconds = 0.0;
   StopReason thermal_stop = StopReason::done;
   if (!o.initial_file.empty()) {
     initial = read_initial_csv(o.initial_file, *o.box_size);
@@ -81,6 +82,7 @@ int run_simulate(const SimulateOptions& o) {
       }
       initial = restored(gas.state(), order);
       thermal_counters = gas.counters();
+      thermal_parallel_seconds = gas.parallel_seconds();
       thermalize_seconds = seconds_since(t0);
     }
   }
@@ -131,7 +133,8 @@ int run_simulate(const SimulateOptions& o) {
       {"elastic_collisions", thermal_counters.elastic_collisions},
       {"events", thermal_counters.events + c.events},
       {"counters", {{"thermalize", to_json(thermal_counters)}, {"aggregate", to_json(c)}}},
-      {"wall_seconds", {{"thermalize", thermalize_seconds}, {"aggregate", aggregate_seconds}, {"total", total_seconds}}},
+      {"wall_seconds", {{"thermalize", thermalize_seconds}, {"aggregate", aggregate_seconds}, {"total", total_seconds},
+                        {"parallel_prediction", thermal_parallel_seconds + sim.parallel_seconds()}}},
       {"peak_rss_bytes", rss},
       {"bytes_per_particle", static_cast<double>(rss) / static_cast<double>(initial.size())},
       {"state_hash", hash},

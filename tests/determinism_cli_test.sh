@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Every output file is byte-identical for any --threads (summary.json after dropping the
+# fields that are meant to differ: threads, wall times and peak memory).
+set -u
+bin=$1
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+failures=0
+for t in 1 2 3 4 8; do
+  "$bin" simulate --particles 3000 --packing-fraction 0.4 --seed 3 --thermalize-collisions 5 --threads "$t" \
+    --log-merges --quiet --out "$work/t$t" > /dev/null || { echo "FAIL: run with $t threads"; exit 1; }
+  python3 - "$work/t$t/summary.json" > "$work/t$t/summary.stable.json" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+for k in ("threads", "wall_seconds", "peak_rss_bytes", "bytes_per_particle"):
+    s.pop(k)
+for phase in s["counters"].values():
+    phase.pop("parallel_predictions")
+print(json.dumps(s, indent=1, sort_keys=True))
+PY
+done
+for t in 2 3 4 8; do
+  for f in initial.csv final.csv timeseries.csv merges.csv summary.stable.json; do
+    if cmp -s "$work/t1/$f" "$work/t$t/$f"; then echo "ok: $f identical with $t threads"; else
+      echo "FAIL: $f differs between 1 and $t threads"; failures=$((failures + 1)); fi
+  done
+done
+exit $((failures > 0))
