@@ -80,6 +80,19 @@ grep -q ":3:" "$work/err" 2>/dev/null || true
 "$bin" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e" 2>&1 | grep -q "nan.csv:3:" &&
   pass "NaN error names the line" || fail "NaN error names no line"
 
+# speedup: same hash at each thread count, table and plot written.
+if "$bin" speedup --particles 500 --packing-fraction 0.3 --threads-list 1,2,3 --quiet --out "$work/speed" > "$work/speed.out"; then
+  pass "speedup exits 0"
+else
+  fail "speedup exited $?"
+fi
+[ "$(wc -l < "$work/speed/speedup.csv")" -eq 4 ] && pass "speedup.csv has 3 rows" || fail "speedup.csv rows"
+head -1 "$work/speed/speedup.csv" | grep -q "threads,thermalize_seconds,aggregate_seconds,total_seconds,speedup,efficiency" &&
+  pass "speedup.csv header" || fail "speedup.csv header"
+[ -s "$work/speed/speedup.png" ] && pass "speedup.png drawn" || fail "speedup.png missing"
+grep -q "for every thread count" "$work/speed.out" && pass "speedup reports equal hashes" || fail "speedup report"
+expect_error "bad threads list" speedup --threads-list 1,0 --out "$work/e"
+
 # --help documents every flag.
 help=$("$bin" simulate --help)
 for flag in --particles --packing-fraction --box-size --seed --lattice --thermalize-collisions --initial --threads \

@@ -10,6 +10,7 @@
 
 #include "fractal/initial_state.hpp"
 #include "simulate_command.hpp"
+#include "speedup_command.hpp"
 
 #ifndef FRACTAL_VERSION
 #define FRACTAL_VERSION "unknown"
@@ -17,64 +18,103 @@
 
 namespace {
 
+using fractal::Lattice;
+using fractal::cli::SimulateOptions;
+
 int fail(const std::string& message) {
   std::fprintf(stderr, "fractal-ed: error: %s\n", message.c_str());
   return 2;
 }
 
+// The scene flags shared by simulate and speedup.
+struct SceneFlags {
+  SimulateOptions options;
+  double packing_fraction = 0.0;
+  double box_size = 0.0;
+  CLI::Option* nu = nullptr;
+  CLI::Option* box = nullptr;
+  CLI::Option* initial = nullptr;
+
+  void add_to(CLI::App* cmd, bool with_threads) {
+    SimulateOptions& o = options;
+    auto* particles = cmd->add_option("-n,--particles", o.particles, "Number of particles N (>= 1)")
+                          ->default_val(10000)
+                          ->check(CLI::Range(std::size_t{1}, std::size_t{UINT32_MAX - 1}));
+    nu = cmd->add_option("--packing-fraction", packing_fraction,
+                         "Packing fraction nu = N pi / (4 L^2) (default 0.0078); sets the box side L")
+             ->check(CLI::PositiveNumber);
+    box = cmd->add_option("--box-size", box_size,
+                          "Box side L in particle diameters, instead of --packing-fraction; required with --initial")
+              ->check(CLI::PositiveNumber);
+    nu->excludes(box);
+    cmd->add_option("--seed", o.seed, "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
+        ->default_val(1);
+    static const std::map<std::string, Lattice> lattices{{"square", Lattice::square},
+                                                         {"hexagonal", Lattice::hexagonal}};
+    auto* lattice = cmd->add_option("--lattice", o.lattice,
+                                    "Initial lattice: square (holds nu <= pi/4) or hexagonal (nu <= pi/(2 sqrt 3))")
+                        ->transform(CLI::CheckedTransformer(lattices, CLI::ignore_case))
+                        ->default_str("square");
+    auto* thermalize = cmd->add_option("--thermalize-collisions", o.thermalize_collisions,
+                                       "Elastic phase: run until every particle has collided K times (0 skips it)")
+                           ->default_val(10);
+    initial = cmd->add_option("--initial", o.initial_file,
+                              "Start aggregation from a CSV file with header x,y,vx,vy (row = particle id), used "
+                              "exactly as given (no thermalization, no momentum removal); needs --box-size")
+                  ->check(CLI::ExistingFile);
+    initial->excludes(nu)->excludes(lattice)->excludes(thermalize)->excludes(particles);
+    if (with_threads) {
+      const int hardware_threads = tbb::info::default_concurrency();
+      o.threads = hardware_threads;
+      cmd->add_option("--threads", o.threads, "Worker threads for the parallel predictor (default: all hardware threads)")
+          ->check(CLI::Range(1, 4096))
+          ->default_str(std::to_string(hardware_threads));
+    }
+    cmd->add_flag("--log-merges", o.log_merges, "Also write merges.csv: time,particle_i,particle_j,cluster_size");
+    cmd->add_flag("-q,--quiet", o.quiet, "No progress display on stderr");
+  }
+
+  // Checks across flags; returns an error message or "".
+  std::string finish() {
+    if (*initial && !*box) return "--initial needs --box-size (the side of the periodic box)";
+    if (*nu) options.packing_fraction = packing_fraction;
+    if (*box) options.box_size = box_size;
+    return "";
+  }
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  using fractal::Lattice;
   CLI::App app{"fractal-ed " FRACTAL_VERSION
                ": exact event-driven simulation of fractal cluster formation in a 2D periodic box "
                "(Gonzalez, Thornton & Luding). Units: particle diameter d = 1, mass m = 1."};
   app.set_version_flag("--version", FRACTAL_VERSION);
   app.require_subcommand(1);
 
-  fractal::cli::SimulateOptions o;
-  const int hardware_threads = tbb::info::default_concurrency();
-  o.threads = hardware_threads;
-  double packing_fraction = 0.0, box_size = 0.0;
+  SceneFlags simulate_flags;
   CLI::App* sim = app.add_subcommand(
       "simulate",
       "Place N disks on a lattice with random velocities, thermalize them with elastic collisions, then let "
       "touching clusters stick until one cluster is left. Writes summary.json, initial.csv, final.csv, "
       "timeseries.csv (and merges.csv) to --out.");
-  sim->add_option("-n,--particles", o.particles, "Number of particles N (>= 1)")
-      ->default_val(10000)
-      ->check(CLI::Range(std::size_t{1}, std::size_t{UINT32_MAX - 1}));
-  auto* nu = sim->add_option("--packing-fraction", packing_fraction,
-                             "Packing fraction nu = N pi / (4 L^2) (default 0.0078); sets the box side L")
-                 ->check(CLI::PositiveNumber);
-  auto* box = sim->add_option("--box-size", box_size,
-                              "Box side L in particle diameters, instead of --packing-fraction; required with --initial")
-                  ->check(CLI::PositiveNumber);
-  nu->excludes(box);
-  sim->add_option("--seed", o.seed, "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
-      ->default_val(1);
-  const std::map<std::string, Lattice> lattices{{"square", Lattice::square}, {"hexagonal", Lattice::hexagonal}};
-  auto* lattice = sim->add_option("--lattice", o.lattice,
-                                  "Initial lattice: square (holds nu <= pi/4) or hexagonal (nu <= pi/(2 sqrt 3))")
-                      ->transform(CLI::CheckedTransformer(lattices, CLI::ignore_case))
-                      ->default_str("square");
-  auto* thermalize = sim->add_option("--thermalize-collisions", o.thermalize_collisions,
-                                     "Elastic phase: run until every particle has collided K times (0 skips it)")
-                         ->default_val(10);
-  auto* initial = sim->add_option("--initial", o.initial_file,
-                                  "Start aggregation from a CSV file with header x,y,vx,vy (row = particle id), "
-                                  "used exactly as given (no thermalization, no momentum removal); needs --box-size")
-                      ->check(CLI::ExistingFile);
-  initial->excludes(nu)->excludes(lattice)->excludes(thermalize);
-  auto* particles = sim->get_option("--particles");
-  initial->excludes(particles);
-  sim->add_option("--threads", o.threads,
-                  "Worker threads for the parallel predictor (default: all hardware threads)")
+  simulate_flags.add_to(sim, true);
+  sim->add_option("--out", simulate_flags.options.out, "Output directory (created if missing)")->default_val("out");
+
+  SceneFlags speedup_flags;
+  std::vector<int> threads_list{1, 2};
+  CLI::App* speed = app.add_subcommand(
+      "speedup",
+      "Run the same scene at each thread count of --threads-list, fail (status 1) if the state hashes differ, "
+      "and write speedup.csv and speedup.png: wall time per phase, speedup and efficiency against the first "
+      "count, and the fraction of wall time in parallel prediction (the Amdahl limit).");
+  speedup_flags.add_to(speed, false);
+  speed->add_option("--threads-list", threads_list, "Thread counts to run, comma separated (first is the baseline)")
+      ->delimiter(',')
       ->check(CLI::Range(1, 4096))
-      ->default_str(std::to_string(hardware_threads));
-  sim->add_option("--out", o.out, "Output directory (created if missing)")->default_val("out");
-  sim->add_flag("--log-merges", o.log_merges, "Also write merges.csv: time,particle_i,particle_j,cluster_size");
-  sim->add_flag("-q,--quiet", o.quiet, "No progress display on stderr");
+      ->default_str("1,2");
+  speed->add_option("--out", speedup_flags.options.out, "Output directory for speedup.csv and speedup.png")
+      ->default_val("out/speedup");
 
   try {
     app.parse(argc, argv);
@@ -85,17 +125,21 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    return fail(std::string(e.what()) + " (see fractal-ed " + (sim->parsed() ? "simulate " : "") + "--help)");
+    std::string where = sim->parsed() ? "simulate " : speed->parsed() ? "speedup " : "";
+    return fail(std::string(e.what()) + " (see fractal-ed " + where + "--help)");
   }
 
   try {
     if (*sim) {
-      if (*initial && !*box) return fail("--initial needs --box-size (the side of the periodic box)");
-      if (*nu) o.packing_fraction = packing_fraction;
-      if (*box) o.box_size = box_size;
+      if (const std::string error = simulate_flags.finish(); !error.empty()) return fail(error);
+      const SimulateOptions& o = simulate_flags.options;
       const tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
                                         static_cast<std::size_t>(o.threads));
       return fractal::cli::run_simulate(o);
+    }
+    if (*speed) {
+      if (const std::string error = speedup_flags.finish(); !error.empty()) return fail(error);
+      return fractal::cli::run_speedup(speedup_flags.options, threads_list);
     }
   } catch (const fractal::InputError& e) {
     return fail(e.what());

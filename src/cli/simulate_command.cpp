@@ -11,7 +11,6 @@
 #include "fractal/output_files.hpp"
 #include "fractal/simulation.hpp"
 #include "fractal/spatial_order.hpp"
-#include "progress_line.hpp"
 
 #ifndef FRACTAL_VERSION
 #define FRACTAL_VERSION "unknown"
@@ -49,58 +48,68 @@ double mean_speed(const ParticleState& s) {
 
 }  // namespace
 
-int run_simulate(const SimulateOptions& o) {
-  const auto start = Clock::now();
-  ensure_output_directory(o.out);
-  const std::string dir = o.out + "/";
-  ProgressLine progress(!o.quiet);
+SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
+                   const std::function<void(const ParticleState&)>& on_initial) {
+  SceneRun r;
   auto report = [&progress](const Progress& p) { progress.update(p); };
-
   // 1. Initial state, 2. thermalization.
-  ParticleState initial;
-  SimulationCounters thermal_counters;
-  double thermalize_seconds = 0.0;
-  double thermal_parallel_seconds = 0.0;
-  StopReason thermal_stop = StopReason::done;
   if (!o.initial_file.empty()) {
-    initial = read_initial_csv(o.initial_file, *o.box_size);
+    r.initial = read_initial_csv(o.initial_file, *o.box_size);
   } else {
     const double box = o.box_size ? *o.box_size : box_size_for(o.particles, o.packing_fraction.value_or(0.0078));
-    initial = make_lattice(o.particles, box, o.lattice);
-    assign_random_velocities(initial, o.seed);
+    r.initial = make_lattice(o.particles, box, o.lattice);
+    assign_random_velocities(r.initial, o.seed);
     if (o.thermalize_collisions > 0) {
       const auto t0 = Clock::now();
       SimulationOptions options;
       options.progress = report;
-      const std::vector<std::uint32_t> order = spatial_order(initial);
-      Simulation gas(reordered(initial, order), CollisionRule::elastic, options);
-      thermal_stop = gas.thermalize(o.thermalize_collisions);
+      const std::vector<std::uint32_t> order = spatial_order(r.initial);
+      Simulation gas(reordered(r.initial, order), CollisionRule::elastic, options);
+      r.thermal_stop = gas.thermalize(o.thermalize_collisions);
       progress.finish_phase();
-      if (thermal_stop != StopReason::done && !o.quiet) {
+      if (r.thermal_stop != StopReason::done && !o.quiet) {
         std::fprintf(stderr, "fractal-ed: warning: thermalization ended early (%s): not every particle collided %u times\n",
-                     to_string(thermal_stop), o.thermalize_collisions);
+                     to_string(r.thermal_stop), o.thermalize_collisions);
       }
-      initial = restored(gas.state(), order);
-      thermal_counters = gas.counters();
-      thermal_parallel_seconds = gas.parallel_seconds();
-      thermalize_seconds = seconds_since(t0);
+      r.initial = restored(gas.state(), order);
+      r.thermal_counters = gas.counters();
+      r.thermal_parallel_seconds = gas.parallel_seconds();
+      r.thermalize_seconds = seconds_since(t0);
     }
   }
-  write_atomically(dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
+  if (on_initial) on_initial(r.initial);
 
   // 3. Aggregation.
   const auto t1 = Clock::now();
   SimulationOptions options;
   options.log_merges = o.log_merges;
   options.progress = report;
-  Simulation sim(initial, CollisionRule::sticking, options);
-  const StopReason stop = sim.aggregate();
+  r.sim = std::make_unique<Simulation>(r.initial, CollisionRule::sticking, options);
+  r.stop = r.sim->aggregate();
   progress.finish_phase();
-  const double aggregate_seconds = seconds_since(t1);
-  if (stop != StopReason::done && !o.quiet) {
-    std::fprintf(stderr, "fractal-ed: warning: aggregation ended with %zu clusters left (%s)\n", sim.cluster_count(),
-                 to_string(stop));
+  r.aggregate_seconds = seconds_since(t1);
+  if (r.stop != StopReason::done && !o.quiet) {
+    std::fprintf(stderr, "fractal-ed: warning: aggregation ended with %zu clusters left (%s)\n", r.sim->cluster_count(),
+                 to_string(r.stop));
   }
+  return r;
+}
+
+int run_simulate(const SimulateOptions& o) {
+  const auto start = Clock::now();
+  ensure_output_directory(o.out);
+  const std::string dir = o.out + "/";
+  ProgressLine progress(!o.quiet);
+  SceneRun r = run_scene(o, progress, [&](const ParticleState& initial) {
+    write_atomically(dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
+  });
+  const ParticleState& initial = r.initial;
+  const Simulation& sim = *r.sim;
+  const StopReason stop = r.stop;
+  const auto& thermal_counters = r.thermal_counters;
+  const double thermalize_seconds = r.thermalize_seconds, aggregate_seconds = r.aggregate_seconds;
+  const double thermal_parallel_seconds = r.thermal_parallel_seconds;
+  const StopReason thermal_stop = r.thermal_stop;
 
   // 4. Outputs.
   const ParticleState final_state = sim.state();

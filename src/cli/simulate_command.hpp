@@ -6,7 +6,12 @@
 #include <optional>
 #include <string>
 
+#include <functional>
+#include <memory>
+
 #include "fractal/initial_state.hpp"
+#include "fractal/simulation.hpp"
+#include "progress_line.hpp"
 
 namespace fractal::cli {
 
@@ -23,6 +28,23 @@ struct SimulateOptions {
   bool log_merges = false;
   bool quiet = false;
 };
+
+// A scene run to the end of aggregation: what simulate writes and speedup times.
+struct SceneRun {
+  ParticleState initial;  // the state at the start of aggregation
+  std::unique_ptr<Simulation> sim;
+  StopReason stop = StopReason::done;
+  StopReason thermal_stop = StopReason::done;
+  SimulationCounters thermal_counters;
+  double thermalize_seconds = 0.0;
+  double aggregate_seconds = 0.0;
+  double thermal_parallel_seconds = 0.0;
+};
+
+// Builds the initial state, thermalizes and aggregates; on_initial (if set) sees the state
+// at the start of aggregation. Throws InputError for errors the user caused.
+SceneRun run_scene(const SimulateOptions& options, ProgressLine& progress,
+                   const std::function<void(const ParticleState&)>& on_initial = {});
 
 // Returns the process exit status; throws InputError for errors the user caused.
 int run_simulate(const SimulateOptions& options);

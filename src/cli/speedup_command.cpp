@@ -1,0 +1,85 @@
+// speedup: runs the scene once per thread count (each in a fresh tbb::global_control), fails
+// with status 1 if any state hash differs from the first, and reports per-phase wall times.
+#include "speedup_command.hpp"
+
+#include <tbb/global_control.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include "fractal/output_files.hpp"
+
+#ifndef FRACTAL_SOURCE_DIR
+#define FRACTAL_SOURCE_DIR "."
+#endif
+
+namespace fractal::cli {
+
+namespace {
+
+struct Row {
+  int threads;
+  double thermalize, aggregate, total, parallel;
+  std::string hash;
+};
+
+}  // namespace
+
+int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_list) {
+  ensure_output_directory(scene.out);
+  std::vector<Row> rows;
+  for (const int t : threads_list) {
+    const tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(t));
+    SimulateOptions o = scene;
+    o.threads = t;
+    ProgressLine progress(!scene.quiet);
+    const auto start = std::chrono::steady_clock::now();
+    SceneRun r = run_scene(o, progress);
+    const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    rows.push_back({t, r.thermalize_seconds, r.aggregate_seconds, total,
+                    r.thermal_parallel_seconds + r.sim->parallel_seconds(), r.sim->state_hash()});
+    if (!scene.quiet) std::fprintf(stderr, "fractal-ed speedup: %d thread%s: %.3f s\n", t, t == 1 ? "" : "s", total);
+    if (rows.back().hash != rows.front().hash) {
+      std::fprintf(stderr, "fractal-ed: error: state hash with %d threads (%s) differs from %d threads (%s): not deterministic\n",
+                   t, rows.back().hash.c_str(), rows.front().threads, rows.front().hash.c_str());
+      return 1;
+    }
+  }
+  const Row& base = rows.front();
+  // Amdahl: the fraction of the first run's wall time spent in parallel prediction.
+  const double fraction = base.total > 0 ? base.parallel / base.total : 0.0;
+  const std::string csv = scene.out + "/speedup.csv";
+  write_atomically(csv, [&](std::ostream& out) {
+    out << "threads,thermalize_seconds,aggregate_seconds,total_seconds,speedup,efficiency,parallel_seconds,"
+           "parallel_fraction,amdahl_limit,state_hash\n";
+    for (const Row& r : rows) {
+      const double speedup = base.total / r.total;
+      const double amdahl = 1.0 / ((1.0 - fraction) + fraction / r.threads * base.threads);
+      out << r.threads << ',' << format_double(r.thermalize) << ',' << format_double(r.aggregate) << ','
+          << format_double(r.total) << ',' << format_double(speedup) << ','
+          << format_double(speedup * base.threads / r.threads) << ',' << format_double(r.parallel) << ','
+          << format_double(r.total > 0 ? r.parallel / r.total : 0.0) << ',' << format_double(amdahl) << ','
+          << r.hash << '\n';
+    }
+  });
+  std::printf("threads  thermalize_s  aggregate_s  total_s  speedup  efficiency  parallel_fraction\n");
+  for (const Row& r : rows) {
+    const double speedup = base.total / r.total;
+    std::printf("%7d  %12.3f  %11.3f  %7.3f  %7.3f  %10.3f  %17.3f\n", r.threads, r.thermalize, r.aggregate, r.total,
+                speedup, speedup * base.threads / r.threads, r.total > 0 ? r.parallel / r.total : 0.0);
+  }
+  std::printf("state hash %s for every thread count. Parallel fraction at %d thread%s: %.3f (Amdahl limit %.2f). "
+              "Table in %s\n",
+              base.hash.c_str(), base.threads, base.threads == 1 ? "" : "s", fraction,
+              fraction < 1.0 ? 1.0 / (1.0 - fraction) : 1e9, csv.c_str());
+  const std::string plot = std::string("'") + FRACTAL_SOURCE_DIR + "/tools/plot-speedup' '" + csv + "' '" +
+                           scene.out + "/speedup.png'";
+  if (std::system(plot.c_str()) != 0) {
+    std::fprintf(stderr, "fractal-ed: warning: could not draw speedup.png (needs python3 with matplotlib)\n");
+  }
+  return 0;
+}
+
+}  // namespace fractal::cli
