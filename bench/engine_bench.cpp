@@ -1,6 +1,7 @@
 // Microbenchmarks of the engine's kernels: contact time, narrow phase between clusters of
 // S particles, event-queue push/pop, and a whole small aggregation.
 #include <benchmark/benchmark.h>
+#include <tbb/global_control.h>
 
 #include <cmath>
 #include <random>
@@ -90,6 +91,38 @@ void BM_Aggregate(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * n));
 }
 BENCHMARK(BM_Aggregate)->Arg(10000)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace fractal
+
+namespace fractal {
+namespace {
+
+// Re-prediction of a merged cluster of about S particles against its candidates, through
+// the engine's own predictor, at 1 and 2 threads: a dense scene aggregated until one cluster
+// reaches S, then that cluster re-predicted again and again.
+void BM_RepredictMergedCluster(benchmark::State& state) {
+  const auto size = static_cast<std::uint32_t>(state.range(0));
+  const auto threads = static_cast<std::size_t>(state.range(1));
+  const tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+  const std::size_t n = std::max<std::size_t>(4 * size, 400);
+  ParticleState start = make_lattice(n, box_size_for(n, 0.3), Lattice::square);
+  assign_random_velocities(start, 1);
+  SimulationOptions options;
+  options.stop_at_cluster_size = size;
+  Simulation sim(start, CollisionRule::sticking, options);
+  sim.aggregate();
+  const std::uint32_t cluster = sim.largest_cluster();
+  const std::uint64_t pairs_before = sim.counters().candidate_pairs;
+  for (auto _ : state) sim.repredict_cluster(cluster);
+  state.counters["cluster_size"] = sim.cluster_size(cluster);
+  state.counters["candidates"] =
+      static_cast<double>(sim.counters().candidate_pairs - pairs_before) / static_cast<double>(state.iterations());
+}
+BENCHMARK(BM_RepredictMergedCluster)
+    ->ArgsProduct({{10, 100, 1000, 10000, 100000}, {1, 2}})
+    ->UseRealTime()
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace fractal

@@ -3,7 +3,11 @@
 // best time are still opened, so ties are decided by particle ids, not by visit order.
 #include "fractal/narrow_phase.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 namespace fractal {
@@ -16,9 +20,9 @@ struct LaterEntry {
   bool operator()(const NodePair& x, const NodePair& y) const { return x.entry > y.entry; }
 };
 
-bool earlier(double time, std::uint32_t pa, std::uint32_t pb, const Contact& best) {
-  if (time != best.time) return time < best.time;
-  return pa != best.particle_a ? pa < best.particle_a : pb < best.particle_b;
+bool earlier(const Contact& c, const Contact& best) {
+  if (c.time != best.time) return c.time < best.time;
+  return c.particle_a != best.particle_a ? c.particle_a < best.particle_a : c.particle_b < best.particle_b;
 }
 
 // Range of image indices k with k*L in [lo, hi].
@@ -27,79 +31,135 @@ inline void image_range(double lo, double hi, double box_size, long& first, long
   last = static_cast<long>(std::floor(hi / box_size));
 }
 
+// The root pairs, one per periodic image of B that the relative path can reach.
+void root_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b, const Vec2& offset,
+                const Vec2& u, double horizon, double box_size, std::vector<NodePair>& out) {
+  const ClusterForest::Node& ra = forest.node(root_a);
+  const ClusterForest::Node& rb = forest.node(root_b);
+  const double reach = ra.radius + rb.radius;
+  const Vec2 start = offset + rb.centre - ra.centre;
+  const Vec2 end = start + u * horizon;
+  long kx0, kx1, ky0, ky1;
+  image_range(-std::max(start.x(), end.x()) - reach, -std::min(start.x(), end.x()) + reach, box_size, kx0, kx1);
+  image_range(-std::max(start.y(), end.y()) - reach, -std::min(start.y(), end.y()) + reach, box_size, ky0, ky1);
+  for (long kx = kx0; kx <= kx1; ++kx) {
+    for (long ky = ky0; ky <= ky1; ++ky) {
+      const Vec2 shift = offset + Vec2(static_cast<double>(kx) * box_size, static_cast<double>(ky) * box_size);
+      const double entry = overlap_entry_time(shift + rb.centre - ra.centre, u, reach);
+      if (entry <= horizon) out.push_back({entry, root_a, root_b, shift});
+    }
+  }
+}
+
+// Appends the child pairs of `pair` (opening the larger circle) that can overlap by `limit`.
+void open_pair(const ClusterForest& forest, const NodePair& pair, const Vec2& u, double limit,
+               std::vector<NodePair>& out) {
+  const bool leaf_a = forest.is_leaf(pair.a);
+  const bool leaf_b = forest.is_leaf(pair.b);
+  const ClusterForest::Node& na = forest.node(pair.a);
+  const ClusterForest::Node& nb = forest.node(pair.b);
+  const bool open_a = !leaf_a && (leaf_b || na.radius >= nb.radius);
+  const std::uint32_t children[2] = {open_a ? na.child1 : nb.child1, open_a ? na.child2 : nb.child2};
+  for (const std::uint32_t child : children) {
+    const std::uint32_t a = open_a ? child : pair.a;
+    const std::uint32_t b = open_a ? pair.b : child;
+    const ClusterForest::Node& ca = forest.node(a);
+    const ClusterForest::Node& cb = forest.node(b);
+    const double entry = overlap_entry_time(pair.shift + cb.centre - ca.centre, u, ca.radius + cb.radius);
+    if (entry <= limit) out.push_back({entry, a, b, pair.shift});
+  }
+}
+
+// Lowers a shared bound to t (never raises it).
+void lower(std::atomic<double>& bound, double t) {
+  double current = bound.load(std::memory_order_relaxed);
+  while (t < current && !bound.compare_exchange_weak(current, t, std::memory_order_relaxed)) {
+  }
+}
+
+// Branch and bound from the pairs already in scratch.heap. With `shared`, searches of other
+// subtrees lower the pruning bound too; a pair holding the earliest contact enters no later
+// than that contact, so it is never pruned, and the result does not depend on timing.
+Contact search(const ClusterForest& forest, const Vec2& u, double horizon, NarrowPhaseScratch& scratch,
+               std::atomic<double>* shared = nullptr) {
+  Contact best;
+  best.time = horizon;
+  bool found = false;
+  auto& heap = scratch.heap;
+  std::make_heap(heap.begin(), heap.end(), LaterEntry{});
+  while (!heap.empty()) {
+    std::pop_heap(heap.begin(), heap.end(), LaterEntry{});
+    const NodePair pair = heap.back();
+    heap.pop_back();
+    const double bound = shared ? std::min(best.time, shared->load(std::memory_order_relaxed)) : best.time;
+    if (pair.entry > bound) break;
+    ++scratch.node_pairs;
+    if (forest.is_leaf(pair.a) && forest.is_leaf(pair.b)) {
+      const Vec2 r = pair.shift + forest.node(pair.b).centre - forest.node(pair.a).centre;
+      const Contact c{contact_time(r, u), pair.a, pair.b};
+      if (c.time <= best.time && (!found || earlier(c, best))) {
+        best = c;
+        found = true;
+        if (shared) lower(*shared, c.time);
+      }
+      continue;
+    }
+    const std::size_t before = heap.size();
+    open_pair(forest, pair, u, bound, heap);
+    for (std::size_t i = before; i < heap.size(); ++i) std::push_heap(heap.begin(), heap.begin() + i + 1, LaterEntry{});
+  }
+  return found ? best : Contact{};
+}
+
 }  // namespace
 
 Contact first_contact(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b,
                       const Vec2& offset, const Vec2& relative_velocity, double horizon,
                       double box_size, NarrowPhaseScratch& scratch) {
-  Contact best;
-  best.time = horizon;
-  bool found = false;
   const Vec2& u = relative_velocity;
   if (u.x() == 0.0 && u.y() == 0.0) return Contact{};
+  scratch.heap.clear();
+  root_pairs(forest, root_a, root_b, offset, u, horizon, box_size, scratch.heap);
+  return search(forest, u, horizon, scratch);
+}
 
-  const ClusterForest::Node& ra = forest.node(root_a);
-  const ClusterForest::Node& rb = forest.node(root_b);
-  const double reach = ra.radius + rb.radius;
-  // Path of B's root centre relative to A's root centre over the window, in the box of
-  // images it can meet.
-  const Vec2 start = offset + rb.centre - ra.centre;
-  const Vec2 end = start + u * horizon;
-  long kx0, kx1, ky0, ky1;
-  image_range(-std::max(start.x(), end.x()) - reach, -std::min(start.x(), end.x()) + reach,
-              box_size, kx0, kx1);
-  image_range(-std::max(start.y(), end.y()) - reach, -std::min(start.y(), end.y()) + reach,
-              box_size, ky0, ky1);
-
-  auto& heap = scratch.heap;
-  heap.clear();
-  for (long kx = kx0; kx <= kx1; ++kx) {
-    for (long ky = ky0; ky <= ky1; ++ky) {
-      const Vec2 shift = offset + Vec2(static_cast<double>(kx) * box_size,
-                                       static_cast<double>(ky) * box_size);
-      const double entry = overlap_entry_time(shift + rb.centre - ra.centre, u, reach);
-      if (entry <= horizon) heap.push_back({entry, root_a, root_b, shift});
-    }
-  }
-  std::make_heap(heap.begin(), heap.end(), LaterEntry{});
-
-  while (!heap.empty()) {
-    std::pop_heap(heap.begin(), heap.end(), LaterEntry{});
-    const NodePair pair = heap.back();
-    heap.pop_back();
-    if (pair.entry > best.time) break;
-    ++scratch.node_pairs;
-    const bool leaf_a = forest.is_leaf(pair.a);
-    const bool leaf_b = forest.is_leaf(pair.b);
-    if (leaf_a && leaf_b) {
-      const Vec2 r = pair.shift + forest.node(pair.b).centre - forest.node(pair.a).centre;
-      const double t = contact_time(r, u);
-      if (t <= best.time && (!found || earlier(t, pair.a, pair.b, best))) {
-        best = {t, pair.a, pair.b};
-        found = true;
-      }
-      continue;
-    }
-    // Open the larger circle (or the one that is not a leaf).
-    const ClusterForest::Node& na = forest.node(pair.a);
-    const ClusterForest::Node& nb = forest.node(pair.b);
-    const bool open_a = !leaf_a && (leaf_b || na.radius >= nb.radius);
-    const std::uint32_t children[2] = {open_a ? na.child1 : nb.child1,
-                                       open_a ? na.child2 : nb.child2};
-    for (const std::uint32_t child : children) {
-      const std::uint32_t a = open_a ? child : pair.a;
-      const std::uint32_t b = open_a ? pair.b : child;
-      const ClusterForest::Node& ca = forest.node(a);
-      const ClusterForest::Node& cb = forest.node(b);
-      const double entry =
-          overlap_entry_time(pair.shift + cb.centre - ca.centre, u, ca.radius + cb.radius);
-      if (entry <= best.time) {
-        heap.push_back({entry, a, b, pair.shift});
-        std::push_heap(heap.begin(), heap.end(), LaterEntry{});
+Contact first_contact_split(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b,
+                            const Vec2& offset, const Vec2& relative_velocity, double horizon, double box_size,
+                            tbb::enumerable_thread_specific<NarrowPhaseScratch>& scratches) {
+  const Vec2& u = relative_velocity;
+  if (u.x() == 0.0 && u.y() == 0.0) return Contact{};
+  // Frontier: open pairs breadth-first, a whole level at a time, until there are enough
+  // independent subtrees to share out. It depends on the trees only, never on threads.
+  std::vector<NodePair> frontier, next;
+  root_pairs(forest, root_a, root_b, offset, u, horizon, box_size, frontier);
+  while (frontier.size() < kSplitFrontier) {
+    next.clear();
+    bool opened = false;
+    for (const NodePair& p : frontier) {
+      if (forest.is_leaf(p.a) && forest.is_leaf(p.b)) {
+        next.push_back(p);
+      } else {
+        open_pair(forest, p, u, horizon, next);
+        opened = true;
       }
     }
+    frontier.swap(next);
+    if (!opened) break;
   }
-  return found ? best : Contact{};
+  std::vector<Contact> results(frontier.size());
+  std::atomic<double> bound{horizon};
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, frontier.size(), 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    NarrowPhaseScratch& scratch = scratches.local();
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      scratch.heap.assign(1, frontier[i]);
+      results[i] = search(forest, u, horizon, scratch, &bound);
+    }
+  });
+  Contact best;
+  for (const Contact& c : results) {  // fixed order; the total order decides
+    if (c.found() && (!best.found() || earlier(c, best))) best = c;
+  }
+  return best;
 }
 
 }  // namespace fractal

@@ -41,6 +41,9 @@ constexpr std::uint64_t kProgressEvery = 4096;
 // Re-predictions with less estimated work (candidates x log2 of the cluster size) than this
 // stay serial; see bench/RESULTS.md for the measurement behind it.
 constexpr double kParallelWork = 256.0;
+// Pairs of clusters both at least this large split their tree search into tasks; chosen
+// with BM_RepredictMergedCluster (bench/RESULTS.md): below it a pair takes microseconds.
+constexpr std::uint32_t kSplitPairSize = 256;
 // Clusters per task in the initial prediction of all clusters.
 constexpr std::size_t kInitialChunk = 1024;
 // After this many refreshes without a contact, look (O(M)) for a state with no relative motion.
@@ -53,6 +56,7 @@ const char* to_string(StopReason reason) {
     case StopReason::no_more_events: return "no_more_events";
     case StopReason::stalled: return "stalled";
     case StopReason::max_events: return "max_events";
+    case StopReason::size_reached: return "size_reached";
   }
   return "unknown";
 }
@@ -231,6 +235,8 @@ struct Simulation::Engine {
     if (ma.size == 1 && mb.size == 1 && reach > 0.0 && u.squaredNorm() * horizon * horizon < reach * reach) {
       const double t = contact_time(offset, u);
       if (t <= horizon) contact = {t, a, b};
+    } else if (std::min(ma.size, mb.size) >= kSplitPairSize) {
+      contact = first_contact_split(forest, ma.root, mb.root, offset, u, horizon, box, thread_scratch);
     } else {
       contact = first_contact(forest, ma.root, mb.root, offset, u, horizon, box, work);
     }
@@ -324,6 +330,7 @@ struct Simulation::Engine {
     kinetic -= 0.5 * (mk * mo / (mk + mo)) * relative.squaredNorm();
     motion[keeper].velocity = (mk * motion[keeper].velocity + mo * motion[other].velocity) / (mk + mo);
     motion[keeper].size += motion[other].size;
+    largest_size = std::max(largest_size, motion[keeper].size);
     motion[other].size = 0;
     ++motion[keeper].version;
     ++motion[other].version;
@@ -404,6 +411,9 @@ struct Simulation::Engine {
         collide_elastically(e);
       } else {
         merge(e);
+        if (options.stop_at_cluster_size != 0 && largest_size >= options.stop_at_cluster_size) {
+          return StopReason::size_reached;
+        }
       }
     }
     if (options.validate_every != 0) validate();
@@ -454,6 +464,7 @@ struct Simulation::Engine {
   std::vector<std::uint32_t> first_member;
   std::vector<std::uint32_t> last_member;
   std::size_t live;
+  std::uint32_t largest_size = 1;
   std::size_t clusters_at_grid = 0;
 
   BroadPhase grid;
@@ -467,7 +478,7 @@ struct Simulation::Engine {
     bool found;
   };
   std::vector<Slot> slots;
-  tbb::enumerable_thread_specific<NarrowPhaseScratch> thread_scratch;
+  mutable tbb::enumerable_thread_specific<NarrowPhaseScratch> thread_scratch;
   bool parallel = tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
   double parallel_seconds = 0.0;
   std::vector<std::uint32_t> batch_stamp;
@@ -593,6 +604,26 @@ const SimulationCounters& Simulation::counters() const {
   engine_->counters.node_pairs = pairs;
   return engine_->counters;
 }
+std::uint32_t Simulation::largest_cluster() const {
+  const Engine& e = *engine_;
+  std::uint32_t best = 0;
+  for (std::uint32_t c = 1; c < e.n; ++c) {
+    if (e.motion[c].size > e.motion[best].size) best = c;
+  }
+  return best;
+}
+
+std::uint32_t Simulation::cluster_size(std::uint32_t cluster) const { return engine_->motion.at(cluster).size; }
+
+void Simulation::repredict_cluster(std::uint32_t cluster) {
+  Engine& e = *engine_;
+  if (cluster >= e.n || e.motion[cluster].size == 0) throw std::invalid_argument("no such cluster");
+  e.anchor(cluster);
+  ++e.motion[cluster].version;
+  const std::uint32_t changed[1] = {cluster};
+  e.repredict(changed);
+}
+
 double Simulation::parallel_seconds() const { return engine_->parallel_seconds; }
 double Simulation::kinetic_energy() const { return engine_->kinetic_energy(); }
 Vec2 Simulation::momentum() const { return engine_->momentum(); }

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every output file is byte-identical for any --threads (summary.json after dropping the
-# fields that are meant to differ: threads, wall times and peak memory).
+# fields that are meant to differ: threads, wall times, peak memory and work counters).
 set -u
 bin=$1
 work=$(mktemp -d)
@@ -16,6 +16,7 @@ for k in ("threads", "wall_seconds", "peak_rss_bytes", "bytes_per_particle"):
     s.pop(k)
 for phase in s["counters"].values():
     phase.pop("parallel_predictions")
+    phase.pop("node_pairs")  # work counter: shared pruning bounds make it vary with timing
 print(json.dumps(s, indent=1, sort_keys=True))
 PY
 done

@@ -4,6 +4,8 @@
 // [0, horizon] under the order (time, particle of A, particle of B), whatever the visit order.
 #pragma once
 
+#include <tbb/enumerable_thread_specific.h>
+
 #include <cstdint>
 #include <vector>
 
@@ -37,5 +39,16 @@ struct NarrowPhaseScratch {
 Contact first_contact(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b,
                       const Vec2& offset, const Vec2& relative_velocity, double horizon,
                       double box_size, NarrowPhaseScratch& scratch);
+
+// The same contact, with the search split into independent subtrees (a breadth-first
+// frontier of about kSplitFrontier node pairs) that run as tasks; each subtree reports its
+// own earliest contact and the reduction takes the minimum in frontier order. For pairs of
+// large clusters, where one pair can take milliseconds. The subtrees share their pruning
+// bound, so the contact found never depends on timing, but the work done (the node-pair
+// counter) can vary from run to run when several threads take part.
+inline constexpr std::size_t kSplitFrontier = 64;
+Contact first_contact_split(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b,
+                            const Vec2& offset, const Vec2& relative_velocity, double horizon, double box_size,
+                            tbb::enumerable_thread_specific<NarrowPhaseScratch>& scratches);
 
 }  // namespace fractal

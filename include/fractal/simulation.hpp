@@ -21,6 +21,7 @@ enum class StopReason : std::uint8_t {
   no_more_events,  // nothing can ever touch again
   stalled,         // no collision for a long run of events (see Simulation::stall_events)
   max_events,      // limit reached
+  size_reached,    // a cluster reached SimulationOptions::stop_at_cluster_size
 };
 
 const char* to_string(StopReason reason);
@@ -56,6 +57,8 @@ struct Progress {
 struct SimulationOptions {
   bool log_merges = false;
   std::uint64_t max_events = UINT64_MAX;
+  // Aggregation stops as soon as a cluster has this many particles (0: never).
+  std::uint32_t stop_at_cluster_size = 0;
   // Validation mode: run validate() every this many events (0: never). O(N) each time.
   std::uint64_t validate_every = 0;
   // Called every few thousand events; the caller decides whether to print.
@@ -94,6 +97,12 @@ class Simulation {
   Vec2 momentum() const;
   // Hex digest of positions, velocities, cluster ids and time.
   std::string state_hash() const;
+  // The id of a cluster with the most particles (the lowest such id).
+  std::uint32_t largest_cluster() const;
+  std::uint32_t cluster_size(std::uint32_t cluster) const;
+  // Re-predicts one cluster from the current time, as after an event that changed it (its
+  // earlier events become stale). For benchmarks of the predictor; the run is unaffected.
+  void repredict_cluster(std::uint32_t cluster);
   // Checks every internal invariant; throws std::logic_error naming the first breach.
   void validate() const;
 
