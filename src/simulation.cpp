@@ -57,6 +57,8 @@ const char* to_string(StopReason reason) {
     case StopReason::stalled: return "stalled";
     case StopReason::max_events: return "max_events";
     case StopReason::size_reached: return "size_reached";
+    case StopReason::max_time: return "max_time";
+    case StopReason::interrupted: return "interrupted";
   }
   return "unknown";
 }
@@ -379,11 +381,19 @@ struct Simulation::Engine {
     std::uint64_t validated_at = counters.events;
     while (!(this->*finished)()) {
       if (options.validate_every != 0 && counters.events - validated_at >= options.validate_every) {
-        validate();
+        validate_now();
         validated_at = counters.events;
       }
       if (queue.empty()) return StopReason::no_more_events;
       if (counters.events >= options.max_events) return StopReason::max_events;
+      if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
+        return StopReason::interrupted;
+      }
+      if (queue.top().time > options.max_time) {
+        if (rule == CollisionRule::sticking) sample_until(options.max_time);
+        now = std::max(now, options.max_time);
+        return StopReason::max_time;
+      }
       const Event e = queue.pop();
       ++counters.events;
       if (options.progress && counters.events % kProgressEvery == 0) {
@@ -416,7 +426,7 @@ struct Simulation::Engine {
         }
       }
     }
-    if (options.validate_every != 0) validate();
+    if (options.validate_every != 0) validate_now();
     return StopReason::done;
   }
 
@@ -450,6 +460,18 @@ struct Simulation::Engine {
   }
 
   void validate() const;
+
+  // validate(), with the event number, time and number of clusters in the report.
+  void validate_now() const {
+    try {
+      validate();
+    } catch (const std::logic_error& e) {
+      char where[160];
+      std::snprintf(where, sizeof where, "after event %llu at time %.17g with %zu clusters: ",
+                    static_cast<unsigned long long>(counters.events), now, live);
+      throw std::logic_error(where + std::string(e.what()));
+    }
+  }
 
   double box;
   CollisionRule rule;

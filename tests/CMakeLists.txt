@@ -22,6 +22,10 @@ foreach(name IN LISTS FRACTAL_UNIT_TESTS)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
 endforeach()
 
+add_executable(stability_test stability_test.cpp)
+target_link_libraries(stability_test PRIVATE fractal::engine fractal_reference GTest::gtest_main)
+gtest_discover_tests(stability_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS stability)
+
 add_executable(determinism_test determinism_test.cpp)
 target_link_libraries(determinism_test PRIVATE fractal::engine GTest::gtest_main)
 gtest_discover_tests(determinism_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS determinism)

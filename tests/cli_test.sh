@@ -80,6 +80,29 @@ grep -q ":3:" "$work/err" 2>/dev/null || true
 "$bin" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e" 2>&1 | grep -q "nan.csv:3:" &&
   pass "NaN error names the line" || fail "NaN error names no line"
 
+# Limits and validation mode.
+"$bin" simulate --particles 2000 --thermalize-collisions 0 --max-time 5 --quiet --out "$work/limit" > /dev/null &&
+  grep -q '"stop": "max_time"' "$work/limit/summary.json" && pass "--max-time stops the run" || fail "--max-time"
+"$bin" simulate --particles 2000 --max-events 1000 --quiet --out "$work/limit2" > /dev/null 2>&1 &&
+  grep -q '"stop": "max_events"' "$work/limit2/summary.json" && pass "--max-events stops the run" || fail "--max-events"
+"$bin" simulate --particles 500 --packing-fraction 0.2 --validate=10 --quiet --out "$work/valid" > /dev/null &&
+  pass "--validate=10 run passes" || fail "--validate run"
+expect_error "zero validate interval" simulate --validate=0 --out "$work/e"
+
+# SIGINT during aggregation: status 130, one line, the state so far written.
+"$bin" simulate --particles 400000 --thermalize-collisions 0 --quiet --out "$work/int" > /dev/null 2> "$work/int.err" &
+pid=$!
+for _ in $(seq 1 100); do [ -s "$work/int/initial.csv" ] && break; sleep 0.1; done
+sleep 0.3
+kill -INT "$pid"
+wait "$pid"
+status=$?
+if [ "$status" -eq 130 ] && [ "$(wc -l < "$work/int.err")" -eq 1 ] && grep -q '"stop": "interrupted"' "$work/int/summary.json"; then
+  pass "SIGINT: status 130, $(cat "$work/int.err")"
+else
+  fail "SIGINT: status $status, $(cat "$work/int.err")"
+fi
+
 # speedup: same hash at each thread count, table and plot written.
 if "$bin" speedup --particles 500 --packing-fraction 0.3 --threads-list 1,2,3 --quiet --out "$work/speed" > "$work/speed.out"; then
   pass "speedup exits 0"

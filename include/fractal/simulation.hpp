@@ -3,7 +3,9 @@
 // two clusters is in the queue (DESIGN.md §3, the window argument in broad_phase.hpp).
 #pragma once
 
+#include <atomic>
 #include <cstdint>
+#include <limits>
 #include <functional>
 #include <memory>
 #include <string>
@@ -22,6 +24,8 @@ enum class StopReason : std::uint8_t {
   stalled,         // no collision for a long run of events (see Simulation::stall_events)
   max_events,      // limit reached
   size_reached,    // a cluster reached SimulationOptions::stop_at_cluster_size
+  max_time,        // the next event lies beyond SimulationOptions::max_time
+  interrupted,     // *SimulationOptions::interrupt became true (e.g. SIGINT)
 };
 
 const char* to_string(StopReason reason);
@@ -57,6 +61,11 @@ struct Progress {
 struct SimulationOptions {
   bool log_merges = false;
   std::uint64_t max_events = UINT64_MAX;
+  // The phase stops before the first event later than this time; the state is then
+  // reported at this time.
+  double max_time = std::numeric_limits<double>::infinity();
+  // Checked before every event: when it becomes true the phase stops after the current one.
+  const std::atomic<bool>* interrupt = nullptr;
   // Aggregation stops as soon as a cluster has this many particles (0: never).
   std::uint32_t stop_at_cluster_size = 0;
   // Validation mode: run validate() every this many events (0: never). O(N) each time.

@@ -4,6 +4,8 @@
 #include <tbb/info.h>
 
 #include <CLI/CLI.hpp>
+#include <atomic>
+#include <csignal>
 #include <cstdio>
 #include <map>
 #include <memory>
@@ -20,6 +22,40 @@ namespace {
 
 using fractal::Lattice;
 using fractal::cli::SimulateOptions;
+
+std::atomic<bool> interrupted{false};
+volatile std::sig_atomic_t interrupt_signal = 0;
+
+extern "C" void on_signal(int signal) {
+  interrupt_signal = signal;
+  interrupted.store(true);
+}
+
+// SIGINT/SIGTERM finish the current event and stop the run cleanly; a second one kills.
+void install_signal_handlers() {
+  struct sigaction action {};
+  action.sa_handler = on_signal;
+  action.sa_flags = SA_RESETHAND;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
+// Exit status and message after a run that a signal stopped.
+int report_interrupt(const std::string& out, bool wrote_outputs) {
+  const int signal = interrupt_signal;
+  const char* name = signal == SIGTERM ? "SIGTERM" : "SIGINT";
+  if (wrote_outputs) {
+    std::fprintf(stderr,
+                 "fractal-ed: interrupted by %s: aggregation stopped after the current event; the state so far is "
+                 "in %s (summary.json says stop: interrupted; resuming is not available yet)\n",
+                 name, out.c_str());
+  } else {
+    std::fprintf(stderr, "fractal-ed: interrupted by %s during thermalization; nothing written to %s\n", name,
+                 out.c_str());
+  }
+  return 128 + signal;
+}
 
 int fail(const std::string& message) {
   std::fprintf(stderr, "fractal-ed: error: %s\n", message.c_str());
@@ -71,6 +107,17 @@ struct SceneFlags {
           ->default_str(std::to_string(hardware_threads));
     }
     cmd->add_flag("--log-merges", o.log_merges, "Also write merges.csv: time,particle_i,particle_j,cluster_size");
+    cmd->add_option("--max-time", o.max_time,
+                    "Stop aggregation before the first event later than this time (outputs show the state then)")
+        ->check(CLI::PositiveNumber);
+    cmd->add_option("--max-events", o.max_events, "Stop each phase after this many events (popped, stale included)")
+        ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+    cmd->add_option("--validate", o.validate_every,
+                    "Validation mode: check invariants (no overlap between clusters, momentum, energy, "
+                    "bookkeeping, trees) every EVERY events (default 1000); a violation stops the run, status 3")
+        ->expected(0, 1)
+        ->default_str("1000")
+        ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
     cmd->add_flag("-q,--quiet", o.quiet, "No progress display on stderr");
   }
 
@@ -132,10 +179,13 @@ int main(int argc, char** argv) {
   try {
     if (*sim) {
       if (const std::string error = simulate_flags.finish(); !error.empty()) return fail(error);
+      install_signal_handlers();
+      simulate_flags.options.interrupt = &interrupted;
       const SimulateOptions& o = simulate_flags.options;
       const tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
                                         static_cast<std::size_t>(o.threads));
-      return fractal::cli::run_simulate(o);
+      const int status = fractal::cli::run_simulate(o);
+      return interrupted.load() ? report_interrupt(o.out, status == 0) : status;
     }
     if (*speed) {
       if (const std::string error = speedup_flags.finish(); !error.empty()) return fail(error);
@@ -143,6 +193,9 @@ int main(int argc, char** argv) {
     }
   } catch (const fractal::InputError& e) {
     return fail(e.what());
+  } catch (const std::logic_error& e) {
+    std::fprintf(stderr, "fractal-ed: validation failed %s\n", e.what());
+    return 3;
   } catch (const std::bad_alloc&) {
     return fail("out of memory");
   }

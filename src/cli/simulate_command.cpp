@@ -63,11 +63,14 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
       const auto t0 = Clock::now();
       SimulationOptions options;
       options.progress = report;
+      options.max_events = o.max_events;
+      options.validate_every = o.validate_every;
+      options.interrupt = o.interrupt;
       const std::vector<std::uint32_t> order = spatial_order(r.initial);
       Simulation gas(reordered(r.initial, order), CollisionRule::elastic, options);
       r.thermal_stop = gas.thermalize(o.thermalize_collisions);
       progress.finish_phase();
-      if (r.thermal_stop != StopReason::done && !o.quiet) {
+      if (r.thermal_stop != StopReason::done && r.thermal_stop != StopReason::interrupted && !o.quiet) {
         std::fprintf(stderr, "fractal-ed: warning: thermalization ended early (%s): not every particle collided %u times\n",
                      to_string(r.thermal_stop), o.thermalize_collisions);
       }
@@ -77,6 +80,7 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
       r.thermalize_seconds = seconds_since(t0);
     }
   }
+  if (r.thermal_stop == StopReason::interrupted) return r;
   if (on_initial) on_initial(r.initial);
 
   // 3. Aggregation.
@@ -84,11 +88,15 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   SimulationOptions options;
   options.log_merges = o.log_merges;
   options.progress = report;
+  options.max_time = o.max_time;
+  options.max_events = o.max_events;
+  options.validate_every = o.validate_every;
+  options.interrupt = o.interrupt;
   r.sim = std::make_unique<Simulation>(r.initial, CollisionRule::sticking, options);
   r.stop = r.sim->aggregate();
   progress.finish_phase();
   r.aggregate_seconds = seconds_since(t1);
-  if (r.stop != StopReason::done && !o.quiet) {
+  if (r.stop != StopReason::done && r.stop != StopReason::interrupted && !o.quiet) {
     std::fprintf(stderr, "fractal-ed: warning: aggregation ended with %zu clusters left (%s)\n", r.sim->cluster_count(),
                  to_string(r.stop));
   }
@@ -103,6 +111,7 @@ int run_simulate(const SimulateOptions& o) {
   SceneRun r = run_scene(o, progress, [&](const ParticleState& initial) {
     write_atomically(dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
   });
+  if (!r.sim) return 1;  // interrupted while thermalizing: nothing of the aggregation to write
   const ParticleState& initial = r.initial;
   const Simulation& sim = *r.sim;
   const StopReason stop = r.stop;

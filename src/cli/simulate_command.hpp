@@ -6,7 +6,9 @@
 #include <optional>
 #include <string>
 
+#include <atomic>
 #include <functional>
+#include <limits>
 #include <memory>
 
 #include "fractal/initial_state.hpp"
@@ -27,12 +29,16 @@ struct SimulateOptions {
   std::string out = "out";
   bool log_merges = false;
   bool quiet = false;
+  double max_time = std::numeric_limits<double>::infinity();  // aggregation time limit
+  std::uint64_t max_events = UINT64_MAX;                      // per phase
+  std::uint64_t validate_every = 0;                           // 0: no validation mode
+  const std::atomic<bool>* interrupt = nullptr;               // set by SIGINT/SIGTERM
 };
 
 // A scene run to the end of aggregation: what simulate writes and speedup times.
 struct SceneRun {
   ParticleState initial;  // the state at the start of aggregation
-  std::unique_ptr<Simulation> sim;
+  std::unique_ptr<Simulation> sim;  // null when thermalization was interrupted
   StopReason stop = StopReason::done;
   StopReason thermal_stop = StopReason::done;
   SimulationCounters thermal_counters;
@@ -46,7 +52,8 @@ struct SceneRun {
 SceneRun run_scene(const SimulateOptions& options, ProgressLine& progress,
                    const std::function<void(const ParticleState&)>& on_initial = {});
 
-// Returns the process exit status; throws InputError for errors the user caused.
+// Returns 0 when every output was written, 1 when an interrupt during thermalization left
+// nothing to write; throws InputError for errors the user caused.
 int run_simulate(const SimulateOptions& options);
 
 }  // namespace fractal::cli
