@@ -2,6 +2,7 @@
 #include "fractal/initial_state.hpp"
 
 #include <charconv>
+#include <cstdio>
 #include <cmath>
 #include <fstream>
 #include <random>
@@ -112,6 +113,24 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
+constexpr double kMaxSpeed = 1e100;
+constexpr double kMaxCoordinate = 1e9;
+
+// A field as it may appear in a one-line message: control bytes escaped, at most 40 bytes.
+std::string printable(std::string_view text) {
+  std::string out;
+  for (const unsigned char c : text.substr(0, 40)) {
+    if (c < 0x20 || c == 0x7f) {
+      char escaped[5];
+      std::snprintf(escaped, sizeof escaped, "\\x%02x", c);
+      out += escaped;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  return text.size() > 40 ? out + "..." : out;
+}
+
 std::vector<std::string_view> split(std::string_view line) {
   std::vector<std::string_view> fields;
   std::size_t start = 0;
@@ -127,7 +146,7 @@ std::vector<std::string_view> split(std::string_view line) {
 }  // namespace
 
 ParticleState read_initial_csv(const std::string& path, double box) {
-  if (!(box > 0.0) || !std::isfinite(box)) throw InputError("--box-size must be positive and finite");
+  if (!(box > 0.0) || !std::isfinite(box)) throw InputError(path + ": --box-size must be positive and finite");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open for reading");
   std::string line;
@@ -145,7 +164,10 @@ ParticleState read_initial_csv(const std::string& path, double box) {
     header_width = fields.size();
     for (std::size_t f = 0; f < fields.size(); ++f) {
       for (int k = 0; k < 4; ++k) {
-        if (fields[f] == names[k]) column[k] = static_cast<long>(f);
+        if (fields[f] != names[k]) continue;
+        if (column[k] >= 0)
+          throw InputError(path + ":" + std::to_string(line_number) + ": header names column '" + names[k] + "' twice");
+        column[k] = static_cast<long>(f);
       }
     }
     for (int k = 0; k < 4; ++k) {
@@ -170,11 +192,17 @@ ParticleState read_initial_csv(const std::string& path, double box) {
       const char* end = text.data() + text.size();
       const auto [ptr, ec] = std::from_chars(text.data(), end, value[k]);
       if (ec != std::errc() || ptr != end || text.empty())
-        throw InputError(path + ":" + std::to_string(line_number) + ": column '" + names[k] + "': '" +
-                         std::string(text) + "' is not a number");
+        throw InputError(path + ":" + std::to_string(line_number) + ": column '" + names[k] + "': '" + printable(text) +
+                         (ec == std::errc::result_out_of_range ? "' is out of range" : "' is not a number"));
       if (!std::isfinite(value[k]))
         throw InputError(path + ":" + std::to_string(line_number) + ": column '" + names[k] + "' is not finite");
     }
+    // Beyond these, squared speeds overflow and positions lose every digit below the box.
+    if (std::abs(value[2]) > kMaxSpeed || std::abs(value[3]) > kMaxSpeed)
+      throw InputError(path + ":" + std::to_string(line_number) + ": speed component above " + format_number(kMaxSpeed));
+    if (std::abs(value[0]) > kMaxCoordinate * box || std::abs(value[1]) > kMaxCoordinate * box)
+      throw InputError(path + ":" + std::to_string(line_number) + ": position more than " +
+                       format_number(kMaxCoordinate) + " box sizes from the origin");
     s.position.push_back(wrap(Vec2(value[0], value[1]), box));
     s.velocity.emplace_back(value[2], value[3]);
     line_of.push_back(line_number);

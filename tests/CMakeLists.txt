@@ -7,9 +7,11 @@ target_link_libraries(fractal_reference PUBLIC fractal::engine)
 
 set(FRACTAL_UNIT_TESTS
   broad_phase_test
+  calendar_queue_test
   cluster_tree_test
   contact_time_test
   event_queue_test
+  initial_csv_fuzz_test
   initial_state_test
   narrow_phase_test
   output_files_test

@@ -116,8 +116,15 @@ head -1 "$work/speed/speedup.csv" | grep -q "threads,thermalize_seconds,aggregat
 grep -q "for every thread count" "$work/speed.out" && pass "speedup reports equal hashes" || fail "speedup report"
 expect_error "bad threads list" speedup --threads-list 1,0 --out "$work/e"
 
-# --help documents every flag.
+# --help documents every flag, in plain text.
 help=$("$bin" simulate --help)
+LC_ALL=C grep -q '[[:cntrl:]]' <<< "$(tr -d '\n\t' <<< "$help")" && fail "help has control bytes" || pass "help is plain text"
+"$bin" simulate --lattice HEXAGONAL --particles 50 --packing-fraction 0.5 --thermalize-collisions 0 --quiet \
+  --out "$work/hex" > /dev/null && grep -q '"lattice": "hexagonal"' "$work/hex/summary.json" &&
+  pass "--lattice HEXAGONAL accepted" || fail "--lattice HEXAGONAL"
+for flag in --max-time --max-events --validate; do
+  grep -q -- "$flag" <<< "$help" && pass "help shows $flag" || fail "help lacks $flag"
+done
 for flag in --particles --packing-fraction --box-size --seed --lattice --thermalize-collisions --initial --threads \
   --out --log-merges --quiet; do
   grep -q -- "$flag" <<< "$help" && pass "help shows $flag" || fail "help lacks $flag"

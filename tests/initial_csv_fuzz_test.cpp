@@ -171,9 +171,14 @@ Expectation expect_of(std::string_view text, double box) {
     }
     duplicated = duplicated || found > 1;
   }
-  // A required name given twice: which column counts is not documented.
-  Verdict verdict = duplicated ? Verdict::either : Verdict::accept;
-  bool certain_line = !duplicated;
+  // A required name given twice is an error on the header line.
+  if (duplicated) {
+    e.verdict = Verdict::reject;
+    e.error_line = h + 1;
+    return e;
+  }
+  Verdict verdict = Verdict::accept;
+  bool certain_line = true;
   std::vector<Vec2> position;
   for (std::size_t l = h + 1; l < lines.size(); ++l) {
     if (trim(lines[l]).empty()) continue;
@@ -196,6 +201,14 @@ Expectation expect_of(std::string_view text, double box) {
         certain_line = false;
         if (verdict == Verdict::accept) verdict = Verdict::either;
       }
+    }
+    // The documented limits: |v| <= 1e100 (squared speeds must not overflow) and positions
+    // within 1e9 box sizes of the origin (beyond, wrapping loses every digit).
+    if (verdict != Verdict::reject &&
+        (std::abs(value[2]) > 1e100 || std::abs(value[3]) > 1e100 || std::abs(value[0]) > 1e9 * box ||
+         std::abs(value[1]) > 1e9 * box)) {
+      verdict = Verdict::reject;
+      if (certain_line) e.error_line = l + 1;
     }
     position.emplace_back(wrap(value[0], box), wrap(value[1], box));
   }
@@ -270,7 +283,7 @@ class Fuzzer {
     switch (below(12)) {
       case 0: return 0.0;
       case 1: return -0.0;
-      case 2: return pick(std::vector<double>{1e308, -1e308, 1.7976931348623157e308, 4.9406564584124654e-324,
+      case 2: return pick(std::vector<double>{1e100, -1e100, 9.9e99, 4.9406564584124654e-324,
                                               -2.2250738585072014e-308, 1e-300});
       default: return uniform(-0.5, 0.5);
     }
@@ -318,7 +331,10 @@ class Fuzzer {
     };
     auto join = [&](const std::vector<std::string>& fields) {
       std::string line;
-      for (std::size_t f = 0; f < fields.size(); ++f) line += (f == 0 ? "" : ",") + pad(fields[f]);
+      for (std::size_t f = 0; f < fields.size(); ++f) {
+        if (f > 0) line += ',';
+        line += pad(fields[f]);
+      }
       return line + eol;
     };
     std::string t;
@@ -427,7 +443,9 @@ class Fuzzer {
         t.replace(0, eol, header + "," + pick(std::vector<std::string>{"x", "y", "vx", "vy"}));
         if (chance(0.5)) {
           const std::size_t v = t.find("vx");
-          if (v != std::string::npos && v < eol) t.replace(v, 2, pick(std::vector<std::string>{"vy", "VX", "v x", "vx\xc3\xa9", ""}));
+          if (v != std::string::npos && v < eol) {
+            t.replace(v, 2, pick(std::vector<std::string>{"vy", "VX", "v x", "vx\xc3\xa9", ""}));
+          }
         }
         break;
       }
@@ -579,7 +597,7 @@ TEST_F(InitialCsvFuzz, ValidFilesRoundTripTheirValues) {
       double y = unit(rng) * box;
       if (rng() % 8 == 0) x -= box * static_cast<double>(1 + rng() % 3);
       if (rng() % 8 == 0) y += box * static_cast<double>(1 + rng() % 3);
-      rows.push_back({x, y, unit(rng) - 0.5, (rng() % 16 == 0) ? 1e308 : unit(rng) - 0.5});
+      rows.push_back({x, y, unit(rng) - 0.5, (rng() % 16 == 0) ? 1e99 : unit(rng) - 0.5});
       text += format_double("%.17g", x) + "," + format_double("%.17g", y) + "," +
               format_double("%.17g", rows.back()[2]) + "," + format_double("%.17g", rows.back()[3]) + "\n";
     }
@@ -646,8 +664,10 @@ TEST_F(InitialCsvFuzz, Regressions) {
       {"inf", "x,y,vx,vy\n1,1,inf,0\n", false},
       {"nan spelled NaN", "x,y,vx,vy\n1,1,0,NaN\n", false},
       {"overflow", "x,y,vx,vy\n1,1,1e309,0\n", false},
-      {"largest double velocity", "x,y,vx,vy\n1,1,1.7976931348623157e308,-1e308\n", true},
-      {"huge position wraps into the box", "x,y,vx,vy\n1e308,-1e308,0,0\n", true},
+      {"largest double velocity is above the speed limit", "x,y,vx,vy\n1,1,1.7976931348623157e308,-1e308\n", false},
+      {"speed at the limit", "x,y,vx,vy\n1,1,1e100,-1e100\n", true},
+      {"huge position is rejected", "x,y,vx,vy\n1e308,-1e308,0,0\n", false},
+      {"far position wraps into the box", "x,y,vx,vy\n1e9,-1e9,0,0\n", true},
       {"subnormal velocity", "x,y,vx,vy\n1,1,1e-320,4.9e-324\n", true},
       {"tiny negative position wraps to 0, not L", "x,y,vx,vy\n-1e-320,-1e-17,0,0\n", true},
       {"position exactly L", "x,y,vx,vy\n10,10,0,0\n", true},

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <unistd.h>
 
 #include "fractal/overlap.hpp"
 
@@ -63,7 +64,10 @@ TEST(Velocities, StreamIsDefinedByTheSeedAndMomentumIsRemoved) {
 class CsvTest : public ::testing::Test {
  protected:
   std::string write(const std::string& text) {
-    path_ = ::testing::TempDir() + "fractal_csv_test.csv";
+    // One file per test and process: ctest runs the cases in parallel.
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    path_ = ::testing::TempDir() + "fractal_csv_test_" + info->name() + "_" +
+            std::to_string(static_cast<long>(::getpid())) + ".csv";
     std::ofstream(path_) << text;
     return path_;
   }
@@ -102,6 +106,11 @@ TEST_F(CsvTest, ErrorsNameTheLine) {
   EXPECT_NE(error_of("x,y,vx,vy\n1,1,0,0\n5,5,0,0\n1.5,1,0,0\n").find(":4: particle 2 overlaps particle 0"),
             std::string::npos);
   EXPECT_NE(error_of("").find("empty file"), std::string::npos);
+  EXPECT_NE(error_of("x,y,vx,vy,x\n1,1,0,0,5\n").find(":1: header names column 'x' twice"), std::string::npos);
+  EXPECT_NE(error_of("x,y,vx,vy\n1,1,1e309,0\n").find("is out of range"), std::string::npos);
+  EXPECT_NE(error_of("x,y,vx,vy\n1,1,1e160,0\n").find("speed"), std::string::npos);
+  const std::string nul = error_of(std::string("x,y,vx,vy\n1,\0abc,0,0\n", 20));
+  EXPECT_NE(nul.find("\\x00abc"), std::string::npos) << nul;
   EXPECT_NE(error_of("x,y,vx,vy\n").find("no particles"), std::string::npos);
 }
 

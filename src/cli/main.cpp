@@ -7,7 +7,6 @@
 #include <atomic>
 #include <csignal>
 #include <cstdio>
-#include <map>
 #include <memory>
 
 #include "fractal/initial_state.hpp"
@@ -67,6 +66,7 @@ struct SceneFlags {
   SimulateOptions options;
   double packing_fraction = 0.0;
   double box_size = 0.0;
+  std::string lattice_name = "square";
   CLI::Option* nu = nullptr;
   CLI::Option* box = nullptr;
   CLI::Option* initial = nullptr;
@@ -85,11 +85,10 @@ struct SceneFlags {
     nu->excludes(box);
     cmd->add_option("--seed", o.seed, "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
         ->default_val(1);
-    static const std::map<std::string, Lattice> lattices{{"square", Lattice::square},
-                                                         {"hexagonal", Lattice::hexagonal}};
-    auto* lattice = cmd->add_option("--lattice", o.lattice,
+    // By name: CLI11 2.1 prints a uint8_t enum's values as raw bytes.
+    auto* lattice = cmd->add_option("--lattice", lattice_name,
                                     "Initial lattice: square (holds nu <= pi/4) or hexagonal (nu <= pi/(2 sqrt 3))")
-                        ->transform(CLI::CheckedTransformer(lattices, CLI::ignore_case))
+                        ->transform(CLI::IsMember({"square", "hexagonal"}, CLI::ignore_case))
                         ->default_str("square");
     auto* thermalize = cmd->add_option("--thermalize-collisions", o.thermalize_collisions,
                                        "Elastic phase: run until every particle has collided K times (0 skips it)")
@@ -123,6 +122,7 @@ struct SceneFlags {
 
   // Checks across flags; returns an error message or "".
   std::string finish() {
+    options.lattice = lattice_name == "hexagonal" ? Lattice::hexagonal : Lattice::square;
     if (*initial && !*box) return "--initial needs --box-size (the side of the periodic box)";
     if (*nu) options.packing_fraction = packing_fraction;
     if (*box) options.box_size = box_size;

@@ -1,0 +1,323 @@
+// `fractal-ed analyze OUTDIR`: reads a run's outputs, measures the fractal dimension of the
+// largest cluster by the paper's counting method (centres anywhere, in the inner third and in
+// the outer third), the mass-radius relation over the clusters present, and the power laws
+// of the time series; writes OUTDIR/analysis.json and OUTDIR/mass_radius.csv atomically.
+#include "analyze_command.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string_view>
+#include <vector>
+
+#include "fractal/analysis.hpp"
+#include "fractal/initial_state.hpp"
+#include "fractal/output_files.hpp"
+
+namespace fractal::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::ordered_json;
+
+// A CSV file read into named numeric columns (header required, columns in any order,
+// extra columns ignored). Every error names the file and, where there is one, the line.
+struct CsvColumns {
+  std::vector<std::vector<double>> column;  // in the order the caller asked for
+  std::vector<std::size_t> line;            // file line of each row, for messages
+  std::size_t rows = 0;
+};
+
+std::string read_whole_file(const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw InputError(path + ": no such file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot open for reading");
+  std::ostringstream s;
+  s << in.rdbuf();
+  if (in.bad()) throw InputError(path + ": read failed");
+  return std::move(s).str();
+}
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  return s;
+}
+
+CsvColumns read_csv(const std::string& path, const std::vector<std::string>& names) {
+  const std::string text = read_whole_file(path);
+  CsvColumns out;
+  out.column.resize(names.size());
+  std::size_t pos = 0, line_number = 0, width = 0;
+  std::vector<std::size_t> index_of(names.size(), SIZE_MAX);
+  std::vector<std::string_view> fields;
+  bool header_seen = false;
+  while (pos < text.size()) {
+    std::size_t end = text.find('\n', pos);
+    if (end == std::string::npos) end = text.size();
+    const std::string_view line = trim(std::string_view(text).substr(pos, end - pos));
+    pos = end + 1;
+    ++line_number;
+    if (line.empty()) continue;
+    fields.clear();
+    for (std::size_t start = 0;;) {
+      const std::size_t comma = line.find(',', start);
+      fields.push_back(trim(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start)));
+      if (comma == std::string_view::npos) break;
+      start = comma + 1;
+    }
+    const std::string where = path + ":" + std::to_string(line_number) + ": ";
+    if (!header_seen) {
+      header_seen = true;
+      width = fields.size();
+      for (std::size_t k = 0; k < names.size(); ++k) {
+        for (std::size_t f = 0; f < fields.size(); ++f) {
+          if (fields[f] == names[k]) index_of[k] = f;
+        }
+        if (index_of[k] == SIZE_MAX) throw InputError(where + "header lacks column '" + names[k] + "'");
+      }
+      continue;
+    }
+    if (fields.size() != width) {
+      throw InputError(where + "expected " + std::to_string(width) + " fields, found " + std::to_string(fields.size()));
+    }
+    for (std::size_t k = 0; k < names.size(); ++k) {
+      const std::string_view field = fields[index_of[k]];
+      double value = 0.0;
+      const auto [ptr, ec] = std::from_chars(field.data(), field.data() + field.size(), value);
+      if (ec != std::errc() || ptr != field.data() + field.size() || field.empty()) {
+        throw InputError(where + "column '" + names[k] + "': '" + std::string(field) + "' is not a number");
+      }
+      if (!std::isfinite(value)) throw InputError(where + "column '" + names[k] + "' is not finite");
+      out.column[k].push_back(value);
+    }
+    out.line.push_back(line_number);
+    ++out.rows;
+  }
+  if (!header_seen) throw InputError(path + ": empty file (expected a header)");
+  return out;
+}
+
+// A value of summary.json, checked for presence and type.
+double json_number(const ordered_json& j, const char* key, const std::string& path) {
+  if (!j.contains(key) || !j[key].is_number()) throw InputError(path + ": missing or non-numeric '" + key + "'");
+  return j[key].get<double>();
+}
+
+bool integral_in_range(double v, double limit) { return v >= 0.0 && v < limit && v == std::floor(v); }
+
+ordered_json fit_json(const PowerLawFit& f) {
+  return {{"points", f.points}, {"x_min", f.x_min}, {"x_max", f.x_max}, {"exponent", f.exponent},
+          {"exponent_error", f.exponent_error}, {"prefactor", f.prefactor}};
+}
+
+ordered_json counting_json(const CountingResult& c) {
+  return {{"d_f", c.dimension}, {"error", c.error}, {"fit_error", c.fit.exponent_error}, {"centres", c.centres}};
+}
+
+ordered_json dimension_json(const FractalDimensionResult& r) {
+  return {{"distances", r.periodic_distances ? "periodic" : "unwrapped"},
+          {"radii", r.radius},
+          {"fit_range", {r.all.fit.x_min, r.all.fit.x_max}},
+          {"fit_points", r.all.fit.points},
+          {"d_f", r.all.dimension},
+          {"error", r.all.error},
+          {"fit_error", r.all.fit.exponent_error},
+          {"centre_indices", r.all.centres},
+          {"inner_third", counting_json(r.inner_third)},
+          {"outer_third", counting_json(r.outer_third)}};
+}
+
+std::string plus_minus(double value, double error) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%.3f ± %.3f", value, error);
+  return buffer;
+}
+
+}  // namespace
+
+int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t seed) {
+  std::error_code ec;
+  if (!fs::is_directory(out_dir, ec)) throw InputError(out_dir + ": no such directory");
+  if (centres < 1) throw InputError("--centres must be at least 1");
+  const std::string dir = out_dir + "/";
+
+  // summary.json: the box and the run's parameters.
+  const std::string summary_path = dir + "summary.json";
+  ordered_json summary;
+  try {
+    summary = ordered_json::parse(read_whole_file(summary_path));
+  } catch (const ordered_json::parse_error& e) {
+    std::string what = e.what();
+    std::replace(what.begin(), what.end(), '\n', ' ');
+    throw InputError(summary_path + ": not valid JSON (" + what + ")");
+  }
+  if (!summary.is_object()) throw InputError(summary_path + ": expected a JSON object");
+  const double box = json_number(summary, "box_size", summary_path);
+  if (!(box > 0.0) || !std::isfinite(box)) throw InputError(summary_path + ": 'box_size' must be positive and finite");
+
+  // final.csv: positions and cluster ids, one row per particle.
+  const std::string final_path = dir + "final.csv";
+  const CsvColumns fin = read_csv(final_path, {"id", "x", "y", "cluster"});
+  const std::size_t n = fin.rows;
+  if (n == 0) throw InputError(final_path + ": no particles");
+  if (summary.contains("particles") && summary["particles"].is_number_unsigned() &&
+      summary["particles"].get<std::uint64_t>() != n) {
+    throw InputError(final_path + ": " + std::to_string(n) + " rows but summary.json says " +
+                     std::to_string(summary["particles"].get<std::uint64_t>()) + " particles");
+  }
+  std::vector<Vec2> position(n);
+  std::vector<std::uint32_t> cluster_of(n);
+  std::vector<std::uint8_t> seen(n, 0);
+  const double limit = static_cast<double>(n);
+  for (std::size_t row = 0; row < n; ++row) {
+    const double id = fin.column[0][row], cluster = fin.column[3][row];
+    const std::string where = final_path + ":" + std::to_string(fin.line[row]) + ": ";
+    if (!integral_in_range(id, limit)) throw InputError(where + "id must be an integer in [0, N)");
+    if (!integral_in_range(cluster, limit)) throw InputError(where + "cluster must be a particle id in [0, N)");
+    const auto i = static_cast<std::size_t>(id);
+    if (seen[i]) throw InputError(where + "id " + std::to_string(i) + " appears twice");
+    seen[i] = 1;
+    position[i] = wrap(Vec2(fin.column[1][row], fin.column[2][row]), box);
+    cluster_of[i] = static_cast<std::uint32_t>(cluster);
+  }
+
+  // timeseries.csv: the aggregation's log-spaced samples.
+  const std::string series_path = dir + "timeseries.csv";
+  const CsvColumns ts =
+      read_csv(series_path, {"time", "clusters", "mean_cluster_size", "kinetic_energy_per_particle"});
+  std::vector<std::uint32_t> series_clusters(ts.rows);
+  for (std::size_t i = 0; i < ts.rows; ++i) {
+    if (!integral_in_range(ts.column[1][i], 4294967296.0)) {
+      throw InputError(series_path + ":" + std::to_string(ts.line[i]) + ": clusters must be a non-negative integer");
+    }
+    series_clusters[i] = static_cast<std::uint32_t>(ts.column[1][i]);
+  }
+
+  // Fractal dimension of the largest cluster: unwrapped distances (the cluster itself) and,
+  // for comparison with dense runs, periodic distances (the cluster and its images).
+  const std::vector<std::uint32_t> members = largest_cluster_members(cluster_of);
+  std::vector<Vec2> cluster_position;
+  cluster_position.reserve(members.size());
+  for (std::uint32_t i : members) cluster_position.push_back(position[i]);
+  FractalDimensionOptions options;
+  options.centres = centres;
+  options.seed = seed;
+  const FractalDimensionResult fd = fractal_dimension(cluster_position, box, options);
+  options.distances = DistanceMode::periodic;
+  const FractalDimensionResult fd_periodic = fractal_dimension(cluster_position, box, options);
+
+  // N(r) table.
+  write_atomically(dir + "mass_radius.csv", [&](std::ostream& out) {
+    out << "r,mean_count,std_count,inner_mean_count,inner_std_count,outer_mean_count,outer_std_count\n";
+    for (std::size_t j = 0; j < fd.radius.size(); ++j) {
+      out << format_double(fd.radius[j]) << ',' << format_double(fd.all.mean_count[j]) << ','
+          << format_double(fd.all.std_count[j]) << ',' << format_double(fd.inner_third.mean_count[j]) << ','
+          << format_double(fd.inner_third.std_count[j]) << ',' << format_double(fd.outer_third.mean_count[j]) << ','
+          << format_double(fd.outer_third.std_count[j]) << '\n';
+    }
+  });
+
+  // Mass-radius over the clusters present (a run stopped early by --max-time has many).
+  // Range: clusters of at least 10 particles (smaller ones are lattice-like, not fractal),
+  // all sizes above; at least 5 of them spanning a factor of 4 in size.
+  constexpr std::uint32_t kMinMassRadiusSize = 10;
+  const std::vector<ClusterShape> shapes = cluster_shapes(position, cluster_of, box);
+  std::uint32_t largest_size = 0;
+  for (const ClusterShape& s : shapes) largest_size = std::max(largest_size, s.size);
+  const MassRadiusResult mr = mass_radius_dimension(shapes, kMinMassRadiusSize, largest_size);
+  ordered_json mass_radius_json;
+  const bool mass_radius_ok = mr.clusters >= 5 && mr.fit.valid() && largest_size >= 4 * kMinMassRadiusSize;
+  if (mass_radius_ok) {
+    mass_radius_json = {{"d_f", mr.dimension},
+                        {"error", mr.error},
+                        {"clusters", mr.clusters},
+                        {"min_size", mr.min_size},
+                        {"max_size", mr.max_size},
+                        {"fit_range_radius_of_gyration", {mr.fit.x_min, mr.fit.x_max}},
+                        {"rule", "size = A Rg^d_f by least squares in log-log over every cluster of at least 10 "
+                                 "particles; Rg of the particle centres, unwrapped"}};
+  } else {
+    mass_radius_json = {{"d_f", nullptr},
+                        {"clusters", mr.clusters},
+                        {"reason", "needs at least 5 clusters of 10 or more particles (run with --max-time to "
+                                   "stop while many clusters are left)"}};
+  }
+
+  const ScalingRangeRule rule;
+  const TimeSeriesFits tf = fit_time_series(ts.column[0], series_clusters, ts.column[2], ts.column[3], rule);
+
+  ordered_json source = {{"particles", n}, {"box_size", box}};
+  for (const char* key : {"packing_fraction", "seed", "lattice", "final_time", "clusters", "stop"}) {
+    if (summary.contains(key)) source[key] = summary[key];
+  }
+  ordered_json fractal = {
+      {"method", "particles within radius r of K distinct random particles of the largest cluster; r log-spaced "
+                 "from 2 to the radius of gyration; least squares of log mean N(r) on log r leaving out the two "
+                 "largest radii; error = spread of the per-centre slopes / sqrt(K), fit_error = regression error"},
+      {"cluster", members.empty() ? 0u : cluster_of[members.front()]},
+      {"cluster_size", members.size()},
+      {"centres", centres},
+      {"seed", seed},
+      {"radius_of_gyration", fd.radius_of_gyration},
+      {"max_radius", fd.max_radius},
+      {"wraps_around", fd.wraps_around},
+      {"contact_components", fd.components},
+  };
+  const ordered_json unwrapped_json = dimension_json(fd);  // named: items() must not outlive it
+  for (const auto& item : unwrapped_json.items()) fractal[item.key()] = item.value();
+  fractal["periodic"] = dimension_json(fd_periodic);
+
+  ordered_json analysis = {
+      {"version", FRACTAL_VERSION},
+      {"source", source},
+      {"mean_speed_initial", summary.contains("mean_speed_initial") ? summary["mean_speed_initial"] : ordered_json()},
+      {"fractal_dimension", fractal},
+      {"cluster_mass_radius", mass_radius_json},
+      {"scaling_range_rule", rule.describe()},
+      {"mean_cluster_size", {{"z", tf.z}, {"error", tf.mean_cluster_size.exponent_error},
+                             {"fit_range", {tf.mean_cluster_size.x_min, tf.mean_cluster_size.x_max}},
+                             {"fit", fit_json(tf.mean_cluster_size)}}},
+      {"kinetic_energy", {{"delta", tf.delta}, {"error", tf.kinetic_energy.exponent_error},
+                          {"fit_range", {tf.kinetic_energy.x_min, tf.kinetic_energy.x_max}},
+                          {"fit", fit_json(tf.kinetic_energy)}}},
+  };
+  write_atomically(dir + "analysis.json", [&](std::ostream& out) { out << analysis.dump(2) << '\n'; });
+
+  std::string mass_radius_text =
+      mass_radius_ok ? "Mass-radius over " + std::to_string(mr.clusters) + " clusters of " +
+                           std::to_string(mr.min_size) + "-" + std::to_string(largest_size) +
+                           " particles: d_f = " + plus_minus(mr.dimension, mr.error) + ". "
+                     : "Mass-radius over clusters: too few clusters left in final.csv. ";
+  std::string series_text = tf.mean_cluster_size.valid()
+                                ? "Mean cluster size ∝ t^z with z = " +
+                                      plus_minus(tf.z, tf.mean_cluster_size.exponent_error) +
+                                      " and kinetic energy ∝ t^-δ with δ = " +
+                                      plus_minus(tf.delta, tf.kinetic_energy.exponent_error) + " over t in [" +
+                                      format_double(tf.mean_cluster_size.x_min) + ", " +
+                                      format_double(tf.mean_cluster_size.x_max) + "] (" +
+                                      std::to_string(tf.mean_cluster_size.points) + " samples: " +
+                                      rule.describe() + "). "
+                                : "Time series: too few samples in the scaling range (" + rule.describe() + "). ";
+  std::printf(
+      "fractal-ed analyze %s: largest cluster %zu of %zu particles (radius of gyration %.4g d). Fractal dimension "
+      "d_f = %s from %zu centres (%s distances, fit over r in [%.3g, %.3g] d, %zu radii; regression error %.3f); "
+      "inner third %s, outer third %s; periodic distances %s. %s%sWrote analysis.json and mass_radius.csv.\n",
+      out_dir.c_str(), members.size(), n, fd.radius_of_gyration, plus_minus(fd.all.dimension, fd.all.error).c_str(),
+      fd.all.centres.size(), fd.periodic_distances ? "periodic" : "unwrapped", fd.all.fit.x_min, fd.all.fit.x_max,
+      fd.all.fit.points, fd.all.fit.exponent_error,
+      plus_minus(fd.inner_third.dimension, fd.inner_third.error).c_str(),
+      plus_minus(fd.outer_third.dimension, fd.outer_third.error).c_str(),
+      plus_minus(fd_periodic.all.dimension, fd_periodic.all.error).c_str(), mass_radius_text.c_str(),
+      series_text.c_str());
+  return 0;
+}
+
+}  // namespace fractal::cli

@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# `fractal-ed analyze` as a user meets it: on a finished run it writes analysis.json and
+# mass_radius.csv, byte-identical when repeated; on a run stopped early it also fits the
+# mass-radius relation; every bad input gives exit status 2 and one line naming the file.
+set -u
+bin=$1
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+failures=0
+pass() { echo "ok: $1"; }
+fail() { echo "FAIL: $1"; failures=$((failures + 1)); }
+
+"$bin" simulate --particles 900 --packing-fraction 0.02 --quiet --threads 1 --out "$work/run" > /dev/null ||
+  fail "simulate exited $?"
+if "$bin" analyze "$work/run" --centres 8 --seed 3 > "$work/stdout"; then pass "analyze exits 0"; else fail "analyze exited $?"; fi
+for f in analysis.json mass_radius.csv; do
+  [ -s "$work/run/$f" ] && pass "$f written" || fail "$f missing"
+done
+grep -q "Fractal dimension" "$work/stdout" && pass "paragraph on stdout" || fail "no paragraph on stdout"
+head -1 "$work/run/mass_radius.csv" |
+  grep -qx "r,mean_count,std_count,inner_mean_count,inner_std_count,outer_mean_count,outer_std_count" &&
+  pass "mass_radius.csv header" || fail "mass_radius.csv header"
+ls "$work/run" | grep -q tmp && fail "temporary file left" || pass "no temporary files"
+python3 - "$work/run/analysis.json" <<'PY' && pass "analysis.json fields" || fail "analysis.json fields"
+import json, sys
+a = json.load(open(sys.argv[1]))
+fd = a["fractal_dimension"]
+assert fd["cluster_size"] == 900 and fd["centres"] == 8 and fd["seed"] == 3, fd
+assert len(fd["centre_indices"]) == 8 and fd["contact_components"] == 1
+assert 1.2 < fd["d_f"] < 2.0 and fd["error"] > 0, fd["d_f"]
+for part in ("inner_third", "outer_third"):
+    assert 1.0 < fd[part]["d_f"] < 2.2, (part, fd[part])
+assert fd["periodic"]["distances"] == "periodic"
+assert len(fd["fit_range"]) == 2 and fd["fit_points"] == len(fd["radii"]) - 2
+assert 0.5 < a["mean_cluster_size"]["z"] < 1.5 and 0.5 < a["kinetic_energy"]["delta"] < 2.5
+assert a["cluster_mass_radius"]["d_f"] is None  # one cluster left: nothing to fit
+PY
+cp "$work/run/analysis.json" "$work/first.json"
+"$bin" analyze "$work/run" --centres 8 --seed 3 > /dev/null
+cmp -s "$work/run/analysis.json" "$work/first.json" && pass "analysis.json repeats byte for byte" ||
+  fail "analysis.json differs between runs"
+
+# A run stopped while many clusters are left: the mass-radius fit over them.
+"$bin" simulate --particles 3000 --packing-fraction 0.0078 --quiet --threads 1 --max-time 5000 --out "$work/early" \
+  > /dev/null || fail "early simulate exited $?"
+"$bin" analyze "$work/early" > /dev/null || fail "analyze of the early run exited $?"
+python3 - "$work/early/analysis.json" <<'PY' && pass "mass-radius over clusters" || fail "mass-radius over clusters"
+import json, sys
+m = json.load(open(sys.argv[1]))["cluster_mass_radius"]
+assert m["d_f"] is not None and m["clusters"] >= 5 and 1.1 < m["d_f"] < 2.0, m
+PY
+
+expect_error() {
+  local what=$1; shift
+  "$bin" "$@" > /dev/null 2> "$work/err"
+  local status=$?
+  local lines
+  lines=$(wc -l < "$work/err")
+  if [ "$status" -eq 2 ] && [ "$lines" -eq 1 ]; then
+    pass "$what: $(cat "$work/err")"
+  else
+    fail "$what: status $status, $lines lines: $(cat "$work/err")"
+  fi
+}
+expect_error "missing directory" analyze "$work/nope"
+mkdir "$work/bad"
+expect_error "missing summary.json" analyze "$work/bad"
+cp "$work/run/summary.json" "$work/run/timeseries.csv" "$work/bad/"
+expect_error "missing final.csv" analyze "$work/bad"
+{ head -3 "$work/run/final.csv"; echo "2,1.5,oops,0"; } > "$work/bad/final.csv"
+expect_error "non-numeric field" analyze "$work/bad"
+printf 'id,x,y\n0,1,1\n' > "$work/bad/final.csv"
+expect_error "missing column" analyze "$work/bad"
+head -4 "$work/run/final.csv" > "$work/bad/final.csv"
+expect_error "row count against summary.json" analyze "$work/bad"
+echo '{"box_size": ' > "$work/bad/summary.json"
+expect_error "malformed summary.json" analyze "$work/bad"
+echo '{"particles": 2}' > "$work/bad/summary.json"
+printf 'id,x,y,cluster\n0,1,1,0\n1,2,1,0\n' > "$work/bad/final.csv"
+expect_error "summary.json without box_size" analyze "$work/bad"
+echo '{"particles": 2, "box_size": 10}' > "$work/bad/summary.json"
+printf 'id,x,y,cluster\n0,1,1,0\n1,2,1,5\n' > "$work/bad/final.csv"
+expect_error "cluster id out of range" analyze "$work/bad"
+printf 'id,x,y,cluster\n0,1,1,0\n0,2,1,0\n' > "$work/bad/final.csv"
+expect_error "duplicate id" analyze "$work/bad"
+printf 'id,x,y,cluster\n0,1,1,0\n1,2,1,0\n' > "$work/bad/final.csv"
+printf 'time,clusters\n0,2\n' > "$work/bad/timeseries.csv"
+expect_error "timeseries.csv without a column" analyze "$work/bad"
+expect_error "--centres 0" analyze "$work/run" --centres 0
+
+if [ "$failures" -eq 0 ]; then echo "all analyze checks passed"; else echo "$failures analyze checks failed"; exit 1; fi
