@@ -28,7 +28,6 @@ endif()
 
 add_library(fractal_engine
   src/broad_phase.cpp
-  src/calendar_queue.cpp
   src/cluster_tree.cpp
   src/initial_state.cpp
   src/narrow_phase.cpp

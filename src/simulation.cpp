@@ -19,7 +19,7 @@
 
 #include "fractal/broad_phase.hpp"
 #include "fractal/cluster_tree.hpp"
-#include "fractal/calendar_queue.hpp"
+#include "fractal/event_queue.hpp"
 #include "fractal/narrow_phase.hpp"
 #include "fractal/overlap.hpp"
 
@@ -490,7 +490,7 @@ struct Simulation::Engine {
   std::size_t clusters_at_grid = 0;
 
   BroadPhase grid;
-  CalendarQueue queue;
+  EventQueue queue;
   NarrowPhaseScratch scratch;
   std::vector<Box> boxes;
   std::vector<std::uint32_t> stack;

@@ -7,7 +7,6 @@ target_link_libraries(fractal_reference PUBLIC fractal::engine)
 
 set(FRACTAL_UNIT_TESTS
   broad_phase_test
-  calendar_queue_test
   cluster_tree_test
   contact_time_test
   event_queue_test
