@@ -27,7 +27,9 @@ if(FRACTAL_SANITIZE)
 endif()
 
 add_library(fractal_engine
+  src/analysis.cpp
   src/broad_phase.cpp
+  src/checkpoint.cpp
   src/cluster_tree.cpp
   src/initial_state.cpp
   src/narrow_phase.cpp
@@ -41,7 +43,8 @@ target_include_directories(fractal_engine PUBLIC include)
 target_link_libraries(fractal_engine PUBLIC Eigen3::Eigen TBB::tbb PRIVATE PkgConfig::XXHASH)
 target_compile_definitions(fractal_engine PUBLIC FRACTAL_VERSION="${PROJECT_VERSION}" EIGEN_DONT_PARALLELIZE)
 
-add_executable(fractal-ed src/cli/main.cpp src/cli/simulate_command.cpp src/cli/speedup_command.cpp)
+add_executable(fractal-ed src/cli/main.cpp src/cli/simulate_command.cpp src/cli/speedup_command.cpp
+  src/cli/analyze_command.cpp)
 target_compile_definitions(fractal-ed PRIVATE FRACTAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(fractal-ed PRIVATE fractal::engine CLI11::CLI11 nlohmann_json::nlohmann_json)
 

@@ -100,4 +100,38 @@ void BroadPhase::remove(std::uint32_t c) {
   first_entry_[c] = kNull;
 }
 
+void BroadPhase::save(ArchiveWriter& out) const {
+  out.value(cell_size_);
+  out.value(cells_per_side_);
+  out.value(cell_generation_);
+  out.vector(cell_head_);
+  out.vector(cell_stamp_);
+  out.vector(entries_);
+  out.vector(free_entries_);
+  out.vector(first_entry_);
+}
+
+void BroadPhase::load(ArchiveReader& in) {
+  const std::size_t clusters = first_entry_.size();
+  in.value(cell_size_);
+  in.value(cells_per_side_);
+  in.value(cell_generation_);
+  in.vector(cell_head_);
+  in.vector(cell_stamp_);
+  in.vector(entries_);
+  in.vector(free_entries_);
+  in.vector(first_entry_);
+  const std::size_t cells = static_cast<std::size_t>(cells_per_side_) * cells_per_side_;
+  if (cells_per_side_ == 0 || cell_head_.size() != cells || cell_stamp_.size() != cells ||
+      first_entry_.size() != clusters || !(cell_size_ > 0.0))
+    throw ArchiveError("broad phase: inconsistent grid");
+  auto bad = [&](std::uint32_t e) { return e != kNull && e >= entries_.size(); };
+  for (const std::uint32_t e : cell_head_) if (bad(e)) throw ArchiveError("broad phase: bad cell entry");
+  for (const std::uint32_t e : first_entry_) if (bad(e)) throw ArchiveError("broad phase: bad cluster entry");
+  for (const Entry& e : entries_) {
+    if (bad(e.next_in_cell) || bad(e.prev_in_cell) || bad(e.next_of_cluster) || e.cell >= cells || e.cluster >= clusters)
+      throw ArchiveError("broad phase: bad entry");
+  }
+}
+
 }  // namespace fractal

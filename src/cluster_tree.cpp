@@ -220,4 +220,20 @@ void ClusterForest::validate(std::uint32_t root) const {
   }
 }
 
+void ClusterForest::save(ArchiveWriter& out) const {
+  out.value<std::uint64_t>(leaf_count_);
+  out.vector(nodes_);
+  out.vector(free_internal_);
+}
+
+void ClusterForest::load(ArchiveReader& in) {
+  if (in.value<std::uint64_t>() != leaf_count_) throw ArchiveError("cluster trees: wrong particle count");
+  in.vector(nodes_);
+  in.vector(free_internal_);
+  if (nodes_.size() < leaf_count_) throw ArchiveError("cluster trees: too few nodes");
+  for (const std::uint32_t f : free_internal_) {
+    if (f < leaf_count_ || f >= nodes_.size()) throw ArchiveError("cluster trees: bad free node");
+  }
+}
+
 }  // namespace fractal

@@ -17,6 +17,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "fractal/archive.hpp"
 #include "fractal/broad_phase.hpp"
 #include "fractal/cluster_tree.hpp"
 #include "fractal/event_queue.hpp"
@@ -104,6 +105,108 @@ struct Simulation::Engine {
     clusters_at_grid = live;
     queue.reserve(4 * n);
     predict_all();
+  }
+
+  // An engine whose state load() fills in: sized for n particles, nothing predicted.
+  struct Unpredicted {};
+  Engine(std::size_t particles, double box_size, CollisionRule rule_, SimulationOptions options_, Unpredicted)
+      : box(box_size),
+        rule(rule_),
+        options(std::move(options_)),
+        n(particles),
+        forest(n),
+        cluster_of(n),
+        next_member(n, kNull),
+        motion(n),
+        first_member(n),
+        last_member(n),
+        live(n),
+        grid(box, target_cell_size(n), n),
+        batch_stamp(n, 0),
+        collisions_of(n, 0),
+        below_target(0) {}
+
+  void save(ArchiveWriter& out) const {
+    out.value<std::uint64_t>(n);
+    out.value(box);
+    out.value(rule);
+    out.value(options.log_merges);
+    out.value(options.first_sample_time);
+    out.value(options.samples_per_decade);
+    out.value(now);
+    out.value(counters);
+    out.vector(motion);
+    forest.save(out);
+    out.vector(cluster_of);
+    out.vector(next_member);
+    out.vector(first_member);
+    out.vector(last_member);
+    out.value<std::uint64_t>(live);
+    out.value(largest_size);
+    out.value<std::uint64_t>(clusters_at_grid);
+    grid.save(out);
+    out.vector(queue.heap());
+    out.vector(collisions_of);
+    out.value<std::uint64_t>(below_target);
+    out.value(collision_target);
+    out.vector(merges);
+    out.vector(series);
+    out.value(next_sample);
+    out.value(sample_index);
+    out.value(stop_sample);
+    out.value(kinetic);
+    out.value(initial_momentum);
+    out.value(momentum_scale);
+    out.value(validated_energy);
+  }
+
+  void load(ArchiveReader& in) {
+    in.value(options.log_merges);
+    in.value(options.first_sample_time);
+    in.value(options.samples_per_decade);
+    in.value(now);
+    in.value(counters);
+    in.vector(motion);
+    forest.load(in);
+    in.vector(cluster_of);
+    in.vector(next_member);
+    in.vector(first_member);
+    in.vector(last_member);
+    live = static_cast<std::size_t>(in.value<std::uint64_t>());
+    in.value(largest_size);
+    clusters_at_grid = static_cast<std::size_t>(in.value<std::uint64_t>());
+    grid.load(in);
+    std::vector<Event> heap;
+    in.vector(heap);
+    queue.restore(std::move(heap));
+    in.vector(collisions_of);
+    below_target = static_cast<std::size_t>(in.value<std::uint64_t>());
+    in.value(collision_target);
+    in.vector(merges);
+    in.vector(series);
+    in.value(next_sample);
+    in.value(sample_index);
+    in.value(stop_sample);
+    in.value(kinetic);
+    in.value(initial_momentum);
+    in.value(momentum_scale);
+    in.value(validated_energy);
+    if (!in.at_end()) throw ArchiveError("trailing bytes after the state");
+    if (motion.size() != n || cluster_of.size() != n || next_member.size() != n || first_member.size() != n ||
+        last_member.size() != n || collisions_of.size() != n || live == 0 || live > n)
+      throw ArchiveError("inconsistent sizes");
+    // Indices that the event loop follows without checks must be in range.
+    for (std::uint32_t p = 0; p < n; ++p) {
+      if (cluster_of[p] >= n || (next_member[p] != kNull && next_member[p] >= n))
+        throw ArchiveError("bad particle record");
+      const Motion& m = motion[p];
+      if (m.size != 0 && (m.root >= forest.node_count() || first_member[p] >= n || last_member[p] >= n))
+        throw ArchiveError("bad cluster record");
+    }
+    for (const Event& e : queue.heap()) {
+      if (e.cluster_a >= n || (e.kind == EventKind::contact && (e.cluster_b >= n || e.particle_a >= n || e.particle_b >= n)))
+        throw ArchiveError("bad event");
+    }
   }
 
   double target_cell_size(std::size_t clusters) const {
@@ -384,6 +487,7 @@ struct Simulation::Engine {
         validate_now();
         validated_at = counters.events;
       }
+      if (options.between_events && counters.events % kProgressEvery == 0) options.between_events();
       if (queue.empty()) return StopReason::no_more_events;
       if (counters.events >= options.max_events) return StopReason::max_events;
       if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
@@ -516,6 +620,7 @@ struct Simulation::Engine {
   std::vector<TimeSample> series;
   double next_sample = 0.0;
   int sample_index = 0;
+  bool stop_sample = false;  // the last sample marks where a phase stopped early
   double kinetic = 0.0;
 
   Vec2 initial_momentum = Vec2::Zero();
@@ -594,9 +699,15 @@ StopReason Simulation::aggregate() {
     e.record_sample(e.now);
     e.next_sample = e.now + e.options.first_sample_time;
     e.sample_index = 0;
+  } else if (e.stop_sample) {
+    e.series.pop_back();  // continuing: the sample of the stop is not on the grid
   }
+  e.stop_sample = false;
   const StopReason reason = e.run(&Engine::one_cluster, "aggregate");
-  if (e.series.back().time != e.now) e.record_sample(e.now);
+  if (e.series.back().time != e.now) {
+    e.record_sample(e.now);
+    e.stop_sample = reason != StopReason::done;
+  }
   return reason;
 }
 
@@ -650,6 +761,33 @@ double Simulation::parallel_seconds() const { return engine_->parallel_seconds; 
 double Simulation::kinetic_energy() const { return engine_->kinetic_energy(); }
 Vec2 Simulation::momentum() const { return engine_->momentum(); }
 void Simulation::validate() const { engine_->validate(); }
+
+namespace {
+constexpr std::uint32_t kStateFormat = 1;
+}
+
+std::string Simulation::save() const {
+  ArchiveWriter out;
+  out.value(kStateFormat);
+  engine_->save(out);
+  return out.bytes();
+}
+
+std::unique_ptr<Simulation> Simulation::load(std::string_view bytes, SimulationOptions options) {
+  ArchiveReader in(bytes);
+  if (in.value<std::uint32_t>() != kStateFormat) throw ArchiveError("unknown state format");
+  const auto n = in.value<std::uint64_t>();
+  const auto box = in.value<double>();
+  const auto rule = in.value<CollisionRule>();
+  if (n == 0 || n >= kNull || !(box > 0.0) || !std::isfinite(box) ||
+      (rule != CollisionRule::elastic && rule != CollisionRule::sticking))
+    throw ArchiveError("bad header");
+  if (n > bytes.size()) throw ArchiveError("truncated (fewer bytes than particles)");
+  std::unique_ptr<Simulation> sim(new Simulation());
+  sim->engine_ = std::make_unique<Engine>(static_cast<std::size_t>(n), box, rule, std::move(options), Engine::Unpredicted{});
+  sim->engine_->load(in);
+  return sim;
+}
 
 std::string Simulation::state_hash() const {
   const ParticleState s = state();

@@ -6,7 +6,9 @@ target_include_directories(fractal_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fractal_reference PUBLIC fractal::engine)
 
 set(FRACTAL_UNIT_TESTS
+  analysis_test
   broad_phase_test
+  checkpoint_test
   cluster_tree_test
   contact_time_test
   event_queue_test
@@ -36,3 +38,5 @@ set_tests_properties(determinism_cli_test PROPERTIES LABELS determinism)
 # The command line, as a user runs it: exit codes, error lines, output files.
 add_test(NAME cli_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:fractal-ed>)
 set_tests_properties(cli_test PROPERTIES LABELS cli)
+add_test(NAME analyze_cli_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/analyze_cli_test.sh $<TARGET_FILE:fractal-ed>)
+set_tests_properties(analyze_cli_test PROPERTIES LABELS cli)

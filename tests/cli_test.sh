@@ -103,6 +103,28 @@ else
   fail "SIGINT: status $status, $(cat "$work/int.err")"
 fi
 
+# Ctrl-C with --checkpoint, then resume with another thread count: the hash of the run
+# without a break. A damaged checkpoint is one clear line.
+"$bin" simulate --particles 300000 --thermalize-collisions 0 --quiet --threads 1 --out "$work/whole" > /dev/null
+"$bin" simulate --particles 300000 --thermalize-collisions 0 --quiet --threads 1 --checkpoint "$work/run.ckpt" \
+  --out "$work/cut" > /dev/null 2> "$work/cut.err" &
+pid=$!
+for _ in $(seq 1 100); do [ -s "$work/cut/initial.csv" ] && break; sleep 0.1; done
+sleep 0.3
+kill -INT "$pid"
+wait "$pid"
+status=$?
+grep -q "fractal-ed resume" "$work/cut.err" && [ "$status" -eq 130 ] && pass "SIGINT names the resume command" ||
+  fail "SIGINT with checkpoint: status $status, $(cat "$work/cut.err")"
+"$bin" resume "$work/run.ckpt" --threads 2 --quiet > /dev/null
+h1=$(python3 -c "import json;print(json.load(open('$work/whole/summary.json'))['state_hash'])")
+h2=$(python3 -c "import json;print(json.load(open('$work/cut/summary.json'))['state_hash'])")
+[ "$h1" = "$h2" ] && pass "resume reproduces the uninterrupted hash" || fail "resume hash $h2 != $h1"
+grep -q '"resumed": true' "$work/cut/summary.json" && pass "summary says resumed" || fail "resumed flag"
+head -c 1000 "$work/run.ckpt" > "$work/short.ckpt"
+expect_error "truncated checkpoint" resume "$work/short.ckpt"
+expect_error "not a checkpoint" resume "$work/nan.csv"
+
 # speedup: same hash at each thread count, table and plot written.
 if "$bin" speedup --particles 500 --packing-fraction 0.3 --threads-list 1,2,3 --quiet --out "$work/speed" > "$work/speed.out"; then
   pass "speedup exits 0"

@@ -10,6 +10,7 @@
 #include <span>
 #include <vector>
 
+#include "fractal/archive.hpp"
 #include "fractal/vec.hpp"
 
 namespace fractal {
@@ -43,6 +44,10 @@ class BroadPhase {
   void query(std::span<const Box> boxes, std::vector<std::uint32_t>& out) const;
 
   std::size_t entry_count() const { return entries_.size() - free_entries_.size(); }
+
+  void save(ArchiveWriter& out) const;
+  // Restores a grid saved from one of the same box and cluster count.
+  void load(ArchiveReader& in);
 
  private:
   struct Entry {  // 20 bytes

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "fractal/archive.hpp"
 #include "fractal/vec.hpp"
 
 namespace fractal {
@@ -29,6 +30,7 @@ class ClusterForest {
   explicit ClusterForest(std::size_t particles);
 
   std::size_t leaf_count() const { return leaf_count_; }
+  std::size_t node_count() const { return nodes_.size(); }
   bool is_leaf(std::uint32_t node) const { return node < leaf_count_; }
   const Node& node(std::uint32_t index) const { return nodes_[index]; }
   // The body offset of particle p.
@@ -45,6 +47,9 @@ class ClusterForest {
 
   // Checks enclosure, parent links and heights below `root`; throws std::logic_error.
   void validate(std::uint32_t root) const;
+
+  void save(ArchiveWriter& out) const;
+  void load(ArchiveReader& in);
 
  private:
   std::uint32_t allocate_internal();

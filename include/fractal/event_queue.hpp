@@ -56,6 +56,10 @@ class EventQueue {
     heap_[i] = e;
   }
 
+  // The heap as stored; restore() takes back exactly what heap() gave.
+  const std::vector<Event>& heap() const { return heap_; }
+  void restore(std::vector<Event> heap) { heap_ = std::move(heap); }
+
   Event pop() {
     const Event top = heap_.front();
     const Event last = heap_.back();

@@ -9,6 +9,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fractal/particle_state.hpp"
@@ -72,6 +73,9 @@ struct SimulationOptions {
   std::uint64_t validate_every = 0;
   // Called every few thousand events; the caller decides whether to print.
   std::function<void(const Progress&)> progress;
+  // Called every few thousand events between two events, when the state is whole (save()
+  // may be called from it): periodic checkpoints.
+  std::function<void()> between_events;
   // Time-series sampling: samples_per_decade log-spaced samples from first_sample_time.
   double first_sample_time = 1e-2;
   int samples_per_decade = 10;
@@ -115,9 +119,18 @@ class Simulation {
   // Checks every internal invariant; throws std::logic_error naming the first breach.
   void validate() const;
 
+  // The whole state, from which load() continues exactly as this run would have: the same
+  // events, the same bytes. Taken between events (after a phase stopped).
+  std::string save() const;
+  // Throws ArchiveError (archive.hpp) for bytes that are not a state saved by save().
+  // Run-time options (progress, interrupt, limits, validation) come from `options`;
+  // log_merges and the sampling grid come from the saved state.
+  static std::unique_ptr<Simulation> load(std::string_view bytes, SimulationOptions options);
+
   struct Engine;
 
  private:
+  Simulation() = default;
   std::unique_ptr<Engine> engine_;
 };
 

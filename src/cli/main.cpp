@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <memory>
 
+#include "analyze_command.hpp"
 #include "fractal/initial_state.hpp"
 #include "simulate_command.hpp"
 #include "speedup_command.hpp"
@@ -41,13 +42,18 @@ void install_signal_handlers() {
 }
 
 // Exit status and message after a run that a signal stopped.
-int report_interrupt(const std::string& out, bool wrote_outputs) {
+int report_interrupt(const std::string& out, bool wrote_outputs, const std::string& checkpoint) {
   const int signal = interrupt_signal;
   const char* name = signal == SIGTERM ? "SIGTERM" : "SIGINT";
-  if (wrote_outputs) {
+  if (wrote_outputs && !checkpoint.empty()) {
     std::fprintf(stderr,
-                 "fractal-ed: interrupted by %s: aggregation stopped after the current event; the state so far is "
-                 "in %s (summary.json says stop: interrupted; resuming is not available yet)\n",
+                 "fractal-ed: interrupted by %s: stopped after the current event, the state so far is in %s and in "
+                 "the checkpoint; continue with: fractal-ed resume %s\n",
+                 name, out.c_str(), checkpoint.c_str());
+  } else if (wrote_outputs) {
+    std::fprintf(stderr,
+                 "fractal-ed: interrupted by %s: stopped after the current event, the state so far is in %s "
+                 "(run with --checkpoint FILE to be able to resume)\n",
                  name, out.c_str());
   } else {
     std::fprintf(stderr, "fractal-ed: interrupted by %s during thermalization; nothing written to %s\n", name,
@@ -147,6 +153,39 @@ int main(int argc, char** argv) {
       "timeseries.csv (and merges.csv) to --out.");
   simulate_flags.add_to(sim, true);
   sim->add_option("--out", simulate_flags.options.out, "Output directory (created if missing)")->default_val("out");
+  sim->add_option("--checkpoint", simulate_flags.options.checkpoint,
+                  "Checkpoint file: the whole aggregation state, written atomically every --checkpoint-every "
+                  "seconds, on SIGINT/SIGTERM and when a limit stops the run; continue with `fractal-ed resume FILE`");
+  sim->add_option("--checkpoint-every", simulate_flags.options.checkpoint_every,
+                  "Seconds of wall time between checkpoints")
+      ->default_val(600)
+      ->check(CLI::PositiveNumber);
+
+  fractal::cli::ResumeOverrides resume;
+  std::string resume_file;
+  resume.threads = tbb::info::default_concurrency();
+  CLI::App* resume_cmd = app.add_subcommand(
+      "resume", "Continue a run from its checkpoint to the end: the final state hash equals that of the run "
+                "without interruption, for any --threads. Writes the outputs to the run's --out (or --out).");
+  resume_cmd->add_option("checkpoint", resume_file, "Checkpoint file written by simulate --checkpoint")
+      ->required()
+      ->check(CLI::ExistingFile);
+  resume_cmd->add_option("--out", resume.out, "Output directory (default: the run's own)");
+  resume_cmd->add_option("--threads", resume.threads, "Worker threads (default: all hardware threads)")
+      ->check(CLI::Range(1, 4096))
+      ->default_str(std::to_string(resume.threads));
+  resume_cmd->add_option("--checkpoint-every", resume.checkpoint_every, "Seconds of wall time between checkpoints")
+      ->default_val(600)
+      ->check(CLI::PositiveNumber);
+  resume_cmd->add_option("--max-time", resume.max_time, "Stop again before the first event later than this time")
+      ->check(CLI::PositiveNumber);
+  resume_cmd->add_option("--max-events", resume.max_events, "Stop again after this many more events")
+      ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+  resume_cmd->add_option("--validate", resume.validate_every, "Validation mode every EVERY events (default 1000)")
+      ->expected(0, 1)
+      ->default_str("1000")
+      ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+  resume_cmd->add_flag("-q,--quiet", resume.quiet, "No progress display on stderr");
 
   SceneFlags speedup_flags;
   std::vector<int> threads_list{1, 2};
@@ -163,6 +202,21 @@ int main(int argc, char** argv) {
   speed->add_option("--out", speedup_flags.options.out, "Output directory for speedup.csv and speedup.png")
       ->default_val("out/speedup");
 
+  std::string analyze_dir;
+  std::uint32_t analyze_centres = 10;
+  std::uint64_t analyze_seed = 1;
+  CLI::App* analyze = app.add_subcommand(
+      "analyze",
+      "Recompute the observables of a finished run from OUTDIR/final.csv, summary.json and timeseries.csv: "
+      "fractal dimension of the largest cluster (the paper's counting method; centres anywhere, in the inner and "
+      "in the outer third), mass-radius over clusters, power laws of mean cluster size and kinetic energy. "
+      "Writes OUTDIR/analysis.json and OUTDIR/mass_radius.csv.");
+  analyze->add_option("outdir", analyze_dir, "Output directory of a simulate run")->required();
+  analyze->add_option("--centres", analyze_centres, "Number K of randomly chosen centres per centre set")
+      ->default_val(10)
+      ->check(CLI::Range(1u, 1000000u));
+  analyze->add_option("--seed", analyze_seed, "Seed of the mt19937_64 that picks the centres")->default_val(1);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -172,7 +226,11 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::string where = sim->parsed() ? "simulate " : speed->parsed() ? "speedup " : "";
+    std::string where = sim->parsed()          ? "simulate "
+                        : speed->parsed()        ? "speedup "
+                        : analyze->parsed()      ? "analyze "
+                        : resume_cmd->parsed()   ? "resume "
+                                                 : "";
     return fail(std::string(e.what()) + " (see fractal-ed " + where + "--help)");
   }
 
@@ -185,8 +243,19 @@ int main(int argc, char** argv) {
       const tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
                                         static_cast<std::size_t>(o.threads));
       const int status = fractal::cli::run_simulate(o);
-      return interrupted.load() ? report_interrupt(o.out, status == 0) : status;
+      return interrupted.load() ? report_interrupt(o.out, status == 0, o.checkpoint) : status;
     }
+    if (*resume_cmd) {
+      install_signal_handlers();
+      resume.interrupt = &interrupted;
+      const tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
+                                        static_cast<std::size_t>(resume.threads));
+      const int status = fractal::cli::run_resume(resume_file, resume);
+      return interrupted.load() ? report_interrupt(resume.out.empty() ? "the run's output directory" : resume.out,
+                                                   status == 0, resume_file)
+                                : status;
+    }
+    if (*analyze) return fractal::cli::run_analyze(analyze_dir, analyze_centres, analyze_seed);
     if (*speed) {
       if (const std::string error = speedup_flags.finish(); !error.empty()) return fail(error);
       return fractal::cli::run_speedup(speedup_flags.options, threads_list);

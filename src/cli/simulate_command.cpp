@@ -6,8 +6,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <nlohmann/json.hpp>
 
+#include "fractal/archive.hpp"
+#include "fractal/checkpoint.hpp"
 #include "fractal/output_files.hpp"
 #include "fractal/simulation.hpp"
 #include "fractal/spatial_order.hpp"
@@ -48,6 +51,10 @@ double mean_speed(const ParticleState& s) {
 
 }  // namespace
 
+namespace {
+std::function<void()> checkpoint_hook(const SimulateOptions& o, const SceneRun& r);
+}  // namespace
+
 SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
                    const std::function<void(const ParticleState&)>& on_initial) {
   SceneRun r;
@@ -80,6 +87,9 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
       r.thermalize_seconds = seconds_since(t0);
     }
   }
+  r.particles = r.initial.size();
+  r.box_size = r.initial.box_size;
+  r.mean_speed_initial = mean_speed(r.initial);
   if (r.thermal_stop == StopReason::interrupted) return r;
   if (on_initial) on_initial(r.initial);
 
@@ -92,6 +102,7 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   options.max_events = o.max_events;
   options.validate_every = o.validate_every;
   options.interrupt = o.interrupt;
+  options.between_events = checkpoint_hook(o, r);
   r.sim = std::make_unique<Simulation>(r.initial, CollisionRule::sticking, options);
   r.stop = r.sim->aggregate();
   progress.finish_phase();
@@ -103,6 +114,99 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   return r;
 }
 
+namespace {
+
+// The run's parameters and thermalization record, as a checkpoint carries them.
+nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
+  nlohmann::json c = {{"particles", r.particles},
+                      {"box_size", r.box_size},
+                      {"seed", o.seed},
+                      {"lattice", to_string(o.lattice)},
+                      {"thermalize_collisions", o.thermalize_collisions},
+                      {"initial_file", o.initial_file},
+                      {"out", o.out},
+                      {"log_merges", o.log_merges},
+                      {"mean_speed_initial", r.mean_speed_initial},
+                      {"thermalize_stop", static_cast<int>(r.thermal_stop)},
+                      {"thermalize_seconds", r.thermalize_seconds},
+                      {"thermal_parallel_seconds", r.thermal_parallel_seconds},
+                      {"aggregate_seconds", r.aggregate_seconds}};
+  c["thermal_counters"] = to_json(r.thermal_counters);
+  return c;
+}
+
+void save_checkpoint(const SimulateOptions& o, const SceneRun& r) {
+  write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save()});
+}
+
+// Periodic checkpoints from inside the event loop, at most every checkpoint_every seconds.
+std::function<void()> checkpoint_hook(const SimulateOptions& o, const SceneRun& r) {
+  if (o.checkpoint.empty()) return {};
+  auto last = std::make_shared<Clock::time_point>(Clock::now());
+  return [&o, &r, last] {
+    if (seconds_since(*last) < o.checkpoint_every || !r.sim) return;
+    save_checkpoint(o, r);
+    *last = Clock::now();
+  };
+}
+
+}  // namespace
+
+// 4. Outputs of a run that reached the end of aggregation or stopped early.
+void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_seconds) {
+  const std::string dir = o.out + "/";
+  const Simulation& sim = *r.sim;
+  const ParticleState final_state = sim.state();
+  const std::vector<std::uint32_t> cluster_of = sim.cluster_ids();
+  write_atomically(dir + "final.csv", [&](std::ostream& out) { write_final_csv(out, final_state, cluster_of); });
+  write_atomically(dir + "timeseries.csv", [&](std::ostream& out) { write_time_series_csv(out, sim.time_series()); });
+  if (o.log_merges) {
+    write_atomically(dir + "merges.csv", [&](std::ostream& out) { write_merges_csv(out, sim.merges()); });
+  }
+  const SimulationCounters& c = sim.counters();
+  const SimulationCounters& t = r.thermal_counters;
+  const std::string hash = sim.state_hash();
+  const std::uint64_t rss = peak_rss_bytes();
+  const double nu = packing_fraction(r.particles, r.box_size);
+  nlohmann::ordered_json summary = {
+      {"version", FRACTAL_VERSION},
+      {"particles", r.particles},
+      {"box_size", r.box_size},
+      {"packing_fraction", nu},
+      {"seed", o.seed},
+      {"threads", o.threads},
+      {"lattice", o.initial_file.empty() ? to_string(o.lattice) : "file"},
+      {"initial_file", o.initial_file},
+      {"thermalize_collisions", o.initial_file.empty() ? o.thermalize_collisions : 0},
+      {"thermalize_stop", to_string(r.thermal_stop)},
+      {"mean_speed_initial", r.mean_speed_initial},
+      {"final_time", sim.time()},
+      {"clusters", sim.cluster_count()},
+      {"stop", to_string(r.stop)},
+      {"resumed", r.resumed},
+      {"merges", c.merges},
+      {"elastic_collisions", t.elastic_collisions},
+      {"events", t.events + c.events},
+      {"counters", {{"thermalize", to_json(t)}, {"aggregate", to_json(c)}}},
+      {"wall_seconds", {{"thermalize", r.thermalize_seconds}, {"aggregate", r.aggregate_seconds}, {"total", total_seconds},
+                        {"parallel_prediction", r.thermal_parallel_seconds + sim.parallel_seconds()}}},
+      {"peak_rss_bytes", rss},
+      {"bytes_per_particle", static_cast<double>(rss) / static_cast<double>(r.particles)},
+      {"state_hash", hash},
+  };
+  write_atomically(dir + "summary.json", [&](std::ostream& out) { out << summary.dump(2) << '\n'; });
+
+  std::printf(
+      "fractal-ed %s: %zu particles in a box of side %.6g (packing fraction %.4g, %s start, seed %llu). "
+      "Thermalization: %llu elastic collisions in %.2f s. Aggregation: %llu merges to %zu cluster%s at time %.6g "
+      "in %.2f s (%llu events, %llu stale). Peak memory %.1f MB; state hash %s; outputs in %s\n",
+      FRACTAL_VERSION, r.particles, r.box_size, nu, o.initial_file.empty() ? to_string(o.lattice) : "file",
+      static_cast<unsigned long long>(o.seed), static_cast<unsigned long long>(t.elastic_collisions),
+      r.thermalize_seconds, static_cast<unsigned long long>(c.merges), sim.cluster_count(),
+      sim.cluster_count() == 1 ? "" : "s", sim.time(), r.aggregate_seconds, static_cast<unsigned long long>(c.events),
+      static_cast<unsigned long long>(c.stale_events), static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
+}
+
 int run_simulate(const SimulateOptions& o) {
   const auto start = Clock::now();
   ensure_output_directory(o.out);
@@ -112,63 +216,75 @@ int run_simulate(const SimulateOptions& o) {
     write_atomically(dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
   });
   if (!r.sim) return 1;  // interrupted while thermalizing: nothing of the aggregation to write
-  const ParticleState& initial = r.initial;
-  const Simulation& sim = *r.sim;
-  const StopReason stop = r.stop;
-  const auto& thermal_counters = r.thermal_counters;
-  const double thermalize_seconds = r.thermalize_seconds, aggregate_seconds = r.aggregate_seconds;
-  const double thermal_parallel_seconds = r.thermal_parallel_seconds;
-  const StopReason thermal_stop = r.thermal_stop;
+  if (!o.checkpoint.empty() && r.stop != StopReason::done) save_checkpoint(o, r);
+  write_outputs(o, r, seconds_since(start));
+  return 0;
+}
 
-  // 4. Outputs.
-  const ParticleState final_state = sim.state();
-  const std::vector<std::uint32_t> cluster_of = sim.cluster_ids();
-  write_atomically(dir + "final.csv", [&](std::ostream& out) { write_final_csv(out, final_state, cluster_of); });
-  write_atomically(dir + "timeseries.csv", [&](std::ostream& out) { write_time_series_csv(out, sim.time_series()); });
-  if (o.log_merges) {
-    write_atomically(dir + "merges.csv", [&](std::ostream& out) { write_merges_csv(out, sim.merges()); });
+int run_resume(const std::string& path, const ResumeOverrides& overrides) {
+  const auto start = Clock::now();
+  const Checkpoint checkpoint = read_checkpoint(path);
+  SimulateOptions o;
+  SceneRun r;
+  try {
+    const nlohmann::json c = nlohmann::json::parse(checkpoint.context);
+    r.particles = c.at("particles").get<std::size_t>();
+    r.box_size = c.at("box_size").get<double>();
+    o.seed = c.at("seed").get<std::uint64_t>();
+    o.lattice = c.at("lattice").get<std::string>() == "hexagonal" ? Lattice::hexagonal : Lattice::square;
+    o.thermalize_collisions = c.at("thermalize_collisions").get<std::uint32_t>();
+    o.initial_file = c.at("initial_file").get<std::string>();
+    o.out = c.at("out").get<std::string>();
+    o.log_merges = c.at("log_merges").get<bool>();
+    r.mean_speed_initial = c.at("mean_speed_initial").get<double>();
+    r.thermal_stop = static_cast<StopReason>(c.at("thermalize_stop").get<int>());
+    r.thermalize_seconds = c.at("thermalize_seconds").get<double>();
+    r.thermal_parallel_seconds = c.at("thermal_parallel_seconds").get<double>();
+    r.aggregate_seconds = c.at("aggregate_seconds").get<double>();
+    const nlohmann::json& t = c.at("thermal_counters");
+    SimulationCounters& tc = r.thermal_counters;
+    for (auto [name, field] : {std::pair{"events", &tc.events}, {"stale_events", &tc.stale_events},
+                               {"elastic_collisions", &tc.elastic_collisions}, {"merges", &tc.merges},
+                               {"refreshes", &tc.refreshes}, {"predictions", &tc.predictions},
+                               {"candidate_pairs", &tc.candidate_pairs}, {"node_pairs", &tc.node_pairs},
+                               {"grid_rebuilds", &tc.grid_rebuilds}, {"parallel_predictions", &tc.parallel_predictions}}) {
+      *field = t.at(name).get<std::uint64_t>();
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path + ": malformed checkpoint context: " + e.what());
   }
-  const SimulationCounters& c = sim.counters();
-  const std::string hash = sim.state_hash();
-  const double total_seconds = seconds_since(start);
-  const std::uint64_t rss = peak_rss_bytes();
-  nlohmann::ordered_json summary = {
-      {"version", FRACTAL_VERSION},
-      {"particles", initial.size()},
-      {"box_size", initial.box_size},
-      {"packing_fraction", packing_fraction(initial.size(), initial.box_size)},
-      {"seed", o.seed},
-      {"threads", o.threads},
-      {"lattice", o.initial_file.empty() ? to_string(o.lattice) : "file"},
-      {"initial_file", o.initial_file},
-      {"thermalize_collisions", o.initial_file.empty() ? o.thermalize_collisions : 0},
-      {"thermalize_stop", to_string(thermal_stop)},
-      {"mean_speed_initial", mean_speed(initial)},
-      {"final_time", sim.time()},
-      {"clusters", sim.cluster_count()},
-      {"stop", to_string(stop)},
-      {"merges", c.merges},
-      {"elastic_collisions", thermal_counters.elastic_collisions},
-      {"events", thermal_counters.events + c.events},
-      {"counters", {{"thermalize", to_json(thermal_counters)}, {"aggregate", to_json(c)}}},
-      {"wall_seconds", {{"thermalize", thermalize_seconds}, {"aggregate", aggregate_seconds}, {"total", total_seconds},
-                        {"parallel_prediction", thermal_parallel_seconds + sim.parallel_seconds()}}},
-      {"peak_rss_bytes", rss},
-      {"bytes_per_particle", static_cast<double>(rss) / static_cast<double>(initial.size())},
-      {"state_hash", hash},
-  };
-  write_atomically(dir + "summary.json", [&](std::ostream& out) { out << summary.dump(2) << '\n'; });
+  if (!overrides.out.empty()) o.out = overrides.out;
+  o.threads = overrides.threads;
+  o.quiet = overrides.quiet;
+  o.max_time = overrides.max_time;
+  o.max_events = overrides.max_events;
+  o.validate_every = overrides.validate_every;
+  o.interrupt = overrides.interrupt;
+  o.checkpoint = path;
+  o.checkpoint_every = overrides.checkpoint_every;
+  ensure_output_directory(o.out);
 
-  std::printf(
-      "fractal-ed %s: %zu particles in a box of side %.6g (packing fraction %.4g, %s start, seed %llu). "
-      "Thermalization: %llu elastic collisions in %.2f s. Aggregation: %llu merges to %zu cluster%s at time %.6g "
-      "in %.2f s (%llu events, %llu stale). Peak memory %.1f MB; state hash %s; outputs in %s\n",
-      FRACTAL_VERSION, initial.size(), initial.box_size, packing_fraction(initial.size(), initial.box_size),
-      o.initial_file.empty() ? to_string(o.lattice) : "file", static_cast<unsigned long long>(o.seed),
-      static_cast<unsigned long long>(thermal_counters.elastic_collisions), thermalize_seconds,
-      static_cast<unsigned long long>(c.merges), sim.cluster_count(), sim.cluster_count() == 1 ? "" : "s", sim.time(),
-      aggregate_seconds, static_cast<unsigned long long>(c.events), static_cast<unsigned long long>(c.stale_events),
-      static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
+  ProgressLine progress(!o.quiet);
+  SimulationOptions options;
+  options.progress = [&progress](const Progress& p) { progress.update(p); };
+  options.between_events = checkpoint_hook(o, r);
+  options.max_time = o.max_time;
+  options.max_events = o.max_events;
+  options.validate_every = o.validate_every;
+  options.interrupt = o.interrupt;
+  try {
+    r.sim = Simulation::load(checkpoint.state, options);
+  } catch (const ArchiveError& e) {
+    throw InputError(path + ": malformed checkpoint state: " + e.what());
+  }
+  if (r.sim->particle_count() != r.particles) throw InputError(path + ": checkpoint context and state disagree");
+  r.resumed = true;
+  const auto t0 = Clock::now();
+  r.stop = r.sim->aggregate();
+  progress.finish_phase();
+  r.aggregate_seconds += seconds_since(t0);
+  if (r.stop != StopReason::done) save_checkpoint(o, r);
+  write_outputs(o, r, seconds_since(start));
   return 0;
 }
 

@@ -33,6 +33,20 @@ struct SimulateOptions {
   std::uint64_t max_events = UINT64_MAX;                      // per phase
   std::uint64_t validate_every = 0;                           // 0: no validation mode
   const std::atomic<bool>* interrupt = nullptr;               // set by SIGINT/SIGTERM
+  std::string checkpoint;                                     // "" : no checkpoints
+  double checkpoint_every = 600.0;                            // wall-clock seconds
+};
+
+// What `resume` may change about a run; the rest comes from the checkpoint.
+struct ResumeOverrides {
+  std::string out;  // "" : the run's own output directory
+  int threads = 1;
+  bool quiet = false;
+  double max_time = std::numeric_limits<double>::infinity();
+  std::uint64_t max_events = UINT64_MAX;
+  std::uint64_t validate_every = 0;
+  double checkpoint_every = 600.0;
+  const std::atomic<bool>* interrupt = nullptr;
 };
 
 // A scene run to the end of aggregation: what simulate writes and speedup times.
@@ -45,6 +59,10 @@ struct SceneRun {
   double thermalize_seconds = 0.0;
   double aggregate_seconds = 0.0;
   double thermal_parallel_seconds = 0.0;
+  std::size_t particles = 0;
+  double box_size = 0.0;
+  double mean_speed_initial = 0.0;
+  bool resumed = false;
 };
 
 // Builds the initial state, thermalizes and aggregates; on_initial (if set) sees the state
@@ -55,5 +73,9 @@ SceneRun run_scene(const SimulateOptions& options, ProgressLine& progress,
 // Returns 0 when every output was written, 1 when an interrupt during thermalization left
 // nothing to write; throws InputError for errors the user caused.
 int run_simulate(const SimulateOptions& options);
+
+// Continues the run saved in a checkpoint to its end (or the next stop) and writes every
+// output, as the uninterrupted run would have: the same state hash.
+int run_resume(const std::string& checkpoint, const ResumeOverrides& overrides);
 
 }  // namespace fractal::cli

@@ -1,0 +1,24 @@
+// Checkpoint files: the saved engine state plus the run's context (its parameters, as JSON
+// text), framed by a magic string, a format version, the payload length and an XXH3-64
+// checksum of the payload. Written to a temporary file, fsync'ed and renamed, so a
+// checkpoint on disk is always complete; a truncated or altered one is rejected.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+namespace fractal {
+
+struct Checkpoint {
+  std::string context;  // JSON written by the command line
+  std::string state;    // Simulation::save()
+};
+
+// Throws InputError naming the file on any failure; an existing checkpoint stays intact.
+void write_checkpoint(const std::string& path, const Checkpoint& checkpoint);
+
+// Throws InputError naming the file and what is wrong (not a checkpoint, other format
+// version, truncated, checksum mismatch).
+Checkpoint read_checkpoint(const std::string& path);
+
+}  // namespace fractal

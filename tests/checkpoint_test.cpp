@@ -1,0 +1,105 @@
+// Checkpoints: a run saved part way and continued (with another thread count) ends in the
+// same state as the run without a break; damaged checkpoint files are clear errors.
+#include "fractal/checkpoint.hpp"
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <unistd.h>
+
+#include "fractal/archive.hpp"
+#include "fractal/initial_state.hpp"
+#include "fractal/simulation.hpp"
+
+namespace fractal {
+namespace {
+
+ParticleState scene(std::size_t n, double nu) {
+  ParticleState s = make_lattice(n, box_size_for(n, nu), Lattice::square);
+  assign_random_velocities(s, 21);
+  return s;
+}
+
+TEST(SaveLoad, ContinuingFromAnyStopGivesTheSameRun) {
+  const ParticleState start = scene(4000, 0.2);
+  SimulationOptions options;
+  options.log_merges = true;
+  Simulation whole(start, CollisionRule::sticking, options);
+  whole.aggregate();
+  const std::uint64_t events = whole.counters().events;
+  for (const std::uint64_t stop_after : {std::uint64_t{1}, events / 3, events - 2}) {
+    SimulationOptions limited = options;
+    limited.max_events = stop_after;
+    Simulation first(start, CollisionRule::sticking, limited);
+    ASSERT_EQ(first.aggregate(), StopReason::max_events);
+    const std::string bytes = first.save();
+    const tbb::global_control threads(tbb::global_control::max_allowed_parallelism, 2);
+    std::unique_ptr<Simulation> rest = Simulation::load(bytes, SimulationOptions{});
+    ASSERT_EQ(rest->aggregate(), StopReason::done);
+    EXPECT_EQ(rest->state_hash(), whole.state_hash()) << "stopped after " << stop_after;
+    EXPECT_EQ(rest->merges().size(), whole.merges().size());
+    ASSERT_EQ(rest->time_series().size(), whole.time_series().size());
+    for (std::size_t i = 0; i < whole.time_series().size(); ++i) {
+      EXPECT_EQ(rest->time_series()[i].time, whole.time_series()[i].time);
+    }
+  }
+}
+
+TEST(SaveLoad, TruncatedStateIsAnArchiveError) {
+  Simulation sim(scene(500, 0.1), CollisionRule::sticking);
+  const std::string bytes = sim.save();
+  for (const std::size_t keep : {std::size_t{0}, std::size_t{3}, bytes.size() / 2, bytes.size() - 1}) {
+    EXPECT_THROW(Simulation::load(std::string_view(bytes).substr(0, keep), {}), ArchiveError) << keep;
+  }
+}
+
+class CheckpointFile : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    path_ = ::testing::TempDir() + "fractal_checkpoint_" + std::to_string(::getpid()) + ".ckpt";
+  }
+  void TearDown() override { std::remove(path_.c_str()); }
+  std::string contents() const {
+    std::ifstream in(path_, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  }
+  void overwrite(const std::string& bytes) const { std::ofstream(path_, std::ios::binary) << bytes; }
+  std::string error() const {
+    try {
+      read_checkpoint(path_);
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "";
+  }
+  std::string path_;
+};
+
+TEST_F(CheckpointFile, RoundTrips) {
+  write_checkpoint(path_, {"{\"a\":1}", std::string("state\0bytes", 11)});
+  const Checkpoint c = read_checkpoint(path_);
+  EXPECT_EQ(c.context, "{\"a\":1}");
+  EXPECT_EQ(c.state, std::string("state\0bytes", 11));
+}
+
+TEST_F(CheckpointFile, DamageIsDetected) {
+  write_checkpoint(path_, {"{}", std::string(1000, 'x')});
+  const std::string good = contents();
+  overwrite(good.substr(0, good.size() - 10));
+  EXPECT_NE(error().find("truncated"), std::string::npos) << error();
+  std::string flipped = good;
+  flipped[600] ^= 0x20;
+  overwrite(flipped);
+  EXPECT_NE(error().find("checksum"), std::string::npos) << error();
+  overwrite("x,y,vx,vy\n1,2,3,4\n");
+  EXPECT_NE(error().find("not a fractal-ed checkpoint"), std::string::npos) << error();
+  overwrite("");
+  EXPECT_NE(error().find("not a fractal-ed checkpoint"), std::string::npos) << error();
+  EXPECT_EQ(error().find('\n'), std::string::npos);
+}
+
+}  // namespace
+}  // namespace fractal
