@@ -78,36 +78,7 @@ struct Simulation::Engine {
   };
   static_assert(sizeof(Motion) == 64);
 
-  Engine(const ParticleState& initial, CollisionRule rule_, SimulationOptions options_)
-      : box(initial.box_size),
-        rule(rule_),
-        options(std::move(options_)),
-        n(initial.size()),
-        forest(n),
-        cluster_of(n),
-        next_member(n, kNull),
-        motion(n),
-        first_member(n),
-        last_member(n),
-        live(n),
-        grid(box, target_cell_size(n), n),
-        batch_stamp(n, 0),
-        collisions_of(n, 0),
-        below_target(0) {
-    for (std::uint32_t p = 0; p < n; ++p) {
-      cluster_of[p] = p;
-      first_member[p] = last_member[p] = p;
-      motion[p] = {wrap(initial.position[p], box), initial.velocity[p], 0.0, 0.0, 1, p, 0};
-    }
-    initial_momentum = momentum();
-    for (std::uint32_t p = 0; p < n; ++p) momentum_scale += initial.velocity[p].norm();
-    kinetic = kinetic_energy();
-    clusters_at_grid = live;
-    queue.reserve(4 * n);
-    predict_all();
-  }
-
-  // An engine whose state load() fills in: sized for n particles, nothing predicted.
+  // An engine sized for n particles with nothing predicted yet: load() fills in its state.
   struct Unpredicted {};
   Engine(std::size_t particles, double box_size, CollisionRule rule_, SimulationOptions options_, Unpredicted)
       : box(box_size),
@@ -125,6 +96,22 @@ struct Simulation::Engine {
         batch_stamp(n, 0),
         collisions_of(n, 0),
         below_target(0) {}
+
+  // Every particle its own cluster, then every cluster predicted.
+  Engine(const ParticleState& initial, CollisionRule rule_, SimulationOptions options_)
+      : Engine(initial.size(), initial.box_size, rule_, std::move(options_), Unpredicted{}) {
+    for (std::uint32_t p = 0; p < n; ++p) {
+      cluster_of[p] = p;
+      first_member[p] = last_member[p] = p;
+      motion[p] = {wrap(initial.position[p], box), initial.velocity[p], 0.0, 0.0, 1, p, 0};
+    }
+    initial_momentum = momentum();
+    for (std::uint32_t p = 0; p < n; ++p) momentum_scale += initial.velocity[p].norm();
+    kinetic = kinetic_energy();
+    clusters_at_grid = live;
+    queue.reserve(4 * n);
+    predict_all();
+  }
 
   void save(ArchiveWriter& out) const {
     out.value<std::uint64_t>(n);

@@ -75,8 +75,10 @@ expect_error "missing initial file" simulate --initial "$work/none.csv" --box-si
 expect_error "initial without box" simulate --initial "$work/nan.csv" --out "$work/e"
 expect_error "NaN in initial" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e"
 expect_error "missing column" simulate --initial "$work/nocol.csv" --box-size 10 --out "$work/e"
+expect_error "more particles than memory holds" simulate --particles 4000000000 --out "$work/e"
+expect_error "negative thermalization count" simulate --thermalize-collisions -1 --out "$work/e"
+expect_error "zero box size" simulate --box-size 0 --out "$work/e"
 expect_error "no subcommand"
-grep -q ":3:" "$work/err" 2>/dev/null || true
 "$bin" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e" 2>&1 | grep -q "nan.csv:3:" &&
   pass "NaN error names the line" || fail "NaN error names no line"
 

@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <memory>
@@ -67,6 +68,31 @@ int fail(const std::string& message) {
   return 2;
 }
 
+// A positive, finite number (CLI11's PositiveNumber prints its whole range on failure).
+const CLI::Validator positive(
+    [](std::string& text) -> std::string {
+      double value = 0.0;
+      if (!CLI::detail::lexical_cast(text, value)) return "'" + text + "' is not a number";
+      if (!(value > 0.0) || !std::isfinite(value)) return "must be positive and finite, not " + text;
+      return "";
+    },
+    "POSITIVE");
+
+// Run limits and validation mode, for simulate and resume.
+void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std::uint64_t& validate_every) {
+  cmd->add_option("--max-time", max_time,
+                  "Stop aggregation before the first event later than this time (outputs show the state then)")
+      ->check(positive);
+  cmd->add_option("--max-events", max_events, "Stop each phase after this many events (popped, stale included)")
+      ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+  cmd->add_option("--validate", validate_every,
+                  "Validation mode: check invariants (no overlap between clusters, momentum, energy, "
+                  "bookkeeping, trees) every EVERY events (default 1000); a violation stops the run, status 3")
+      ->expected(0, 1)
+      ->default_str("1000")
+      ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+}
+
 // The scene flags shared by simulate and speedup.
 struct SceneFlags {
   SimulateOptions options;
@@ -84,10 +110,10 @@ struct SceneFlags {
                           ->check(CLI::Range(std::size_t{1}, std::size_t{UINT32_MAX - 1}));
     nu = cmd->add_option("--packing-fraction", packing_fraction,
                          "Packing fraction nu = N pi / (4 L^2) (default 0.0078); sets the box side L")
-             ->check(CLI::PositiveNumber);
+             ->check(positive);
     box = cmd->add_option("--box-size", box_size,
                           "Box side L in particle diameters, instead of --packing-fraction; required with --initial")
-              ->check(CLI::PositiveNumber);
+              ->check(positive);
     nu->excludes(box);
     cmd->add_option("--seed", o.seed, "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
         ->default_val(1);
@@ -112,17 +138,7 @@ struct SceneFlags {
           ->default_str(std::to_string(hardware_threads));
     }
     cmd->add_flag("--log-merges", o.log_merges, "Also write merges.csv: time,particle_i,particle_j,cluster_size");
-    cmd->add_option("--max-time", o.max_time,
-                    "Stop aggregation before the first event later than this time (outputs show the state then)")
-        ->check(CLI::PositiveNumber);
-    cmd->add_option("--max-events", o.max_events, "Stop each phase after this many events (popped, stale included)")
-        ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
-    cmd->add_option("--validate", o.validate_every,
-                    "Validation mode: check invariants (no overlap between clusters, momentum, energy, "
-                    "bookkeeping, trees) every EVERY events (default 1000); a violation stops the run, status 3")
-        ->expected(0, 1)
-        ->default_str("1000")
-        ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+    add_limits(cmd, o.max_time, o.max_events, o.validate_every);
     cmd->add_flag("-q,--quiet", o.quiet, "No progress display on stderr");
   }
 
@@ -159,7 +175,7 @@ int main(int argc, char** argv) {
   sim->add_option("--checkpoint-every", simulate_flags.options.checkpoint_every,
                   "Seconds of wall time between checkpoints")
       ->default_val(600)
-      ->check(CLI::PositiveNumber);
+      ->check(positive);
 
   fractal::cli::ResumeOverrides resume;
   std::string resume_file;
@@ -176,15 +192,8 @@ int main(int argc, char** argv) {
       ->default_str(std::to_string(resume.threads));
   resume_cmd->add_option("--checkpoint-every", resume.checkpoint_every, "Seconds of wall time between checkpoints")
       ->default_val(600)
-      ->check(CLI::PositiveNumber);
-  resume_cmd->add_option("--max-time", resume.max_time, "Stop again before the first event later than this time")
-      ->check(CLI::PositiveNumber);
-  resume_cmd->add_option("--max-events", resume.max_events, "Stop again after this many more events")
-      ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
-  resume_cmd->add_option("--validate", resume.validate_every, "Validation mode every EVERY events (default 1000)")
-      ->expected(0, 1)
-      ->default_str("1000")
-      ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+      ->check(positive);
+  add_limits(resume_cmd, resume.max_time, resume.max_events, resume.validate_every);
   resume_cmd->add_flag("-q,--quiet", resume.quiet, "No progress display on stderr");
 
   SceneFlags speedup_flags;

@@ -2,6 +2,7 @@
 #include "simulate_command.hpp"
 
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
@@ -43,6 +44,25 @@ nlohmann::json to_json(const SimulationCounters& c) {
           {"grid_rebuilds", c.grid_rebuilds}, {"parallel_predictions", c.parallel_predictions}};
 }
 
+// Peak memory per particle, measured (bench/RESULTS.md: about 400 bytes at N = 10^6) with
+// a margin for the event queue of dense runs.
+constexpr double kBytesPerParticle = 700.0;
+
+// Refuses, before allocating anything, a run that cannot fit in this machine's memory.
+void check_memory(std::size_t particles) {
+  const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGESIZE);
+  if (pages <= 0 || page <= 0) return;
+  const double available = static_cast<double>(pages) * static_cast<double>(page);
+  const double needed = kBytesPerParticle * static_cast<double>(particles);
+  if (needed > available) {
+    char message[200];
+    std::snprintf(message, sizeof message,
+                  "--particles %zu needs about %.1f GB of memory, more than the %.1f GB this machine has", particles,
+                  needed / 1e9, available / 1e9);
+    throw InputError(message);
+  }
+}
+
 double mean_speed(const ParticleState& s) {
   double sum = 0.0;
   for (const Vec2& v : s.velocity) sum += v.norm();
@@ -64,6 +84,7 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
     r.initial = read_initial_csv(o.initial_file, *o.box_size);
   } else {
     const double box = o.box_size ? *o.box_size : box_size_for(o.particles, o.packing_fraction.value_or(0.0078));
+    check_memory(o.particles);
     r.initial = make_lattice(o.particles, box, o.lattice);
     assign_random_velocities(r.initial, o.seed);
     if (o.thermalize_collisions > 0) {
