@@ -32,8 +32,10 @@ constexpr std::uint32_t kVersionMask = 0xFFFFFF;  // Event::version_b has 24 bit
 // Cell side in units of the mean cluster spacing L / sqrt(M), and the smallest cell side.
 constexpr double kCellsPerSpacing = 1.0;
 constexpr double kMinCellSize = 1.0;
-// A prediction window lets a cluster move this many cells.
+// A prediction window lets a cluster move this many cells, or lasts this many times the
+// delay to its earliest predicted contact, whichever is shorter.
 constexpr double kWindowCells = 1.0;
+constexpr double kWindowPerContactDelay = 4.0;
 // Events between two collisions after which a run is declared stalled: generous, since
 // each refresh moves a cluster by about a cell.
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
@@ -270,9 +272,27 @@ struct Simulation::Engine {
       std::erase_if(candidates, [&](std::uint32_t b) {
         return b == a || (batch_stamp[b] == batch_generation && b < a);
       });
+      earliest_contact = kNever;
       predict_candidates(a);
+      shorten_window(a);
       push_refresh(a);
     }
+  }
+
+  void push_contact(const Event& e) {
+    queue.push(e);
+    earliest_contact = std::min(earliest_contact, e.time);
+  }
+
+  // A cluster with a contact soon gets a window of a few times that delay: the refresh then
+  // comes soon after the contact, instead of a whole cell's flight later, so stale refreshes
+  // do not pile up in dense gases (at nu = 0.78 they were 90 % of the memory). Shrinking is
+  // safe: the swept boxes already in the grid cover the shorter window, and pairs predicted
+  // over the longer one found real contacts.
+  void shorten_window(std::uint32_t a) {
+    if (earliest_contact == kNever) return;
+    const double end = now + kWindowPerContactDelay * (earliest_contact - now);
+    if (end < motion[a].window_end) motion[a].window_end = end;
   }
 
   void push_refresh(std::uint32_t a) {
@@ -299,7 +319,7 @@ struct Simulation::Engine {
         for (std::size_t i = r.begin(); i != r.end(); ++i) slots[i].found = predict_pair(a, candidates[i], local, slots[i].event);
       });
       for (std::size_t i = 0; i < k; ++i) {
-        if (slots[i].found) queue.push(slots[i].event);
+        if (slots[i].found) push_contact(slots[i].event);
       }
       parallel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       ++counters.parallel_predictions;
@@ -307,7 +327,7 @@ struct Simulation::Engine {
     }
     Event e;
     for (const std::uint32_t b : candidates) {
-      if (predict_pair(a, b, scratch, e)) queue.push(e);
+      if (predict_pair(a, b, scratch, e)) push_contact(e);
     }
   }
 
@@ -586,6 +606,7 @@ struct Simulation::Engine {
   std::vector<Box> boxes;
   std::vector<std::uint32_t> stack;
   std::vector<std::uint32_t> candidates;
+  double earliest_contact = kNever;  // of the cluster being re-predicted
   struct Slot {
     Event event;
     bool found;
