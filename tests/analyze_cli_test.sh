@@ -4,11 +4,7 @@
 # mass-radius relation; every bad input gives exit status 2 and one line naming the file.
 set -u
 bin=$1
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-failures=0
-pass() { echo "ok: $1"; }
-fail() { echo "FAIL: $1"; failures=$((failures + 1)); }
+source "$(dirname "$0")/cli_helpers.sh"
 
 "$bin" simulate --particles 900 --packing-fraction 0.02 --quiet --threads 1 --out "$work/run" > /dev/null ||
   fail "simulate exited $?"
@@ -50,18 +46,7 @@ m = json.load(open(sys.argv[1]))["cluster_mass_radius"]
 assert m["d_f"] is not None and m["clusters"] >= 5 and 1.1 < m["d_f"] < 2.0, m
 PY
 
-expect_error() {
-  local what=$1; shift
-  "$bin" "$@" > /dev/null 2> "$work/err"
-  local status=$?
-  local lines
-  lines=$(wc -l < "$work/err")
-  if [ "$status" -eq 2 ] && [ "$lines" -eq 1 ]; then
-    pass "$what: $(cat "$work/err")"
-  else
-    fail "$what: status $status, $lines lines: $(cat "$work/err")"
-  fi
-}
+# Bad input: status 2 and one line on stderr.
 expect_error "missing directory" analyze "$work/nope"
 mkdir "$work/bad"
 expect_error "missing summary.json" analyze "$work/bad"

@@ -3,11 +3,7 @@
 # input gives exit status 2 and exactly one line on stderr; --initial reproduces a run.
 set -u
 bin=$1
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-failures=0
-pass() { echo "ok: $1"; }
-fail() { echo "FAIL: $1"; failures=$((failures + 1)); }
+source "$(dirname "$0")/cli_helpers.sh"
 
 # A small complete run.
 if "$bin" simulate --particles 400 --packing-fraction 0.05 --quiet --log-merges --out "$work/run" > "$work/stdout"; then
@@ -46,18 +42,6 @@ h2=$(python3 -c "import json;print(json.load(open('$work/again/summary.json'))['
 [ "$h1" = "$h2" ] && pass "--initial reproduces the hash" || fail "hash differs"
 
 # Bad input: status 2 and one line on stderr.
-expect_error() {
-  local what=$1; shift
-  "$bin" "$@" > /dev/null 2> "$work/err"
-  local status=$?
-  local lines
-  lines=$(wc -l < "$work/err")
-  if [ "$status" -eq 2 ] && [ "$lines" -eq 1 ]; then
-    pass "$what: $(cat "$work/err")"
-  else
-    fail "$what: status $status, $lines lines: $(cat "$work/err")"
-  fi
-}
 printf 'x,y,vx,vy\n1,1,0,0\n1,nan,0,0\n' > "$work/nan.csv"
 printf 'x,y,vx\n1,1,0\n' > "$work/nocol.csv"
 touch "$work/a_file"
