@@ -39,6 +39,7 @@ void write_checkpoint(const std::string& path, const Checkpoint& checkpoint) {
   ArchiveWriter payload;
   payload.string(checkpoint.context);
   payload.string(checkpoint.state);
+  payload.string(checkpoint.extra);
   const std::string& body = payload.bytes();
   const std::uint64_t length = body.size();
   const std::uint64_t checksum = XXH3_64bits(body.data(), body.size());
@@ -92,6 +93,7 @@ Checkpoint read_checkpoint(const std::string& path) {
     Checkpoint c;
     c.context = reader.string();
     c.state = reader.string();
+    c.extra = reader.string();
     if (!reader.at_end()) throw ArchiveError("trailing bytes");
     return c;
   } catch (const ArchiveError& e) {

@@ -79,14 +79,15 @@ class CheckpointFile : public ::testing::Test {
 };
 
 TEST_F(CheckpointFile, RoundTrips) {
-  write_checkpoint(path_, {"{\"a\":1}", std::string("state\0bytes", 11)});
+  write_checkpoint(path_, {"{\"a\":1}", std::string("state\0bytes", 11), "order"});
   const Checkpoint c = read_checkpoint(path_);
   EXPECT_EQ(c.context, "{\"a\":1}");
   EXPECT_EQ(c.state, std::string("state\0bytes", 11));
+  EXPECT_EQ(c.extra, "order");
 }
 
 TEST_F(CheckpointFile, DamageIsDetected) {
-  write_checkpoint(path_, {"{}", std::string(1000, 'x')});
+  write_checkpoint(path_, {"{}", std::string(1000, 'x'), ""});
   const std::string good = contents();
   overwrite(good.substr(0, good.size() - 10));
   EXPECT_NE(error().find("truncated"), std::string::npos) << error();

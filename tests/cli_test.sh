@@ -107,6 +107,24 @@ h1=$(python3 -c "import json;print(json.load(open('$work/whole/summary.json'))['
 h2=$(python3 -c "import json;print(json.load(open('$work/cut/summary.json'))['state_hash'])")
 [ "$h1" = "$h2" ] && pass "resume reproduces the uninterrupted hash" || fail "resume hash $h2 != $h1"
 grep -q '"resumed": true' "$work/cut/summary.json" && pass "summary says resumed" || fail "resumed flag"
+# The same during thermalization (the longest phase of large runs).
+"$bin" simulate --particles 30000 --quiet --threads 1 --log-merges --out "$work/twhole" > /dev/null
+"$bin" simulate --particles 30000 --quiet --threads 1 --log-merges --checkpoint "$work/therm.ckpt" \
+  --out "$work/tcut" > /dev/null 2> "$work/tcut.err" &
+pid=$!
+sleep 1
+kill -INT "$pid"
+wait "$pid"
+status=$?
+if [ "$status" -eq 130 ] && grep -q "during thermalization: the checkpoint is written" "$work/tcut.err"; then
+  "$bin" resume "$work/therm.ckpt" --threads 2 --quiet > /dev/null
+  cmp -s "$work/twhole/merges.csv" "$work/tcut/merges.csv" && cmp -s "$work/twhole/initial.csv" "$work/tcut/initial.csv" &&
+    pass "thermalization interrupt + resume: same initial.csv and merges.csv" || fail "thermalization resume differs"
+elif [ "$status" -eq 0 ]; then
+  pass "thermalization finished before the interrupt (machine too fast for this check)"
+else
+  fail "thermalization interrupt: status $status, $(cat "$work/tcut.err")"
+fi
 head -c 1000 "$work/run.ckpt" > "$work/short.ckpt"
 expect_error "truncated checkpoint" resume "$work/short.ckpt"
 expect_error "not a checkpoint" resume "$work/nan.csv"

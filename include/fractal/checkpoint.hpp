@@ -12,6 +12,7 @@ namespace fractal {
 struct Checkpoint {
   std::string context;  // JSON written by the command line
   std::string state;    // Simulation::save()
+  std::string extra;    // phase data of the command line (the elastic phase's particle order)
 };
 
 // Throws InputError naming the file on any failure; an existing checkpoint stays intact.

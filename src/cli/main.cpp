@@ -56,9 +56,16 @@ int report_interrupt(const std::string& out, bool wrote_outputs, const std::stri
                  "fractal-ed: interrupted by %s: stopped after the current event, the state so far is in %s "
                  "(run with --checkpoint FILE to be able to resume)\n",
                  name, out.c_str());
+  } else if (!checkpoint.empty()) {
+    std::fprintf(stderr,
+                 "fractal-ed: interrupted by %s during thermalization: the checkpoint is written; continue with: "
+                 "fractal-ed resume %s\n",
+                 name, checkpoint.c_str());
   } else {
-    std::fprintf(stderr, "fractal-ed: interrupted by %s during thermalization; nothing written to %s\n", name,
-                 out.c_str());
+    std::fprintf(stderr,
+                 "fractal-ed: interrupted by %s during thermalization; nothing written to %s (run with --checkpoint "
+                 "FILE to be able to resume)\n",
+                 name, out.c_str());
   }
   return 128 + signal;
 }

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <nlohmann/json.hpp>
 
@@ -75,10 +76,42 @@ namespace {
 std::function<void()> checkpoint_hook(const SimulateOptions& o, const SceneRun& r);
 }  // namespace
 
+namespace {
+
+SimulationOptions phase_options(const SimulateOptions& o, ProgressLine& progress, const SceneRun& r) {
+  SimulationOptions options;
+  options.progress = [&progress](const Progress& p) { progress.update(p); };
+  options.max_events = o.max_events;
+  options.validate_every = o.validate_every;
+  options.interrupt = o.interrupt;
+  options.between_events = checkpoint_hook(o, r);
+  return options;
+}
+
+// Runs (or continues) the elastic phase in r.gas to its end; the aggregation's initial state
+// then replaces r.initial, unless the phase was interrupted (r.gas is kept for a checkpoint).
+void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progress) {
+  const auto t0 = Clock::now();
+  r.thermal_stop = r.gas->thermalize(o.thermalize_collisions);
+  progress.finish_phase();
+  r.thermalize_seconds += seconds_since(t0);
+  r.thermal_counters = r.gas->counters();
+  r.thermal_parallel_seconds += r.gas->parallel_seconds();
+  if (r.thermal_stop == StopReason::interrupted) return;
+  if (r.thermal_stop != StopReason::done && !o.quiet) {
+    std::fprintf(stderr, "fractal-ed: warning: thermalization ended early (%s): not every particle collided %u times\n",
+                 to_string(r.thermal_stop), o.thermalize_collisions);
+  }
+  r.initial = restored(r.gas->state(), r.order);
+  r.gas.reset();
+  r.order.clear();
+}
+
+}  // namespace
+
 SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
                    const std::function<void(const ParticleState&)>& on_initial) {
   SceneRun r;
-  auto report = [&progress](const Progress& p) { progress.update(p); };
   // 1. Initial state, 2. thermalization.
   if (!o.initial_file.empty()) {
     r.initial = read_initial_csv(o.initial_file, *o.box_size);
@@ -87,31 +120,24 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
     check_memory(o.particles);
     r.initial = make_lattice(o.particles, box, o.lattice);
     assign_random_velocities(r.initial, o.seed);
-    if (o.thermalize_collisions > 0) {
-      const auto t0 = Clock::now();
-      SimulationOptions options;
-      options.progress = report;
-      options.max_events = o.max_events;
-      options.validate_every = o.validate_every;
-      options.interrupt = o.interrupt;
-      const std::vector<std::uint32_t> order = spatial_order(r.initial);
-      Simulation gas(reordered(r.initial, order), CollisionRule::elastic, options);
-      r.thermal_stop = gas.thermalize(o.thermalize_collisions);
-      progress.finish_phase();
-      if (r.thermal_stop != StopReason::done && r.thermal_stop != StopReason::interrupted && !o.quiet) {
-        std::fprintf(stderr, "fractal-ed: warning: thermalization ended early (%s): not every particle collided %u times\n",
-                     to_string(r.thermal_stop), o.thermalize_collisions);
-      }
-      r.initial = restored(gas.state(), order);
-      r.thermal_counters = gas.counters();
-      r.thermal_parallel_seconds = gas.parallel_seconds();
-      r.thermalize_seconds = seconds_since(t0);
-    }
   }
   r.particles = r.initial.size();
   r.box_size = r.initial.box_size;
+  if (o.initial_file.empty() && o.thermalize_collisions > 0) {
+    r.order = spatial_order(r.initial);
+    r.gas = std::make_unique<Simulation>(reordered(r.initial, r.order), CollisionRule::elastic,
+                                         phase_options(o, progress, r));
+    thermalize_scene(o, r, progress);
+    if (r.thermal_stop == StopReason::interrupted) return r;
+  }
+  aggregate_scene(o, r, progress, on_initial);
+  return r;
+}
+
+void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progress,
+                     const std::function<void(const ParticleState&)>& on_initial) {
+  auto report = [&progress](const Progress& p) { progress.update(p); };
   r.mean_speed_initial = mean_speed(r.initial);
-  if (r.thermal_stop == StopReason::interrupted) return r;
   if (on_initial) on_initial(r.initial);
 
   // 3. Aggregation.
@@ -132,7 +158,6 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
     std::fprintf(stderr, "fractal-ed: warning: aggregation ended with %zu clusters left (%s)\n", r.sim->cluster_count(),
                  to_string(r.stop));
   }
-  return r;
 }
 
 namespace {
@@ -151,13 +176,19 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
                       {"thermalize_stop", static_cast<int>(r.thermal_stop)},
                       {"thermalize_seconds", r.thermalize_seconds},
                       {"thermal_parallel_seconds", r.thermal_parallel_seconds},
-                      {"aggregate_seconds", r.aggregate_seconds}};
+                      {"aggregate_seconds", r.aggregate_seconds},
+                      {"phase", r.sim ? "aggregate" : "thermalize"}};
   c["thermal_counters"] = to_json(r.thermal_counters);
   return c;
 }
 
 void save_checkpoint(const SimulateOptions& o, const SceneRun& r) {
-  write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save()});
+  if (r.sim) {
+    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save(), ""});
+  } else if (r.gas) {
+    const std::string order(reinterpret_cast<const char*>(r.order.data()), r.order.size() * sizeof(std::uint32_t));
+    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.gas->save(), order});
+  }
 }
 
 // Periodic checkpoints from inside the event loop, at most every checkpoint_every seconds.
@@ -165,7 +196,7 @@ std::function<void()> checkpoint_hook(const SimulateOptions& o, const SceneRun& 
   if (o.checkpoint.empty()) return {};
   auto last = std::make_shared<Clock::time_point>(Clock::now());
   return [&o, &r, last] {
-    if (seconds_since(*last) < o.checkpoint_every || !r.sim) return;
+    if (seconds_since(*last) < o.checkpoint_every) return;
     save_checkpoint(o, r);
     *last = Clock::now();
   };
@@ -236,7 +267,10 @@ int run_simulate(const SimulateOptions& o) {
   SceneRun r = run_scene(o, progress, [&](const ParticleState& initial) {
     write_atomically(dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
   });
-  if (!r.sim) return 1;  // interrupted while thermalizing: nothing of the aggregation to write
+  if (!r.sim) {  // interrupted while thermalizing: only the checkpoint (if asked for) to write
+    if (!o.checkpoint.empty()) save_checkpoint(o, r);
+    return 1;
+  }
   if (!o.checkpoint.empty() && r.stop != StopReason::done) save_checkpoint(o, r);
   write_outputs(o, r, seconds_since(start));
   return 0;
@@ -247,6 +281,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   const Checkpoint checkpoint = read_checkpoint(path);
   SimulateOptions o;
   SceneRun r;
+  std::string phase;
   try {
     const nlohmann::json c = nlohmann::json::parse(checkpoint.context);
     r.particles = c.at("particles").get<std::size_t>();
@@ -262,6 +297,8 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
     r.thermalize_seconds = c.at("thermalize_seconds").get<double>();
     r.thermal_parallel_seconds = c.at("thermal_parallel_seconds").get<double>();
     r.aggregate_seconds = c.at("aggregate_seconds").get<double>();
+    phase = c.at("phase").get<std::string>();
+    if (phase != "thermalize" && phase != "aggregate") throw InputError(path + ": unknown phase " + phase);
     const nlohmann::json& t = c.at("thermal_counters");
     SimulationCounters& tc = r.thermal_counters;
     for (auto [name, field] : {std::pair{"events", &tc.events}, {"stale_events", &tc.stale_events},
@@ -286,20 +323,42 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   ensure_output_directory(o.out);
 
   ProgressLine progress(!o.quiet);
-  SimulationOptions options;
-  options.progress = [&progress](const Progress& p) { progress.update(p); };
-  options.between_events = checkpoint_hook(o, r);
+  r.resumed = true;
+  if (phase == "thermalize") {
+    if (checkpoint.extra.size() != r.particles * sizeof(std::uint32_t))
+      throw InputError(path + ": checkpoint context and state disagree");
+    r.order.resize(r.particles);
+    std::memcpy(r.order.data(), checkpoint.extra.data(), checkpoint.extra.size());
+    for (const std::uint32_t p : r.order) {
+      if (p >= r.particles) throw InputError(path + ": malformed checkpoint order");
+    }
+    try {
+      r.gas = Simulation::load(checkpoint.state, phase_options(o, progress, r));
+    } catch (const ArchiveError& e) {
+      throw InputError(path + ": malformed checkpoint state: " + e.what());
+    }
+    if (r.gas->particle_count() != r.particles) throw InputError(path + ": checkpoint context and state disagree");
+    thermalize_scene(o, r, progress);
+    if (r.thermal_stop == StopReason::interrupted) {
+      save_checkpoint(o, r);
+      return 1;
+    }
+    const std::string dir = o.out + "/";
+    aggregate_scene(o, r, progress, [&](const ParticleState& initial) {
+      write_atomically(dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
+    });
+    if (r.stop != StopReason::done) save_checkpoint(o, r);
+    write_outputs(o, r, seconds_since(start));
+    return 0;
+  }
+  SimulationOptions options = phase_options(o, progress, r);
   options.max_time = o.max_time;
-  options.max_events = o.max_events;
-  options.validate_every = o.validate_every;
-  options.interrupt = o.interrupt;
   try {
     r.sim = Simulation::load(checkpoint.state, options);
   } catch (const ArchiveError& e) {
     throw InputError(path + ": malformed checkpoint state: " + e.what());
   }
   if (r.sim->particle_count() != r.particles) throw InputError(path + ": checkpoint context and state disagree");
-  r.resumed = true;
   const auto t0 = Clock::now();
   r.stop = r.sim->aggregate();
   progress.finish_phase();

@@ -10,6 +10,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <vector>
 
 #include "fractal/initial_state.hpp"
 #include "fractal/simulation.hpp"
@@ -53,6 +54,8 @@ struct ResumeOverrides {
 struct SceneRun {
   ParticleState initial;  // the state at the start of aggregation
   std::unique_ptr<Simulation> sim;  // null when thermalization was interrupted
+  std::unique_ptr<Simulation> gas;  // the elastic phase while it runs (particles in `order`)
+  std::vector<std::uint32_t> order;
   StopReason stop = StopReason::done;
   StopReason thermal_stop = StopReason::done;
   SimulationCounters thermal_counters;
@@ -69,6 +72,10 @@ struct SceneRun {
 // at the start of aggregation. Throws InputError for errors the user caused.
 SceneRun run_scene(const SimulateOptions& options, ProgressLine& progress,
                    const std::function<void(const ParticleState&)>& on_initial = {});
+
+// Aggregation from r.initial (writing it through on_initial first) into r.sim.
+void aggregate_scene(const SimulateOptions& options, SceneRun& run, ProgressLine& progress,
+                     const std::function<void(const ParticleState&)>& on_initial);
 
 // Returns 0 when every output was written, 1 when an interrupt during thermalization left
 // nothing to write; throws InputError for errors the user caused.
