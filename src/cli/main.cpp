@@ -177,7 +177,7 @@ int main(int argc, char** argv) {
   simulate_flags.add_to(sim, true);
   sim->add_option("--out", simulate_flags.options.out, "Output directory (created if missing)")->default_val("out");
   sim->add_option("--checkpoint", simulate_flags.options.checkpoint,
-                  "Checkpoint file: the whole aggregation state, written atomically every --checkpoint-every "
+                  "Checkpoint file: the whole run state (either phase), written atomically every --checkpoint-every "
                   "seconds, on SIGINT/SIGTERM and when a limit stops the run; continue with `fractal-ed resume FILE`");
   sim->add_option("--checkpoint-every", simulate_flags.options.checkpoint_every,
                   "Seconds of wall time between checkpoints")
