@@ -1,3 +1,7 @@
 find_package(benchmark REQUIRED)
 add_executable(engine_bench engine_bench.cpp)
 target_link_libraries(engine_bench PRIVATE fractal::engine benchmark::benchmark_main)
+
+# Contact-time solver: naive against stable formula, accuracy and cost (tools/speed_accuracy.py).
+add_executable(contact_time_accuracy contact_time_accuracy.cpp)
+target_link_libraries(contact_time_accuracy PRIVATE fractal::engine)

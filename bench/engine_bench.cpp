@@ -7,9 +7,11 @@
 #include <random>
 
 #include "fractal/contact_time.hpp"
+#include "fractal/elastic_gas.hpp"
 #include "fractal/event_queue.hpp"
 #include "fractal/initial_state.hpp"
 #include "fractal/narrow_phase.hpp"
+#include "fractal/particle_event_heap.hpp"
 #include "fractal/simulation.hpp"
 
 namespace fractal {
@@ -91,6 +93,44 @@ void BM_Aggregate(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * n));
 }
 BENCHMARK(BM_Aggregate)->Arg(10000)->Unit(benchmark::kMillisecond);
+
+// The elastic phase: collisions per second of the hard-disk gas (thermalization to 10
+// collisions per particle) at N particles and packing fraction nu/10000, single thread.
+void BM_ElasticGas(benchmark::State& state) {
+  const auto n = static_cast<std::size_t>(state.range(0));
+  const double nu = static_cast<double>(state.range(1)) / 10000.0;
+  ParticleState start = make_lattice(n, box_size_for(n, nu), Lattice::square);
+  assign_random_velocities(start, 1);
+  std::uint64_t collisions = 0, events = 0;
+  for (auto _ : state) {
+    ElasticGas gas(start);
+    gas.thermalize(10);
+    collisions += gas.counters().elastic_collisions;
+    events += gas.counters().events;
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(collisions));
+  state.counters["events_per_collision"] = static_cast<double>(events) / static_cast<double>(collisions);
+}
+BENCHMARK(BM_ElasticGas)->Args({10000, 78})->Args({10000, 3000})->Args({100000, 78})->Args({100000, 3000})
+    ->Unit(benchmark::kMillisecond)->Iterations(1);
+
+// The elastic phase's event list: one event per particle updated in place, at 10^6.
+void BM_ParticleEventHeapUpdate(benchmark::State& state) {
+  const auto n = static_cast<std::uint32_t>(state.range(0));
+  std::mt19937_64 rng(3);
+  std::exponential_distribution<double> gap(1.0);
+  std::vector<ParticleEventHeap::Entry> entries(n);
+  for (std::uint32_t p = 0; p < n; ++p) entries[p] = {gap(rng) * n, p, ParticleEventHeap::kNoPartner};
+  ParticleEventHeap heap;
+  heap.assign(std::move(entries));
+  for (auto _ : state) {
+    ParticleEventHeap::Entry e = heap.top();
+    e.time += gap(rng) * n;  // the popped particle's next event, as in the gas
+    heap.update(e);
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+}
+BENCHMARK(BM_ParticleEventHeapUpdate)->Arg(1000000);
 
 }  // namespace
 }  // namespace fractal

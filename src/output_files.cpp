@@ -3,10 +3,12 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <string_view>
 #include <system_error>
 
 #include "fractal/initial_state.hpp"
@@ -56,6 +58,14 @@ namespace {
 // Appends fields to a line buffer without iostream formatting.
 class Row {
  public:
+  explicit Row(char separator = ',') : separator_(separator) {}
+  Row& add(std::string_view text) {
+    sep();
+    const std::size_t count = std::min(text.size(), sizeof buf_ - len_);
+    text.copy(buf_ + len_, count);
+    len_ += count;
+    return *this;
+  }
   Row& add(double v) {
     sep();
     const auto r = std::to_chars(buf_ + len_, buf_ + sizeof buf_, v);
@@ -77,8 +87,9 @@ class Row {
 
  private:
   void sep() {
-    if (len_ > 0 && len_ < sizeof buf_) buf_[len_++] = ',';
+    if (len_ > 0 && len_ < sizeof buf_) buf_[len_++] = separator_;
   }
+  char separator_;
   char buf_[256];
   std::size_t len_ = 0;
 };
@@ -104,10 +115,10 @@ void write_final_csv(std::ostream& out, const ParticleState& s, const std::vecto
 }
 
 void write_time_series_csv(std::ostream& out, const std::vector<TimeSample>& series) {
-  out << "time,clusters,mean_cluster_size,kinetic_energy_per_particle\n";
+  out << "time,clusters,mean_cluster_size,weight_average_cluster_size,kinetic_energy_per_particle\n";
   Row row;
   for (const TimeSample& t : series) {
-    row.add(t.time).add(std::uint64_t{t.clusters}).add(t.mean_cluster_size);
+    row.add(t.time).add(std::uint64_t{t.clusters}).add(t.mean_cluster_size).add(t.weight_average_cluster_size);
     row.add(t.kinetic_energy_per_particle).write(out);
   }
 }
@@ -118,6 +129,30 @@ void write_merges_csv(std::ostream& out, const std::vector<MergeRecord>& merges)
   for (const MergeRecord& m : merges) {
     row.add(m.time).add(std::uint64_t{m.particle_i}).add(std::uint64_t{m.particle_j});
     row.add(std::uint64_t{m.cluster_size}).write(out);
+  }
+}
+
+void write_snapshot_xyz(std::ostream& out, const Snapshot& snapshot) {
+  const ParticleState& s = snapshot.state;
+  const std::string l = format_double(s.box_size);
+  out << s.size() << '\n'
+      << "Lattice=\"" << l << " 0 0 0 " << l << " 0 0 0 1\" Origin=\"0 0 0\" pbc=\"T T F\" "
+      << "Properties=species:S:1:pos:R:3:radius:R:1:cluster:I:1:velo:R:3 Time=" << format_double(snapshot.time)
+      << " clusters=" << snapshot.clusters << " particles=" << s.size() << '\n';
+  Row row(' ');
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    row.add("P").add(s.position[i].x()).add(s.position[i].y()).add(0.0).add(0.5);
+    row.add(std::uint64_t{snapshot.cluster_of[i]}).add(s.velocity[i].x()).add(s.velocity[i].y()).add(0.0).write(out);
+  }
+}
+
+void write_snapshot_csv(std::ostream& out, const Snapshot& snapshot) {
+  const ParticleState& s = snapshot.state;
+  out << "particle,x,y,vx,vy,cluster\n";
+  Row row;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    row.add(std::uint64_t{i}).add(s.position[i].x()).add(s.position[i].y());
+    row.add(s.velocity[i].x()).add(s.velocity[i].y()).add(std::uint64_t{snapshot.cluster_of[i]}).write(out);
   }
 }
 

@@ -97,7 +97,9 @@ struct Simulation::Engine {
         grid(box, target_cell_size(n), n),
         batch_stamp(n, 0),
         collisions_of(n, 0),
-        below_target(0) {}
+        below_target(0) {
+    prepare_snapshot_marks();
+  }
 
   // Every particle its own cluster, then every cluster predicted.
   Engine(const ParticleState& initial, CollisionRule rule_, SimulationOptions options_)
@@ -110,6 +112,7 @@ struct Simulation::Engine {
     initial_momentum = momentum();
     for (std::uint32_t p = 0; p < n; ++p) momentum_scale += initial.velocity[p].norm();
     kinetic = kinetic_energy();
+    size_squared_sum = n;
     clusters_at_grid = live;
     queue.reserve(4 * n);
     predict_all();
@@ -196,6 +199,11 @@ struct Simulation::Engine {
       if (e.cluster_a >= n || (e.kind == EventKind::contact && (e.cluster_b >= n || e.particle_a >= n || e.particle_b >= n)))
         throw ArchiveError("bad event");
     }
+    size_squared_sum = 0;  // derived, not saved: the sum of the squared cluster sizes
+    for (const Motion& m : motion) size_squared_sum += std::uint64_t{m.size} * m.size;
+    // The snapshot values this run has passed were taken before the state was saved: a run
+    // that continues takes only the later ones.
+    if (!series.empty()) skip_passed_snapshot_marks();
   }
 
   double target_cell_size(std::size_t clusters) const {
@@ -438,6 +446,8 @@ struct Simulation::Engine {
     motion[keeper].root = forest.merge(motion[keeper].root, motion[other].root, shift);
 
     const double mk = motion[keeper].size, mo = motion[other].size;
+    // (a + b)^2 = a^2 + b^2 + 2ab: exact in 64 bits, since the sum is at most N^2 < 2^64.
+    size_squared_sum += 2 * std::uint64_t{motion[keeper].size} * motion[other].size;
     const Vec2 relative = motion[other].velocity - motion[keeper].velocity;
     kinetic -= 0.5 * (mk * mo / (mk + mo)) * relative.squaredNorm();
     motion[keeper].velocity = (mk * motion[keeper].velocity + mo * motion[other].velocity) / (mk + mo);
@@ -472,9 +482,89 @@ struct Simulation::Engine {
   }
 
   void record_sample(double t) {
-    series.push_back({t, static_cast<std::uint32_t>(live),
-                      static_cast<double>(n) / static_cast<double>(live),
+    series.push_back({t, static_cast<std::uint32_t>(live), static_cast<double>(n) / static_cast<double>(live),
+                      static_cast<double>(size_squared_sum) / static_cast<double>(n),
                       kinetic / static_cast<double>(n)});
+  }
+
+  // Snapshot values in the order they are reached: cluster counts descending (clamped to N,
+  // each once), times ascending. Only the aggregation takes snapshots.
+  void prepare_snapshot_marks() {
+    cluster_marks.clear();
+    time_marks.clear();
+    if (rule != CollisionRule::sticking || !options.snapshot) return;
+    for (const std::uint32_t c : options.snapshot_clusters) {
+      cluster_marks.push_back(static_cast<std::uint32_t>(std::min<std::size_t>(c, n)));
+    }
+    std::sort(cluster_marks.begin(), cluster_marks.end(), std::greater<>());
+    cluster_marks.erase(std::unique(cluster_marks.begin(), cluster_marks.end()), cluster_marks.end());
+    time_marks = options.snapshot_times;
+    std::sort(time_marks.begin(), time_marks.end());
+    time_marks.erase(std::unique(time_marks.begin(), time_marks.end()), time_marks.end());
+    next_cluster_mark = next_time_mark = 0;
+    update_snapshot_thresholds();
+  }
+
+  void skip_passed_snapshot_marks() {
+    while (next_cluster_mark < cluster_marks.size() && live <= cluster_marks[next_cluster_mark]) ++next_cluster_mark;
+    while (next_time_mark < time_marks.size() && time_marks[next_time_mark] <= now) ++next_time_mark;
+    update_snapshot_thresholds();
+  }
+
+  // The per-event tests compare with these: live <= cluster_threshold, next event time >
+  // time_threshold. 0 and infinity when nothing is left (a time beyond max_time is never reached).
+  void update_snapshot_thresholds() {
+    cluster_threshold = next_cluster_mark < cluster_marks.size() ? cluster_marks[next_cluster_mark] : 0;
+    time_threshold = next_time_mark < time_marks.size() && time_marks[next_time_mark] <= options.max_time
+                         ? time_marks[next_time_mark]
+                         : kNever;
+  }
+
+  void take_snapshot(Snapshot::Trigger trigger, std::uint32_t requested_clusters, double requested_time) {
+    Snapshot s;
+    s.trigger = trigger;
+    s.requested_clusters = requested_clusters;
+    s.requested_time = requested_time;
+    s.time = now;
+    s.clusters = live;
+    s.state = state_now();
+    s.cluster_of = cluster_of;
+    options.snapshot(s);
+  }
+
+  // Every cluster-count value the current count has reached (after a merge, or at the start).
+  void take_cluster_snapshots() {
+    while (next_cluster_mark < cluster_marks.size() && live <= cluster_marks[next_cluster_mark]) {
+      take_snapshot(Snapshot::Trigger::clusters, cluster_marks[next_cluster_mark], 0.0);
+      ++next_cluster_mark;
+    }
+    update_snapshot_thresholds();
+  }
+
+  // Every time value before the next event (and not beyond max_time): the state is then the
+  // free flight from the last event, taken at that time without changing the run.
+  void take_time_snapshots(double next_event) {
+    const double event_time = now;
+    while (next_time_mark < time_marks.size() && time_marks[next_time_mark] < next_event &&
+           time_marks[next_time_mark] <= options.max_time) {
+      now = std::max(event_time, time_marks[next_time_mark]);
+      take_snapshot(Snapshot::Trigger::time, 0, time_marks[next_time_mark]);
+      ++next_time_mark;
+    }
+    now = event_time;
+    update_snapshot_thresholds();
+  }
+
+  ParticleState state_now() const {
+    ParticleState s;
+    s.box_size = box;
+    s.position.resize(n);
+    s.velocity.resize(n);
+    for (std::uint32_t p = 0; p < n; ++p) {
+      s.position[p] = wrap(position_of(p), box);
+      s.velocity[p] = motion[cluster_of[p]].velocity;
+    }
+    return s;
   }
 
   void sample_until(double t) {
@@ -500,6 +590,7 @@ struct Simulation::Engine {
       if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
         return StopReason::interrupted;
       }
+      if (queue.top().time > time_threshold) take_time_snapshots(queue.top().time);
       if (queue.top().time > options.max_time) {
         if (rule == CollisionRule::sticking) sample_until(options.max_time);
         now = std::max(now, options.max_time);
@@ -532,6 +623,7 @@ struct Simulation::Engine {
         collide_elastically(e);
       } else {
         merge(e);
+        if (live <= cluster_threshold) take_cluster_snapshots();
         if (options.stop_at_cluster_size != 0 && largest_size >= options.stop_at_cluster_size) {
           return StopReason::size_reached;
         }
@@ -625,6 +717,7 @@ struct Simulation::Engine {
   std::uint32_t collision_target = 0;
 
   std::vector<MergeRecord> merges;
+  std::uint64_t size_squared_sum = 0;  // over live clusters; sum of sizes is n
   std::vector<TimeSample> series;
   double next_sample = 0.0;
   int sample_index = 0;
@@ -634,6 +727,14 @@ struct Simulation::Engine {
   Vec2 initial_momentum = Vec2::Zero();
   double momentum_scale = 0.0;
   mutable double validated_energy = kNever;
+
+  // Snapshots (SimulationOptions::snapshot_*): run-time options, not part of the saved state.
+  std::vector<std::uint32_t> cluster_marks;
+  std::vector<double> time_marks;
+  std::size_t next_cluster_mark = 0;
+  std::size_t next_time_mark = 0;
+  std::size_t cluster_threshold = 0;
+  double time_threshold = kNever;
 };
 
 void Simulation::Engine::validate() const {
@@ -661,6 +762,9 @@ void Simulation::Engine::validate() const {
     if (!grid.contains(c)) fail("cluster " + std::to_string(c) + " missing from the broad phase");
   }
   if (particles != n || clusters != live) fail("cluster bookkeeping: counts disagree");
+  std::uint64_t squares = 0;
+  for (std::uint32_t c = 0; c < n; ++c) squares += std::uint64_t{motion[c].size} * motion[c].size;
+  if (squares != size_squared_sum) fail("sum of squared cluster sizes is out of date");
 
   const Vec2 p = momentum();
   if ((p - initial_momentum).norm() > 1e-12 * std::max(1.0, momentum_scale))
@@ -707,11 +811,15 @@ StopReason Simulation::aggregate() {
     e.record_sample(e.now);
     e.next_sample = e.now + e.options.first_sample_time;
     e.sample_index = 0;
+    e.take_cluster_snapshots();  // the values >= N: the start of aggregation
   } else if (e.stop_sample) {
     e.series.pop_back();  // continuing: the sample of the stop is not on the grid
   }
   e.stop_sample = false;
   const StopReason reason = e.run(&Engine::one_cluster, "aggregate");
+  // The loop takes a time value before the first event later than it; one equal to the time
+  // of the last merge (or 0 for a single cluster) is taken here.
+  if (reason == StopReason::done) e.take_time_snapshots(std::nextafter(e.now, kNever));
   if (e.series.back().time != e.now) {
     e.record_sample(e.now);
     e.stop_sample = reason != StopReason::done;
@@ -723,22 +831,15 @@ double Simulation::time() const { return engine_->now; }
 std::size_t Simulation::particle_count() const { return engine_->n; }
 std::size_t Simulation::cluster_count() const { return engine_->live; }
 
-ParticleState Simulation::state() const {
-  const Engine& e = *engine_;
-  ParticleState s;
-  s.box_size = e.box;
-  s.position.resize(e.n);
-  s.velocity.resize(e.n);
-  for (std::uint32_t p = 0; p < e.n; ++p) {
-    s.position[p] = wrap(e.position_of(p), e.box);
-    s.velocity[p] = e.motion[e.cluster_of[p]].velocity;
-  }
-  return s;
-}
+ParticleState Simulation::state() const { return engine_->state_now(); }
 
 std::vector<std::uint32_t> Simulation::cluster_ids() const { return engine_->cluster_of; }
 const std::vector<MergeRecord>& Simulation::merges() const { return engine_->merges; }
 const std::vector<TimeSample>& Simulation::time_series() const { return engine_->series; }
+std::size_t Simulation::snapshots_left() const {
+  const Engine& e = *engine_;
+  return (e.cluster_marks.size() - e.next_cluster_mark) + (e.time_marks.size() - e.next_time_mark);
+}
 const SimulationCounters& Simulation::counters() const {
   std::uint64_t pairs = engine_->scratch.node_pairs;
   for (const NarrowPhaseScratch& s : engine_->thread_scratch) pairs += s.node_pairs;
@@ -771,7 +872,8 @@ Vec2 Simulation::momentum() const { return engine_->momentum(); }
 void Simulation::validate() const { engine_->validate(); }
 
 namespace {
-constexpr std::uint32_t kStateFormat = 1;
+// 2: TimeSample gained weight_average_cluster_size.
+constexpr std::uint32_t kStateFormat = 2;
 }
 
 std::string Simulation::save() const {
@@ -783,7 +885,10 @@ std::string Simulation::save() const {
 
 std::unique_ptr<Simulation> Simulation::load(std::string_view bytes, SimulationOptions options) {
   ArchiveReader in(bytes);
-  if (in.value<std::uint32_t>() != kStateFormat) throw ArchiveError("unknown state format");
+  if (const auto format = in.value<std::uint32_t>(); format != kStateFormat) {
+    throw ArchiveError("state format " + std::to_string(format) + ", this build reads format " +
+                       std::to_string(kStateFormat) + " (saved by another version of fractal-ed?)");
+  }
   const auto n = in.value<std::uint64_t>();
   const auto box = in.value<double>();
   const auto rule = in.value<CollisionRule>();

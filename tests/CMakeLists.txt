@@ -11,6 +11,8 @@ set(FRACTAL_UNIT_TESTS
   checkpoint_test
   cluster_tree_test
   contact_time_test
+  elastic_gas_test
+  elastic_gas_test
   event_queue_test
   initial_csv_fuzz_test
   initial_state_test

@@ -36,6 +36,24 @@ cp "$work/run/analysis.json" "$work/first.json"
 cmp -s "$work/run/analysis.json" "$work/first.json" && pass "analysis.json repeats byte for byte" ||
   fail "analysis.json differs between runs"
 
+# With the default --centres and --seed, analyze recomputes from the files exactly what simulate
+# put under "observables" in summary.json, the mass-radius fits of the snapshots included.
+"$bin" simulate --particles 3000 --packing-fraction 0.0078 --quiet --threads 1 --snapshots-at-clusters 100,20 \
+  --out "$work/snap" > /dev/null || fail "snapshot simulate exited $?"
+"$bin" analyze "$work/snap" > /dev/null || fail "analyze of the snapshot run exited $?"
+python3 - "$work/snap" <<'PY' && pass "summary observables equal analysis.json" || fail "summary observables differ"
+import json, sys
+s = json.load(open(sys.argv[1] + "/summary.json"))
+a = json.load(open(sys.argv[1] + "/analysis.json"))
+o = s["observables"]
+for key in ("fractal_dimension", "cluster_mass_radius", "scaling_range_rule", "mean_cluster_size", "kinetic_energy",
+            "snapshots"):
+    assert o[key] == a[key], key
+assert [e["clusters"] for e in a["snapshots"]] == [100, 20]
+m = a["snapshots"][0]["cluster_mass_radius"]
+assert m["d_f"] is not None and m["clusters"] >= 5 and 1.1 < m["d_f"] < 2.0, m
+PY
+
 # A run stopped while many clusters are left: the mass-radius fit over them.
 "$bin" simulate --particles 3000 --packing-fraction 0.0078 --quiet --threads 1 --max-time 5000 --out "$work/early" \
   > /dev/null || fail "early simulate exited $?"
@@ -72,5 +90,8 @@ printf 'id,x,y,cluster\n0,1,1,0\n1,2,1,0\n' > "$work/bad/final.csv"
 printf 'time,clusters\n0,2\n' > "$work/bad/timeseries.csv"
 expect_error "timeseries.csv without a column" analyze "$work/bad"
 expect_error "--centres 0" analyze "$work/run" --centres 0
+cp -r "$work/snap" "$work/badsnap"
+rm "$work/badsnap/snapshots/clusters_000020.csv"
+expect_error "missing snapshot file" analyze "$work/badsnap"
 
 if [ "$failures" -eq 0 ]; then echo "all analyze checks passed"; else echo "$failures analyze checks failed"; exit 1; fi

@@ -6,6 +6,7 @@
 #include <tbb/global_control.h>
 
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <unistd.h>
@@ -44,7 +45,48 @@ TEST(SaveLoad, ContinuingFromAnyStopGivesTheSameRun) {
     ASSERT_EQ(rest->time_series().size(), whole.time_series().size());
     for (std::size_t i = 0; i < whole.time_series().size(); ++i) {
       EXPECT_EQ(rest->time_series()[i].time, whole.time_series()[i].time);
+      EXPECT_EQ(rest->time_series()[i].weight_average_cluster_size,
+                whole.time_series()[i].weight_average_cluster_size);
     }
+    rest->validate();  // includes the sum of S^2 derived on load
+  }
+}
+
+TEST(SaveLoad, AContinuedRunTakesOnlyTheSnapshotsStillAhead) {
+  const ParticleState start = scene(2000, 0.1);
+  std::vector<std::size_t> whole_counts, first_counts, rest_counts;
+  auto options_into = [](std::vector<std::size_t>& counts) {
+    SimulationOptions o;
+    o.snapshot_clusters = {2000, 1000, 200, 10};
+    o.snapshot = [&counts](const Snapshot& s) { counts.push_back(s.clusters); };
+    return o;
+  };
+  Simulation whole(start, CollisionRule::sticking, options_into(whole_counts));
+  whole.aggregate();
+  ASSERT_EQ(whole_counts, (std::vector<std::size_t>{2000, 1000, 200, 10}));
+  SimulationOptions limited = options_into(first_counts);
+  limited.max_events = whole.counters().events / 2;
+  Simulation first(start, CollisionRule::sticking, limited);
+  ASSERT_EQ(first.aggregate(), StopReason::max_events);
+  std::unique_ptr<Simulation> rest = Simulation::load(first.save(), options_into(rest_counts));
+  ASSERT_EQ(rest->aggregate(), StopReason::done);
+  EXPECT_EQ(rest->state_hash(), whole.state_hash());
+  ASSERT_FALSE(first_counts.empty());
+  std::vector<std::size_t> joined = first_counts;
+  joined.insert(joined.end(), rest_counts.begin(), rest_counts.end());
+  EXPECT_EQ(joined, whole_counts);
+}
+
+TEST(SaveLoad, AnotherStateFormatIsNamed) {
+  Simulation sim(scene(100, 0.1), CollisionRule::sticking);
+  std::string bytes = sim.save();
+  const std::uint32_t old_format = 1;
+  std::memcpy(bytes.data(), &old_format, sizeof old_format);
+  try {
+    Simulation::load(bytes, {});
+    FAIL() << "loaded a state of another format";
+  } catch (const ArchiveError& e) {
+    EXPECT_NE(std::string(e.what()).find("state format 1"), std::string::npos) << e.what();
   }
 }
 

@@ -16,7 +16,8 @@ for f in summary.json initial.csv final.csv timeseries.csv merges.csv; do
 done
 head -1 "$work/run/initial.csv" | grep -qx "id,x,y,vx,vy" && pass "initial.csv header" || fail "initial.csv header"
 head -1 "$work/run/final.csv" | grep -qx "id,x,y,cluster" && pass "final.csv header" || fail "final.csv header"
-head -1 "$work/run/timeseries.csv" | grep -qx "time,clusters,mean_cluster_size,kinetic_energy_per_particle" &&
+head -1 "$work/run/timeseries.csv" |
+  grep -qx "time,clusters,mean_cluster_size,weight_average_cluster_size,kinetic_energy_per_particle" &&
   pass "timeseries.csv header" || fail "timeseries.csv header"
 head -1 "$work/run/merges.csv" | grep -qx "time,particle_i,particle_j,cluster_size" && pass "merges.csv header" || fail "merges.csv header"
 [ "$(($(wc -l < "$work/run/merges.csv") - 1))" -eq 399 ] && pass "399 merges logged" || fail "merge count"
@@ -29,6 +30,29 @@ missing = [k for k in need if k not in s]
 assert not missing, missing
 assert all(k in s["wall_seconds"] for k in ("thermalize", "aggregate", "total"))
 assert s["particles"] == 400 and s["clusters"] == 1 and s["merges"] == 399
+assert s["snapshots"] == []
+PY
+python3 - "$work/run/summary.json" "$work/run/timeseries.csv" <<'PY' && pass "observables, weight average" || fail "observables"
+import csv, json, math, sys
+s = json.load(open(sys.argv[1]))
+o = s["observables"]
+fd = o["fractal_dimension"]
+assert fd["cluster_size"] == 400 and fd["centres"] == 10 and fd["seed"] == 1, fd
+assert 1.2 < fd["d_f"] < 2.1 and fd["error"] > 0 and len(fd["fit_range"]) == 2, fd
+for part in ("inner_third", "outer_third"):
+    assert math.isfinite(fd[part]["d_f"]) and math.isfinite(fd[part]["error"]), part
+assert fd["periodic"]["distances"] == "periodic"
+for key, name in (("mean_cluster_size", "z"), ("kinetic_energy", "delta")):
+    fit = o[key]
+    assert math.isfinite(fit[name]) and fit["error"] > 0 and fit["fit"]["points"] >= 3, (key, fit)
+    assert fit["fit_range"][0] < fit["fit_range"][1], fit
+assert o["cluster_mass_radius"]["d_f"] is None and "reason" in o["cluster_mass_radius"]
+assert "scaling_range_rule" in o and "analyze" in o["computed_by"] and o["snapshots"] == []
+# The time series: weight average >= number average, both N at the end.
+rows = list(csv.DictReader(open(sys.argv[2])))
+for r in rows:
+    assert float(r["weight_average_cluster_size"]) >= float(r["mean_cluster_size"]), r
+assert float(rows[-1]["weight_average_cluster_size"]) == 400.0 and float(rows[0]["weight_average_cluster_size"]) == 1.0
 PY
 grep -q "state hash" "$work/stdout" && pass "summary paragraph on stdout" || fail "summary paragraph"
 ls "$work/run" | grep -q tmp && fail "temporary file left" || pass "no temporary files"
@@ -65,6 +89,67 @@ expect_error "zero box size" simulate --box-size 0 --out "$work/e"
 expect_error "no subcommand"
 "$bin" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e" 2>&1 | grep -q "nan.csv:3:" &&
   pass "NaN error names the line" || fail "NaN error names no line"
+
+# Snapshots: the configuration when 400 (the start), 100 and 2 clusters are left and at t = 5,
+# in extended XYZ and CSV, listed in summary.json at the times of the merges that made them.
+"$bin" simulate --particles 400 --packing-fraction 0.125 --snapshots-at-clusters 2,100,400 --snapshots-at-times 5,1e9 \
+  --log-merges --out "$work/snap" > /dev/null 2> "$work/snap.err" && pass "snapshot run exits 0" ||
+  fail "snapshot run exited $?"
+grep -q "1 requested snapshot was not reached" "$work/snap.err" && pass "unreached snapshot warned: $(cat "$work/snap.err")" ||
+  fail "no warning for the unreached snapshot: $(cat "$work/snap.err")"
+for f in clusters_000400 clusters_000100 clusters_000002 time_5; do
+  [ -s "$work/snap/snapshots/$f.xyz" ] && [ -s "$work/snap/snapshots/$f.csv" ] && pass "snapshots/$f written" ||
+    fail "snapshots/$f missing"
+done
+ls "$work/snap/snapshots" | grep -q tmp && fail "temporary snapshot file left" || pass "no temporary snapshot files"
+python3 - "$work/snap" <<'PY' && pass "snapshot files: headers, cluster counts, times" || fail "snapshot files"
+import csv, json, shlex, sys
+d = sys.argv[1]
+s = json.load(open(d + "/summary.json"))
+merges = list(csv.DictReader(open(d + "/merges.csv")))
+listed = {e["csv"]: e for e in s["snapshots"]}
+assert len(s["snapshots"]) == 4, s["snapshots"]
+for name, clusters in (("clusters_000400", 400), ("clusters_000100", 100), ("clusters_000002", 2), ("time_5", None)):
+    lines = open("%s/snapshots/%s.xyz" % (d, name)).read().splitlines()
+    assert int(lines[0]) == 400 and len(lines) == 402, (name, lines[0], len(lines))
+    header = dict(field.split("=", 1) for field in shlex.split(lines[1]))
+    box = float(header["Lattice"].split()[0])
+    assert header["Lattice"].split() == [repr(box), "0", "0", "0", repr(box), "0", "0", "0", "1"], header
+    assert abs(box - s["box_size"]) == 0 and header["pbc"] == "T T F", header
+    assert header["Properties"] == "species:S:1:pos:R:3:radius:R:1:cluster:I:1:velo:R:3", header
+    rows = [line.split() for line in lines[2:]]
+    assert all(len(r) == 9 and r[0] == "P" and r[3] == "0" and r[4] == "0.5" for r in rows)
+    ids = {int(r[5]) for r in rows}
+    assert int(header["clusters"]) == len(ids), (name, header["clusters"], len(ids))
+    table = list(csv.DictReader(open("%s/snapshots/%s.csv" % (d, name))))
+    assert list(table[0].keys()) == ["particle", "x", "y", "vx", "vy", "cluster"], table[0].keys()
+    assert [int(t["particle"]) for t in table] == list(range(400))
+    assert len({t["cluster"] for t in table}) == len(ids)
+    assert all(t["x"] == r[1] and t["y"] == r[2] and t["cluster"] == r[5] for t, r in zip(table, rows))
+    assert all(0 <= float(t["x"]) < box and 0 <= float(t["y"]) < box for t in table)
+    entry = listed["snapshots/%s.csv" % name]
+    assert entry["xyz"] == "snapshots/%s.xyz" % name and entry["clusters"] == len(ids)
+    assert float(header["Time"]) == entry["time"], (header["Time"], entry["time"])
+    if clusters is None:
+        assert entry["time"] == 5.0 and entry["trigger"] == "time"
+    else:
+        assert len(ids) == clusters and entry["requested_clusters"] == clusters
+        # 400 clusters: the start; otherwise the time of merge number 400 - clusters.
+        expected = 0.0 if clusters == 400 else float(merges[400 - clusters - 1]["time"])
+        assert entry["time"] == expected, (name, entry["time"], expected)
+assert [e["csv"] for e in s["observables"]["snapshots"]] == [e["csv"] for e in s["snapshots"]]
+PY
+expect_error "zero snapshot clusters" simulate --snapshots-at-clusters 400,0 --out "$work/e"
+expect_error "negative snapshot clusters" simulate --snapshots-at-clusters -3 --out "$work/e"
+expect_error "fractional snapshot clusters" simulate --snapshots-at-clusters 1.5 --out "$work/e"
+expect_error "non-numeric snapshot clusters" simulate --snapshots-at-clusters many --out "$work/e"
+expect_error "empty snapshot cluster value" simulate --snapshots-at-clusters 400,,2 --out "$work/e"
+expect_error "empty snapshot cluster list" simulate --snapshots-at-clusters "" --out "$work/e"
+expect_error "snapshot clusters above 2^32" simulate --snapshots-at-clusters 5000000000 --out "$work/e"
+expect_error "negative snapshot time" simulate --snapshots-at-times 1,-2 --out "$work/e"
+expect_error "non-numeric snapshot time" simulate --snapshots-at-times soon --out "$work/e"
+"$bin" simulate --snapshots-at-clusters 0 --out "$work/e" 2>&1 | grep -q -- "--snapshots-at-clusters" &&
+  pass "snapshot flag error names the flag" || fail "snapshot flag error does not name the flag"
 
 # Limits and validation mode.
 "$bin" simulate --particles 2000 --thermalize-collisions 0 --max-time 5 --quiet --out "$work/limit" > /dev/null &&
@@ -148,7 +233,7 @@ LC_ALL=C grep -q '[[:cntrl:]]' <<< "$(tr -d '\n\t' <<< "$help")" && fail "help h
 "$bin" simulate --lattice HEXAGONAL --particles 50 --packing-fraction 0.5 --thermalize-collisions 0 --quiet \
   --out "$work/hex" > /dev/null && grep -q '"lattice": "hexagonal"' "$work/hex/summary.json" &&
   pass "--lattice HEXAGONAL accepted" || fail "--lattice HEXAGONAL"
-for flag in --max-time --max-events --validate; do
+for flag in --max-time --max-events --validate --snapshots-at-clusters --snapshots-at-times; do
   grep -q -- "$flag" <<< "$help" && pass "help shows $flag" || fail "help lacks $flag"
 done
 for flag in --particles --packing-fraction --box-size --seed --lattice --thermalize-collisions --initial --threads \

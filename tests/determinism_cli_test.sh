@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Every output file is byte-identical for any --threads (summary.json after dropping the
-# fields that are meant to differ: threads, wall times, peak memory and work counters).
+# fields that are meant to differ: threads, wall times, peak memory and work counters), the
+# snapshots and the observables in summary.json included.
 set -u
 bin=$1
 work=$(mktemp -d)
@@ -8,7 +9,8 @@ trap 'rm -rf "$work"' EXIT
 failures=0
 for t in 1 2 3 4 8; do
   "$bin" simulate --particles 3000 --packing-fraction 0.4 --seed 3 --thermalize-collisions 5 --threads "$t" \
-    --log-merges --quiet --out "$work/t$t" > /dev/null || { echo "FAIL: run with $t threads"; exit 1; }
+    --log-merges --snapshots-at-clusters 3000,300,5 --snapshots-at-times 2.5 --quiet --out "$work/t$t" > /dev/null ||
+    { echo "FAIL: run with $t threads"; exit 1; }
   python3 - "$work/t$t/summary.json" > "$work/t$t/summary.stable.json" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
@@ -21,7 +23,8 @@ print(json.dumps(s, indent=1, sort_keys=True))
 PY
 done
 for t in 2 3 4 8; do
-  for f in initial.csv final.csv timeseries.csv merges.csv summary.stable.json; do
+  for f in initial.csv final.csv timeseries.csv merges.csv summary.stable.json snapshots/clusters_003000.xyz \
+    snapshots/clusters_000300.xyz snapshots/clusters_000005.xyz snapshots/clusters_000005.csv snapshots/time_2.5.xyz; do
     if cmp -s "$work/t1/$f" "$work/t$t/$f"; then echo "ok: $f identical with $t threads"; else
       echo "FAIL: $f differs between 1 and $t threads"; failures=$((failures + 1)); fi
   done

@@ -46,6 +46,7 @@ void expect_same(const Outcome& a, const Outcome& b, const std::string& what) {
   ASSERT_EQ(a.series.size(), b.series.size()) << what;
   for (std::size_t i = 0; i < a.series.size(); ++i) {
     EXPECT_EQ(a.series[i].kinetic_energy_per_particle, b.series[i].kinetic_energy_per_particle) << what;
+    EXPECT_EQ(a.series[i].weight_average_cluster_size, b.series[i].weight_average_cluster_size) << what;
   }
 }
 

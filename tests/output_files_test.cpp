@@ -77,5 +77,50 @@ TEST(ParticlesCsv, HasTheDocumentedHeader) {
   EXPECT_EQ(out.str(), "id,x,y,vx,vy\n0,1,2,0.25,-0.5\n");
 }
 
+TEST(TimeSeriesCsv, HasTheWeightAverageColumn) {
+  std::ostringstream out;
+  write_time_series_csv(out, {{0.0, 4, 1.0, 1.0, 0.125}, {2.5, 2, 2.0, 2.5, 0.0625}});
+  EXPECT_EQ(out.str(),
+            "time,clusters,mean_cluster_size,weight_average_cluster_size,kinetic_energy_per_particle\n"
+            "0,4,1,1,0.125\n2.5,2,2,2.5,0.0625\n");
+}
+
+Snapshot two_particle_snapshot() {
+  Snapshot s;
+  s.time = 12.5;
+  s.clusters = 1;
+  s.state.box_size = 10;
+  s.state.position = {Vec2(1, 2), Vec2(1.5, 2.866025403784439)};
+  s.state.velocity = {Vec2(0.25, -0.5), Vec2(0.25, -0.5)};
+  s.cluster_of = {1, 1};
+  return s;
+}
+
+TEST(SnapshotXyz, IsExtendedXyzWithTheBoxTimeAndClusters) {
+  std::ostringstream out;
+  write_snapshot_xyz(out, two_particle_snapshot());
+  std::istringstream in(out.str());
+  std::string count, comment, line;
+  std::getline(in, count);
+  std::getline(in, comment);
+  EXPECT_EQ(count, "2");
+  EXPECT_NE(comment.find("Lattice=\"10 0 0 0 10 0 0 0 1\""), std::string::npos) << comment;
+  EXPECT_NE(comment.find("pbc=\"T T F\""), std::string::npos) << comment;
+  EXPECT_NE(comment.find("Properties=species:S:1:pos:R:3:radius:R:1:cluster:I:1:velo:R:3"), std::string::npos);
+  EXPECT_NE(comment.find(" Time=12.5 "), std::string::npos) << comment;
+  EXPECT_NE(comment.find(" clusters=1 "), std::string::npos) << comment;
+  std::getline(in, line);
+  EXPECT_EQ(line, "P 1 2 0 0.5 1 0.25 -0.5 0");
+  std::getline(in, line);
+  EXPECT_EQ(line, "P 1.5 2.866025403784439 0 0.5 1 0.25 -0.5 0");
+  EXPECT_FALSE(std::getline(in, line));
+}
+
+TEST(SnapshotCsv, HasParticleVelocityAndCluster) {
+  std::ostringstream out;
+  write_snapshot_csv(out, two_particle_snapshot());
+  EXPECT_EQ(out.str(), "particle,x,y,vx,vy,cluster\n0,1,2,0.25,-0.5,1\n1,1.5,2.866025403784439,0.25,-0.5,1\n");
+}
+
 }  // namespace
 }  // namespace fractal

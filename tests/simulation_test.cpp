@@ -5,8 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <string>
 
 #include "fractal/initial_state.hpp"
 
@@ -146,6 +148,153 @@ TEST(Simulation, SameInputGivesTheSameHash) {
   Simulation c(random_scene(300, 0.1, 6), CollisionRule::sticking);
   c.aggregate();
   EXPECT_NE(a.state_hash(), c.state_hash());
+}
+
+// Sum of S^2 over the clusters of a state, divided by N: the weight-average size.
+double weight_average(const std::vector<std::uint32_t>& cluster_of) {
+  std::vector<std::uint64_t> size(cluster_of.size(), 0);
+  for (const std::uint32_t c : cluster_of) ++size[c];
+  std::uint64_t squares = 0;
+  for (const std::uint64_t s : size) squares += s * s;
+  return static_cast<double>(squares) / static_cast<double>(cluster_of.size());
+}
+
+TEST(TimeSeries, WeightAverageIsAtLeastTheNumberAverageAndEndsAtN) {
+  SimulationOptions options;
+  options.validate_every = 100;  // validate() also checks the running sum of S^2
+  Simulation sim(random_scene(600, 0.05, 4), CollisionRule::sticking, options);
+  ASSERT_EQ(sim.aggregate(), StopReason::done);
+  const auto& series = sim.time_series();
+  ASSERT_GE(series.size(), 3u);
+  EXPECT_EQ(series.front().weight_average_cluster_size, 1.0);
+  EXPECT_EQ(series.back().weight_average_cluster_size, 600.0);
+  EXPECT_EQ(series.back().mean_cluster_size, 600.0);
+  bool strictly_above = false;
+  for (std::size_t k = 0; k < series.size(); ++k) {
+    EXPECT_GE(series[k].weight_average_cluster_size, series[k].mean_cluster_size) << "sample " << k;
+    strictly_above = strictly_above || series[k].weight_average_cluster_size > series[k].mean_cluster_size;
+    if (k > 0) {
+      EXPECT_GE(series[k].weight_average_cluster_size, series[k - 1].weight_average_cluster_size);
+    }
+  }
+  EXPECT_TRUE(strictly_above);  // unequal sizes along the way
+}
+
+TEST(TimeSeries, WeightAverageIsThatOfTheClustersPresent) {
+  const ParticleState start = random_scene(800, 0.02, 6);
+  for (const double stop : {20.0, 200.0, 2000.0}) {
+    SimulationOptions options;
+    options.max_time = stop;
+    Simulation sim(start, CollisionRule::sticking, options);
+    sim.aggregate();
+    EXPECT_EQ(sim.time_series().back().time, sim.time());
+    EXPECT_EQ(sim.time_series().back().weight_average_cluster_size, weight_average(sim.cluster_ids())) << stop;
+  }
+}
+
+std::size_t distinct(std::vector<std::uint32_t> ids) {
+  std::sort(ids.begin(), ids.end());
+  return static_cast<std::size_t>(std::unique(ids.begin(), ids.end()) - ids.begin());
+}
+
+// A snapshot is the state that a run from `start` stopped by max_time at the snapshot's time
+// shows, bit for bit, with as many clusters as it says.
+void expect_state_of_the_run_stopped_then(const ParticleState& start, const Snapshot& s, const std::string& what) {
+  SimulationOptions stop;
+  stop.max_time = s.time;
+  Simulation stopped(start, CollisionRule::sticking, stop);
+  stopped.aggregate();
+  EXPECT_EQ(stopped.cluster_count(), s.clusters) << what;
+  EXPECT_EQ(distinct(s.cluster_of), s.clusters) << what;
+  EXPECT_EQ(stopped.cluster_ids(), s.cluster_of) << what;
+  const ParticleState a = stopped.state();
+  ASSERT_EQ(a.size(), s.state.size()) << what;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a.position[i], s.state.position[i]) << what << " particle " << i;
+    ASSERT_EQ(a.velocity[i], s.state.velocity[i]) << what << " particle " << i;
+  }
+}
+
+TEST(Snapshots, TakenRightAfterTheMergeThatBringsTheCountToEachValue) {
+  const ParticleState start = random_scene(500, 0.1, 9);
+  SimulationOptions options;
+  options.log_merges = true;
+  Simulation plain(start, CollisionRule::sticking, options);
+  ASSERT_EQ(plain.aggregate(), StopReason::done);
+
+  options.snapshot_clusters = {2, 600, 100, 100, 250, 500};  // any order, repeats, values >= N
+  std::vector<Snapshot> taken;
+  options.snapshot = [&](const Snapshot& s) { taken.push_back(s); };
+  Simulation sim(start, CollisionRule::sticking, options);
+  ASSERT_EQ(sim.aggregate(), StopReason::done);
+  EXPECT_EQ(sim.state_hash(), plain.state_hash());  // snapshots do not change the run
+  EXPECT_EQ(sim.snapshots_left(), 0u);
+  const std::uint32_t expected[] = {500, 250, 100, 2};
+  ASSERT_EQ(taken.size(), 4u);
+  for (std::size_t k = 0; k < 4; ++k) {
+    const Snapshot& s = taken[k];
+    const std::string what = "snapshot at " + std::to_string(expected[k]);
+    EXPECT_EQ(s.trigger, Snapshot::Trigger::clusters) << what;
+    EXPECT_EQ(s.requested_clusters, expected[k]) << what;
+    EXPECT_EQ(s.clusters, expected[k]) << what;
+    // At the time of the merge that left this many clusters (the start for N).
+    EXPECT_EQ(s.time, k == 0 ? 0.0 : plain.merges()[500 - expected[k] - 1].time) << what;
+    expect_state_of_the_run_stopped_then(start, s, what);
+  }
+}
+
+TEST(Snapshots, AtTimesShowTheFreeFlightStateAtThatTime) {
+  const ParticleState start = random_scene(400, 0.05, 2);
+  Simulation plain(start, CollisionRule::sticking);
+  plain.aggregate();
+  SimulationOptions options;
+  options.snapshot_times = {50.0, 0.0, 1e12, 7.25};
+  std::vector<Snapshot> taken;
+  options.snapshot = [&](const Snapshot& s) { taken.push_back(s); };
+  Simulation sim(start, CollisionRule::sticking, options);
+  ASSERT_EQ(sim.aggregate(), StopReason::done);
+  EXPECT_EQ(sim.state_hash(), plain.state_hash());
+  ASSERT_EQ(taken.size(), 3u);  // 1e12 lies after the last merge
+  EXPECT_EQ(sim.snapshots_left(), 1u);
+  const double expected[] = {0.0, 7.25, 50.0};
+  for (std::size_t k = 0; k < 3; ++k) {
+    const Snapshot& s = taken[k];
+    const std::string what = "snapshot at t = " + std::to_string(expected[k]);
+    EXPECT_EQ(s.trigger, Snapshot::Trigger::time) << what;
+    EXPECT_EQ(s.requested_time, expected[k]) << what;
+    EXPECT_EQ(s.time, expected[k]) << what;
+    expect_state_of_the_run_stopped_then(start, s, what);
+  }
+}
+
+TEST(Snapshots, AtTheTimeOfTheLastMerge) {
+  const ParticleState start = random_scene(50, 0.05, 2);
+  SimulationOptions options;
+  options.log_merges = true;
+  Simulation plain(start, CollisionRule::sticking, options);
+  plain.aggregate();
+  options.snapshot_times = {plain.time()};
+  std::vector<Snapshot> taken;
+  options.snapshot = [&](const Snapshot& s) { taken.push_back(s); };
+  Simulation sim(start, CollisionRule::sticking, options);
+  sim.aggregate();
+  ASSERT_EQ(taken.size(), 1u);
+  EXPECT_EQ(taken[0].time, plain.merges().back().time);
+  EXPECT_EQ(taken[0].clusters, 1u);
+}
+
+TEST(Snapshots, ALimitLeavesTheLaterOnesOut) {
+  SimulationOptions options;
+  options.max_time = 30.0;
+  options.snapshot_clusters = {1};
+  options.snapshot_times = {10.0, 40.0};
+  std::vector<Snapshot> taken;
+  options.snapshot = [&](const Snapshot& s) { taken.push_back(s); };
+  Simulation sim(random_scene(400, 0.05, 2), CollisionRule::sticking, options);
+  EXPECT_EQ(sim.aggregate(), StopReason::max_time);
+  ASSERT_EQ(taken.size(), 1u);
+  EXPECT_EQ(taken[0].time, 10.0);
+  EXPECT_EQ(sim.snapshots_left(), 2u);
 }
 
 TEST(Simulation, SingleParticleIsAlreadyOneCluster) {

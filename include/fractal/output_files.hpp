@@ -25,7 +25,13 @@ std::string format_double(double value);
 void write_particles_csv(std::ostream& out, const ParticleState& state);  // id,x,y,vx,vy
 void write_final_csv(std::ostream& out, const ParticleState& state,
                      const std::vector<std::uint32_t>& cluster_of);        // id,x,y,cluster
+// time,clusters,mean_cluster_size,weight_average_cluster_size,kinetic_energy_per_particle
 void write_time_series_csv(std::ostream& out, const std::vector<TimeSample>& series);
+// Extended XYZ (OVITO, ASE, ParaView through ASE): the box as Lattice with pbc="T T F", one
+// line per particle (species P, position with z = 0, radius 0.5, cluster id, velocity), the
+// time and number of clusters in the comment line.
+void write_snapshot_xyz(std::ostream& out, const Snapshot& snapshot);
+void write_snapshot_csv(std::ostream& out, const Snapshot& snapshot);  // particle,x,y,vx,vy,cluster
 void write_merges_csv(std::ostream& out, const std::vector<MergeRecord>& merges);
 
 }  // namespace fractal

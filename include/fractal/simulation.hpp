@@ -47,8 +47,22 @@ struct SimulationCounters {
 struct TimeSample {
   double time = 0.0;
   std::uint32_t clusters = 0;
-  double mean_cluster_size = 0.0;
+  double mean_cluster_size = 0.0;            // number average N / M
+  double weight_average_cluster_size = 0.0;  // sum S^2 / sum S over clusters (sum S = N)
   double kinetic_energy_per_particle = 0.0;
+};
+
+// A configuration taken during aggregation for SimulationOptions::snapshot: the state at
+// `time`, after every event at or before it.
+struct Snapshot {
+  enum class Trigger : std::uint8_t { clusters, time };
+  Trigger trigger = Trigger::clusters;
+  std::uint32_t requested_clusters = 0;  // the snapshot_clusters value (clamped to N) that fired
+  double requested_time = 0.0;           // the snapshot_times value that fired
+  double time = 0.0;
+  std::size_t clusters = 0;
+  ParticleState state;                   // positions wrapped into [0, L), velocities
+  std::vector<std::uint32_t> cluster_of;  // as Simulation::cluster_ids()
 };
 
 struct Progress {
@@ -79,6 +93,15 @@ struct SimulationOptions {
   // Time-series sampling: samples_per_decade log-spaced samples from first_sample_time.
   double first_sample_time = 1e-2;
   int samples_per_decade = 10;
+  // Snapshots during aggregation, handed to `snapshot` (nothing is taken without it). For
+  // each value of snapshot_clusters (any order; a value >= N means the start of aggregation),
+  // once, right after the merge that makes the number of clusters <= value; for each value of
+  // snapshot_times, once, at that time (after every event at or before it). A limit that
+  // stops the run first leaves the later ones out. The engine compares the state with the
+  // next value of each list once per event; the run itself is the same with or without.
+  std::vector<std::uint32_t> snapshot_clusters;
+  std::vector<double> snapshot_times;
+  std::function<void(const Snapshot&)> snapshot;
 };
 
 class Simulation {
@@ -103,6 +126,8 @@ class Simulation {
   std::vector<std::uint32_t> cluster_ids() const;
   const std::vector<MergeRecord>& merges() const;
   const std::vector<TimeSample>& time_series() const;
+  // Snapshot values (SimulationOptions::snapshot_*, each distinct value once) not reached yet.
+  std::size_t snapshots_left() const;
   const SimulationCounters& counters() const;
   // Wall time spent in parallel prediction (initial prediction and large re-predictions).
   double parallel_seconds() const;

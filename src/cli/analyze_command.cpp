@@ -18,6 +18,7 @@
 #include "fractal/analysis.hpp"
 #include "fractal/initial_state.hpp"
 #include "fractal/output_files.hpp"
+#include "observables.hpp"
 
 namespace fractal::cli {
 
@@ -113,26 +114,39 @@ double json_number(const ordered_json& j, const char* key, const std::string& pa
 
 bool integral_in_range(double v, double limit) { return v >= 0.0 && v < limit && v == std::floor(v); }
 
-ordered_json fit_json(const PowerLawFit& f) {
-  return {{"points", f.points}, {"x_min", f.x_min}, {"x_max", f.x_max}, {"exponent", f.exponent},
-          {"exponent_error", f.exponent_error}, {"prefactor", f.prefactor}};
-}
+// A configuration file (final.csv or a snapshot CSV): positions and cluster ids, one row per
+// particle, ids in [0, n).
+struct ConfigurationFile {
+  std::vector<Vec2> position;
+  std::vector<std::uint32_t> cluster_of;
+};
 
-ordered_json counting_json(const CountingResult& c) {
-  return {{"d_f", c.dimension}, {"error", c.error}, {"fit_error", c.fit.exponent_error}, {"centres", c.centres}};
-}
-
-ordered_json dimension_json(const FractalDimensionResult& r) {
-  return {{"distances", r.periodic_distances ? "periodic" : "unwrapped"},
-          {"radii", r.radius},
-          {"fit_range", {r.all.fit.x_min, r.all.fit.x_max}},
-          {"fit_points", r.all.fit.points},
-          {"d_f", r.all.dimension},
-          {"error", r.all.error},
-          {"fit_error", r.all.fit.exponent_error},
-          {"centre_indices", r.all.centres},
-          {"inner_third", counting_json(r.inner_third)},
-          {"outer_third", counting_json(r.outer_third)}};
+ConfigurationFile read_configuration(const std::string& path, const char* id_column, double box,
+                                     std::size_t expected_rows) {
+  const CsvColumns csv = read_csv(path, {id_column, "x", "y", "cluster"});
+  const std::size_t n = csv.rows;
+  if (n == 0) throw InputError(path + ": no particles");
+  if (expected_rows != 0 && expected_rows != n) {
+    throw InputError(path + ": " + std::to_string(n) + " rows but summary.json says " +
+                     std::to_string(expected_rows) + " particles");
+  }
+  ConfigurationFile c;
+  c.position.resize(n);
+  c.cluster_of.resize(n);
+  std::vector<std::uint8_t> seen(n, 0);
+  const double limit = static_cast<double>(n);
+  for (std::size_t row = 0; row < n; ++row) {
+    const double id = csv.column[0][row], cluster = csv.column[3][row];
+    const std::string where = path + ":" + std::to_string(csv.line[row]) + ": ";
+    if (!integral_in_range(id, limit)) throw InputError(where + id_column + " must be an integer in [0, N)");
+    if (!integral_in_range(cluster, limit)) throw InputError(where + "cluster must be a particle id in [0, N)");
+    const auto i = static_cast<std::size_t>(id);
+    if (seen[i]) throw InputError(where + id_column + " " + std::to_string(i) + " appears twice");
+    seen[i] = 1;
+    c.position[i] = wrap(Vec2(csv.column[1][row], csv.column[2][row]), box);
+    c.cluster_of[i] = static_cast<std::uint32_t>(cluster);
+  }
+  return c;
 }
 
 std::string plus_minus(double value, double error) {
@@ -165,29 +179,12 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
 
   // final.csv: positions and cluster ids, one row per particle.
   const std::string final_path = dir + "final.csv";
-  const CsvColumns fin = read_csv(final_path, {"id", "x", "y", "cluster"});
-  const std::size_t n = fin.rows;
-  if (n == 0) throw InputError(final_path + ": no particles");
-  if (summary.contains("particles") && summary["particles"].is_number_unsigned() &&
-      summary["particles"].get<std::uint64_t>() != n) {
-    throw InputError(final_path + ": " + std::to_string(n) + " rows but summary.json says " +
-                     std::to_string(summary["particles"].get<std::uint64_t>()) + " particles");
+  std::size_t expected = 0;
+  if (summary.contains("particles") && summary["particles"].is_number_unsigned()) {
+    expected = static_cast<std::size_t>(summary["particles"].get<std::uint64_t>());
   }
-  std::vector<Vec2> position(n);
-  std::vector<std::uint32_t> cluster_of(n);
-  std::vector<std::uint8_t> seen(n, 0);
-  const double limit = static_cast<double>(n);
-  for (std::size_t row = 0; row < n; ++row) {
-    const double id = fin.column[0][row], cluster = fin.column[3][row];
-    const std::string where = final_path + ":" + std::to_string(fin.line[row]) + ": ";
-    if (!integral_in_range(id, limit)) throw InputError(where + "id must be an integer in [0, N)");
-    if (!integral_in_range(cluster, limit)) throw InputError(where + "cluster must be a particle id in [0, N)");
-    const auto i = static_cast<std::size_t>(id);
-    if (seen[i]) throw InputError(where + "id " + std::to_string(i) + " appears twice");
-    seen[i] = 1;
-    position[i] = wrap(Vec2(fin.column[1][row], fin.column[2][row]), box);
-    cluster_of[i] = static_cast<std::uint32_t>(cluster);
-  }
+  const ConfigurationFile fin = read_configuration(final_path, "id", box, expected);
+  const std::size_t n = fin.position.size();
 
   // timeseries.csv: the aggregation's log-spaced samples.
   const std::string series_path = dir + "timeseries.csv";
@@ -201,18 +198,13 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
     series_clusters[i] = static_cast<std::uint32_t>(ts.column[1][i]);
   }
 
-  // Fractal dimension of the largest cluster: unwrapped distances (the cluster itself) and,
-  // for comparison with dense runs, periodic distances (the cluster and its images).
-  const std::vector<std::uint32_t> members = largest_cluster_members(cluster_of);
-  std::vector<Vec2> cluster_position;
-  cluster_position.reserve(members.size());
-  for (std::uint32_t i : members) cluster_position.push_back(position[i]);
-  FractalDimensionOptions options;
-  options.centres = centres;
-  options.seed = seed;
-  const FractalDimensionResult fd = fractal_dimension(cluster_position, box, options);
-  options.distances = DistanceMode::periodic;
-  const FractalDimensionResult fd_periodic = fractal_dimension(cluster_position, box, options);
+  const Observables obs =
+      measure_observables({fin.position, fin.cluster_of, box},
+                          {ts.column[0], series_clusters, ts.column[2], ts.column[3]}, centres, seed);
+  const FractalDimensionResult& fd = obs.fractal;
+  const FractalDimensionResult& fd_periodic = obs.fractal_periodic;
+  const MassRadiusResult& mr = obs.mass_radius;
+  const TimeSeriesFits& tf = obs.series;
 
   // N(r) table.
   write_atomically(dir + "mass_radius.csv", [&](std::ostream& out) {
@@ -225,75 +217,41 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
     }
   });
 
-  // Mass-radius over the clusters present (a run stopped early by --max-time has many).
-  // Range: clusters of at least 10 particles (smaller ones are lattice-like, not fractal),
-  // all sizes above; at least 5 of them spanning a factor of 4 in size.
-  constexpr std::uint32_t kMinMassRadiusSize = 10;
-  const std::vector<ClusterShape> shapes = cluster_shapes(position, cluster_of, box);
-  std::uint32_t largest_size = 0;
-  for (const ClusterShape& s : shapes) largest_size = std::max(largest_size, s.size);
-  const MassRadiusResult mr = mass_radius_dimension(shapes, kMinMassRadiusSize, largest_size);
-  ordered_json mass_radius_json;
-  const bool mass_radius_ok = mr.clusters >= 5 && mr.fit.valid() && largest_size >= 4 * kMinMassRadiusSize;
-  if (mass_radius_ok) {
-    mass_radius_json = {{"d_f", mr.dimension},
-                        {"error", mr.error},
-                        {"clusters", mr.clusters},
-                        {"min_size", mr.min_size},
-                        {"max_size", mr.max_size},
-                        {"fit_range_radius_of_gyration", {mr.fit.x_min, mr.fit.x_max}},
-                        {"rule", "size = A Rg^d_f by least squares in log-log over every cluster of at least 10 "
-                                 "particles; Rg of the particle centres, unwrapped"}};
-  } else {
-    mass_radius_json = {{"d_f", nullptr},
-                        {"clusters", mr.clusters},
-                        {"reason", "needs at least 5 clusters of 10 or more particles (run with --max-time to "
-                                   "stop while many clusters are left)"}};
+  // Mass-radius over the clusters of each snapshot summary.json lists (simulate
+  // --snapshots-at-clusters / --snapshots-at-times), the same numbers simulate reports.
+  ordered_json snapshots = ordered_json::array();
+  if (summary.contains("snapshots") && summary["snapshots"].is_array()) {
+    for (const ordered_json& entry : summary["snapshots"]) {
+      if (!entry.is_object() || !entry.contains("csv") || !entry["csv"].is_string()) {
+        throw InputError(summary_path + ": 'snapshots' entries need a 'csv' file name");
+      }
+      const std::string file = entry["csv"].get<std::string>();
+      const ConfigurationFile snap = read_configuration(dir + file, "particle", box, n);
+      ordered_json item = {{"csv", file}};
+      for (const char* key : {"clusters", "time"}) {
+        if (entry.contains(key)) item[key] = entry[key];
+      }
+      item["cluster_mass_radius"] = cluster_mass_radius_json({snap.position, snap.cluster_of, box});
+      snapshots.push_back(std::move(item));
+    }
   }
-
-  const ScalingRangeRule rule;
-  const TimeSeriesFits tf = fit_time_series(ts.column[0], series_clusters, ts.column[2], ts.column[3], rule);
 
   ordered_json source = {{"particles", n}, {"box_size", box}};
   for (const char* key : {"packing_fraction", "seed", "lattice", "final_time", "clusters", "stop"}) {
     if (summary.contains(key)) source[key] = summary[key];
   }
-  ordered_json fractal = {
-      {"method", "particles within radius r of K distinct random particles of the largest cluster; r log-spaced "
-                 "from 2 to the radius of gyration; least squares of log mean N(r) on log r leaving out the two "
-                 "largest radii; error = spread of the per-centre slopes / sqrt(K), fit_error = regression error"},
-      {"cluster", members.empty() ? 0u : cluster_of[members.front()]},
-      {"cluster_size", members.size()},
-      {"centres", centres},
-      {"seed", seed},
-      {"radius_of_gyration", fd.radius_of_gyration},
-      {"max_radius", fd.max_radius},
-      {"wraps_around", fd.wraps_around},
-      {"contact_components", fd.components},
-  };
-  const ordered_json unwrapped_json = dimension_json(fd);  // named: items() must not outlive it
-  for (const auto& item : unwrapped_json.items()) fractal[item.key()] = item.value();
-  fractal["periodic"] = dimension_json(fd_periodic);
-
   ordered_json analysis = {
       {"version", FRACTAL_VERSION},
       {"source", source},
       {"mean_speed_initial", summary.contains("mean_speed_initial") ? summary["mean_speed_initial"] : ordered_json()},
-      {"fractal_dimension", fractal},
-      {"cluster_mass_radius", mass_radius_json},
-      {"scaling_range_rule", rule.describe()},
-      {"mean_cluster_size", {{"z", tf.z}, {"error", tf.mean_cluster_size.exponent_error},
-                             {"fit_range", {tf.mean_cluster_size.x_min, tf.mean_cluster_size.x_max}},
-                             {"fit", fit_json(tf.mean_cluster_size)}}},
-      {"kinetic_energy", {{"delta", tf.delta}, {"error", tf.kinetic_energy.exponent_error},
-                          {"fit_range", {tf.kinetic_energy.x_min, tf.kinetic_energy.x_max}},
-                          {"fit", fit_json(tf.kinetic_energy)}}},
   };
+  for (const auto& item : obs.json.items()) analysis[item.key()] = item.value();
+  analysis["snapshots"] = std::move(snapshots);
   write_atomically(dir + "analysis.json", [&](std::ostream& out) { out << analysis.dump(2) << '\n'; });
 
   std::string mass_radius_text =
-      mass_radius_ok ? "Mass-radius over " + std::to_string(mr.clusters) + " clusters of " +
-                           std::to_string(mr.min_size) + "-" + std::to_string(largest_size) +
+      obs.mass_radius_ok ? "Mass-radius over " + std::to_string(mr.clusters) + " clusters of " +
+                           std::to_string(mr.min_size) + "-" + std::to_string(obs.largest_size) +
                            " particles: d_f = " + plus_minus(mr.dimension, mr.error) + ". "
                      : "Mass-radius over clusters: too few clusters left in final.csv. ";
   std::string series_text = tf.mean_cluster_size.valid()
@@ -304,13 +262,13 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
                                       format_double(tf.mean_cluster_size.x_min) + ", " +
                                       format_double(tf.mean_cluster_size.x_max) + "] (" +
                                       std::to_string(tf.mean_cluster_size.points) + " samples: " +
-                                      rule.describe() + "). "
-                                : "Time series: too few samples in the scaling range (" + rule.describe() + "). ";
+                                      obs.rule.describe() + "). "
+                                : "Time series: too few samples in the scaling range (" + obs.rule.describe() + "). ";
   std::printf(
       "fractal-ed analyze %s: largest cluster %zu of %zu particles (radius of gyration %.4g d). Fractal dimension "
       "d_f = %s from %zu centres (%s distances, fit over r in [%.3g, %.3g] d, %zu radii; regression error %.3f); "
       "inner third %s, outer third %s; periodic distances %s. %s%sWrote analysis.json and mass_radius.csv.\n",
-      out_dir.c_str(), members.size(), n, fd.radius_of_gyration, plus_minus(fd.all.dimension, fd.all.error).c_str(),
+      out_dir.c_str(), obs.largest.size(), n, fd.radius_of_gyration, plus_minus(fd.all.dimension, fd.all.error).c_str(),
       fd.all.centres.size(), fd.periodic_distances ? "periodic" : "unwrapped", fd.all.fit.x_min, fd.all.fit.x_max,
       fd.all.fit.points, fd.all.fit.exponent_error,
       plus_minus(fd.inner_third.dimension, fd.inner_third.error).c_str(),

@@ -1,6 +1,8 @@
 // The `analyze` subcommand: recomputes the observables of a run from its output files
-// (final.csv, summary.json, timeseries.csv) and writes analysis.json and mass_radius.csv
-// next to them. Deterministic: the same files, centres and seed give the same bytes.
+// (final.csv, summary.json, timeseries.csv and the snapshot CSVs summary.json lists) and
+// writes analysis.json and mass_radius.csv next to them. Deterministic: the same files,
+// centres and seed give the same bytes (and, with the defaults, the numbers simulate put
+// under "observables" in summary.json).
 #pragma once
 
 #include <cstdint>

@@ -9,9 +9,12 @@
 #include <csignal>
 #include <cstdio>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "analyze_command.hpp"
 #include "fractal/initial_state.hpp"
+#include "observables.hpp"
 #include "simulate_command.hpp"
 #include "speedup_command.hpp"
 
@@ -84,6 +87,48 @@ const CLI::Validator positive(
       return "";
     },
     "POSITIVE");
+
+// "a,b,c" split at the commas, empty pieces kept (so that "1,,2" is an error, not "1,2").
+std::vector<std::string> split_commas(const std::string& text) {
+  std::vector<std::string> pieces;
+  for (std::size_t start = 0;;) {
+    const std::size_t comma = text.find(',', start);
+    pieces.push_back(text.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    if (comma == std::string::npos) return pieces;
+    start = comma + 1;
+  }
+}
+
+// A comma-separated list whose every value `check` accepts (it returns "" or the problem).
+CLI::Validator list_of(std::string (*check)(const std::string&), const char* name) {
+  return CLI::Validator(
+      [check](std::string& text) -> std::string {
+        for (const std::string& piece : split_commas(text)) {
+          if (const std::string problem = check(piece); !problem.empty()) return problem;
+        }
+        return "";
+      },
+      name);
+}
+
+// A number of clusters: a whole number from 1 to 2^32 - 1.
+std::string check_cluster_count(const std::string& text) {
+  if (text.empty()) return "empty value in the list";
+  if (text.find_first_not_of("0123456789") != std::string::npos) return "'" + text + "' is not a positive whole number";
+  if (text.size() > 10 || std::stoull(text) > UINT32_MAX || std::stoull(text) == 0) {
+    return "cluster counts run from 1 to 4294967295, not " + text;
+  }
+  return "";
+}
+
+// A time of the aggregation: finite and not negative.
+std::string check_aggregation_time(const std::string& text) {
+  if (text.empty()) return "empty value in the list";
+  double value = 0.0;
+  if (!CLI::detail::lexical_cast(text, value)) return "'" + text + "' is not a number";
+  if (!(value >= 0.0) || !std::isfinite(value)) return "times must be finite and >= 0, not " + text;
+  return "";
+}
 
 // Run limits and validation mode, for simulate and resume.
 void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std::uint64_t& validate_every) {
@@ -172,8 +217,8 @@ int main(int argc, char** argv) {
   CLI::App* sim = app.add_subcommand(
       "simulate",
       "Place N disks on a lattice with random velocities, thermalize them with elastic collisions, then let "
-      "touching clusters stick until one cluster is left. Writes summary.json, initial.csv, final.csv, "
-      "timeseries.csv (and merges.csv) to --out.");
+      "touching clusters stick until one cluster is left. Writes summary.json (with the observables that "
+      "`analyze` computes), initial.csv, final.csv, timeseries.csv (and merges.csv, snapshots/) to --out.");
   simulate_flags.add_to(sim, true);
   sim->add_option("--out", simulate_flags.options.out, "Output directory (created if missing)")->default_val("out");
   sim->add_option("--checkpoint", simulate_flags.options.checkpoint,
@@ -183,6 +228,19 @@ int main(int argc, char** argv) {
                   "Seconds of wall time between checkpoints")
       ->default_val(600)
       ->check(positive);
+  std::string snapshot_clusters_text, snapshot_times_text;  // checked lists, converted after parsing
+  sim->add_option("--snapshots-at-clusters", snapshot_clusters_text,
+                  "Comma-separated cluster counts, e.g. 400,100,2: when the number of clusters first becomes <= "
+                  "each value (a value >= N: the start of aggregation), write the configuration at that merge's "
+                  "time to OUT/snapshots/clusters_NNNNNN.xyz (extended XYZ for OVITO: species, pos, radius, "
+                  "cluster, velo; Time= and clusters= in the comment line) and .csv (particle,x,y,vx,vy,cluster), "
+                  "named by the number of clusters; summary.json lists them with the mass-radius fit over their "
+                  "clusters. Not written again by resume")
+      ->check(list_of(check_cluster_count, "N,N,..."));
+  sim->add_option("--snapshots-at-times", snapshot_times_text,
+                  "Comma-separated aggregation times: write the configuration at each time (after every event "
+                  "at or before it) to OUT/snapshots/time_T.xyz and .csv, as --snapshots-at-clusters")
+      ->check(list_of(check_aggregation_time, "T,T,..."));
 
   fractal::cli::ResumeOverrides resume;
   std::string resume_file;
@@ -219,19 +277,21 @@ int main(int argc, char** argv) {
       ->default_val("out/speedup");
 
   std::string analyze_dir;
-  std::uint32_t analyze_centres = 10;
-  std::uint64_t analyze_seed = 1;
+  std::uint32_t analyze_centres = fractal::cli::kDefaultCentres;
+  std::uint64_t analyze_seed = fractal::cli::kDefaultCentreSeed;
   CLI::App* analyze = app.add_subcommand(
       "analyze",
       "Recompute the observables of a finished run from OUTDIR/final.csv, summary.json and timeseries.csv: "
       "fractal dimension of the largest cluster (the paper's counting method; centres anywhere, in the inner and "
-      "in the outer third), mass-radius over clusters, power laws of mean cluster size and kinetic energy. "
-      "Writes OUTDIR/analysis.json and OUTDIR/mass_radius.csv.");
+      "in the outer third), mass-radius over clusters (of the final state and of each snapshot in summary.json), "
+      "power laws of mean cluster size and kinetic energy. Writes OUTDIR/analysis.json and OUTDIR/mass_radius.csv; "
+      "with the default --centres and --seed the numbers equal summary.json's \"observables\".");
   analyze->add_option("outdir", analyze_dir, "Output directory of a simulate run")->required();
   analyze->add_option("--centres", analyze_centres, "Number K of randomly chosen centres per centre set")
-      ->default_val(10)
+      ->default_val(fractal::cli::kDefaultCentres)
       ->check(CLI::Range(1u, 1000000u));
-  analyze->add_option("--seed", analyze_seed, "Seed of the mt19937_64 that picks the centres")->default_val(1);
+  analyze->add_option("--seed", analyze_seed, "Seed of the mt19937_64 that picks the centres")
+      ->default_val(fractal::cli::kDefaultCentreSeed);
 
   try {
     app.parse(argc, argv);
@@ -253,6 +313,18 @@ int main(int argc, char** argv) {
   try {
     if (*sim) {
       if (const std::string error = simulate_flags.finish(); !error.empty()) return fail(error);
+      if (!snapshot_clusters_text.empty()) {
+        for (const std::string& v : split_commas(snapshot_clusters_text)) {
+          simulate_flags.options.snapshots_at_clusters.push_back(static_cast<std::uint32_t>(std::stoull(v)));
+        }
+      }
+      if (!snapshot_times_text.empty()) {
+        for (const std::string& v : split_commas(snapshot_times_text)) {
+          double t = 0.0;
+          CLI::detail::lexical_cast(v, t);
+          simulate_flags.options.snapshots_at_times.push_back(t);
+        }
+      }
       install_signal_handlers();
       simulate_flags.options.interrupt = &interrupted;
       const SimulateOptions& o = simulate_flags.options;

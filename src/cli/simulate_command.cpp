@@ -16,6 +16,7 @@
 #include "fractal/output_files.hpp"
 #include "fractal/simulation.hpp"
 #include "fractal/spatial_order.hpp"
+#include "observables.hpp"
 
 #ifndef FRACTAL_VERSION
 #define FRACTAL_VERSION "unknown"
@@ -68,6 +69,40 @@ double mean_speed(const ParticleState& s) {
   double sum = 0.0;
   for (const Vec2& v : s.velocity) sum += v.norm();
   return s.size() ? sum / static_cast<double>(s.size()) : 0.0;
+}
+
+// Writes one snapshot as OUT/snapshots/clusters_NNNNNN.{xyz,csv} (named by its number of
+// clusters) or time_T.{xyz,csv}, atomically, and records it with the mass-radius fit over
+// its clusters.
+void write_snapshot(const SimulateOptions& o, SceneRun& r, const Snapshot& s) {
+  const auto start = Clock::now();
+  const std::string folder = o.out + "/snapshots";
+  ensure_output_directory(folder);
+  char name[64];
+  if (s.trigger == Snapshot::Trigger::clusters) {
+    std::snprintf(name, sizeof name, "clusters_%06zu", s.clusters);
+  } else {
+    std::snprintf(name, sizeof name, "time_%s", format_double(s.requested_time).c_str());
+  }
+  const std::string stem = std::string("snapshots/") + name;
+  write_atomically(o.out + "/" + stem + ".xyz", [&](std::ostream& out) { write_snapshot_xyz(out, s); });
+  write_atomically(o.out + "/" + stem + ".csv", [&](std::ostream& out) { write_snapshot_csv(out, s); });
+  nlohmann::ordered_json entry = {{"trigger", s.trigger == Snapshot::Trigger::clusters ? "clusters" : "time"}};
+  if (s.trigger == Snapshot::Trigger::clusters) {
+    entry["requested_clusters"] = s.requested_clusters;
+  } else {
+    entry["requested_time"] = s.requested_time;
+  }
+  entry["time"] = s.time;
+  entry["clusters"] = s.clusters;
+  entry["xyz"] = stem + ".xyz";
+  entry["csv"] = stem + ".csv";
+  r.snapshots.push_back(entry);
+  // The same item `fractal-ed analyze` writes for this snapshot into analysis.json.
+  r.snapshot_mass_radius.push_back(
+      {{"csv", entry["csv"]}, {"clusters", entry["clusters"]}, {"time", entry["time"]},
+       {"cluster_mass_radius", cluster_mass_radius_json({s.state.position, s.cluster_of, s.state.box_size})}});
+  r.snapshot_seconds += seconds_since(start);
 }
 
 }  // namespace
@@ -125,8 +160,7 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   r.box_size = r.initial.box_size;
   if (o.initial_file.empty() && o.thermalize_collisions > 0) {
     r.order = spatial_order(r.initial);
-    r.gas = std::make_unique<Simulation>(reordered(r.initial, r.order), CollisionRule::elastic,
-                                         phase_options(o, progress, r));
+    r.gas = std::make_unique<ElasticGas>(reordered(r.initial, r.order), phase_options(o, progress, r));
     thermalize_scene(o, r, progress);
     if (r.thermal_stop == StopReason::interrupted) return r;
   }
@@ -150,6 +184,11 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
   options.validate_every = o.validate_every;
   options.interrupt = o.interrupt;
   options.between_events = checkpoint_hook(o, r);
+  options.snapshot_clusters = o.snapshots_at_clusters;
+  options.snapshot_times = o.snapshots_at_times;
+  if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) {
+    options.snapshot = [&o, &r](const Snapshot& s) { write_snapshot(o, r, s); };
+  }
   r.sim = std::make_unique<Simulation>(r.initial, CollisionRule::sticking, options);
   r.stop = r.sim->aggregate();
   progress.finish_phase();
@@ -217,6 +256,34 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
   }
   const SimulationCounters& c = sim.counters();
   const SimulationCounters& t = r.thermal_counters;
+  if (sim.snapshots_left() != 0 && !o.quiet) {
+    std::fprintf(stderr, "fractal-ed: warning: %zu requested snapshot%s not reached: the run ended at time %.6g with %zu "
+                 "cluster%s (%s)\n", sim.snapshots_left(), sim.snapshots_left() == 1 ? " was" : "s were", sim.time(),
+                 sim.cluster_count(), sim.cluster_count() == 1 ? "" : "s", to_string(r.stop));
+  }
+
+  // What `fractal-ed analyze OUTDIR` computes from these files, from the state in memory.
+  const auto observables_start = Clock::now();
+  std::vector<double> series_time, series_mean, series_energy;
+  std::vector<std::uint32_t> series_clusters;
+  for (const TimeSample& s : sim.time_series()) {
+    series_time.push_back(s.time);
+    series_clusters.push_back(s.clusters);
+    series_mean.push_back(s.mean_cluster_size);
+    series_energy.push_back(s.kinetic_energy_per_particle);
+  }
+  const Observables measured = measure_observables({final_state.position, cluster_of, r.box_size},
+                                                   {series_time, series_clusters, series_mean, series_energy},
+                                                   kDefaultCentres, kDefaultCentreSeed);
+  nlohmann::ordered_json observables = {
+      {"computed_by",
+       "fractal-ed simulate from the final state and the time series, with the defaults of fractal-ed analyze "
+       "(--centres 10 --seed 1); `fractal-ed analyze OUTDIR` recomputes the same numbers from the files and also "
+       "writes the N(r) table mass_radius.csv, which is not repeated here"}};
+  for (const auto& item : measured.json.items()) observables[item.key()] = item.value();
+  observables["snapshots"] = r.snapshot_mass_radius;
+  const double observables_seconds = seconds_since(observables_start);
+
   const std::string hash = sim.state_hash();
   const std::uint64_t rss = peak_rss_bytes();
   const double nu = packing_fraction(r.particles, r.box_size);
@@ -241,22 +308,27 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
       {"events", t.events + c.events},
       {"counters", {{"thermalize", to_json(t)}, {"aggregate", to_json(c)}}},
       {"wall_seconds", {{"thermalize", r.thermalize_seconds}, {"aggregate", r.aggregate_seconds}, {"total", total_seconds},
-                        {"parallel_prediction", r.thermal_parallel_seconds + sim.parallel_seconds()}}},
+                        {"parallel_prediction", r.thermal_parallel_seconds + sim.parallel_seconds()},
+                        {"snapshots", r.snapshot_seconds}, {"observables", observables_seconds}}},
       {"peak_rss_bytes", rss},
       {"bytes_per_particle", static_cast<double>(rss) / static_cast<double>(r.particles)},
       {"state_hash", hash},
+      {"snapshots", r.snapshots},
+      {"observables", observables},
   };
   write_atomically(dir + "summary.json", [&](std::ostream& out) { out << summary.dump(2) << '\n'; });
 
   std::printf(
       "fractal-ed %s: %zu particles in a box of side %.6g (packing fraction %.4g, %s start, seed %llu). "
       "Thermalization: %llu elastic collisions in %.2f s. Aggregation: %llu merges to %zu cluster%s at time %.6g "
-      "in %.2f s (%llu events, %llu stale). Peak memory %.1f MB; state hash %s; outputs in %s\n",
+      "in %.2f s (%llu events, %llu stale). Largest cluster: %zu particles, d_f = %.3f ± %.3f. Peak memory %.1f MB; "
+      "state hash %s; outputs in %s\n",
       FRACTAL_VERSION, r.particles, r.box_size, nu, o.initial_file.empty() ? to_string(o.lattice) : "file",
       static_cast<unsigned long long>(o.seed), static_cast<unsigned long long>(t.elastic_collisions),
       r.thermalize_seconds, static_cast<unsigned long long>(c.merges), sim.cluster_count(),
       sim.cluster_count() == 1 ? "" : "s", sim.time(), r.aggregate_seconds, static_cast<unsigned long long>(c.events),
-      static_cast<unsigned long long>(c.stale_events), static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
+      static_cast<unsigned long long>(c.stale_events), measured.largest.size(), measured.fractal.all.dimension,
+      measured.fractal.all.error, static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
 }
 
 int run_simulate(const SimulateOptions& o) {
@@ -333,7 +405,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
       if (p >= r.particles) throw InputError(path + ": malformed checkpoint order");
     }
     try {
-      r.gas = Simulation::load(checkpoint.state, phase_options(o, progress, r));
+      r.gas = ElasticGas::load(checkpoint.state, phase_options(o, progress, r));
     } catch (const ArchiveError& e) {
       throw InputError(path + ": malformed checkpoint state: " + e.what());
     }

@@ -10,9 +10,11 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <vector>
 
 #include "fractal/initial_state.hpp"
+#include "fractal/elastic_gas.hpp"
 #include "fractal/simulation.hpp"
 #include "progress_line.hpp"
 
@@ -36,6 +38,9 @@ struct SimulateOptions {
   const std::atomic<bool>* interrupt = nullptr;               // set by SIGINT/SIGTERM
   std::string checkpoint;                                     // "" : no checkpoints
   double checkpoint_every = 600.0;                            // wall-clock seconds
+  // Snapshots into out/snapshots/ (SimulationOptions::snapshot_clusters, snapshot_times).
+  std::vector<std::uint32_t> snapshots_at_clusters;
+  std::vector<double> snapshots_at_times;
 };
 
 // What `resume` may change about a run; the rest comes from the checkpoint.
@@ -54,7 +59,7 @@ struct ResumeOverrides {
 struct SceneRun {
   ParticleState initial;  // the state at the start of aggregation
   std::unique_ptr<Simulation> sim;  // null when thermalization was interrupted
-  std::unique_ptr<Simulation> gas;  // the elastic phase while it runs (particles in `order`)
+  std::unique_ptr<ElasticGas> gas;  // the elastic phase while it runs (particles in `order`)
   std::vector<std::uint32_t> order;
   StopReason stop = StopReason::done;
   StopReason thermal_stop = StopReason::done;
@@ -66,6 +71,11 @@ struct SceneRun {
   double box_size = 0.0;
   double mean_speed_initial = 0.0;
   bool resumed = false;
+  // The snapshots written, in the order taken: files, time, clusters and the mass-radius fit
+  // over their clusters (summary.json "snapshots" and "observables").
+  nlohmann::ordered_json snapshots = nlohmann::ordered_json::array();
+  nlohmann::ordered_json snapshot_mass_radius = nlohmann::ordered_json::array();
+  double snapshot_seconds = 0.0;  // writing and measuring them, inside aggregate_seconds
 };
 
 // Builds the initial state, thermalizes and aggregates; on_initial (if set) sees the state

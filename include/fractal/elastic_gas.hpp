@@ -1,0 +1,59 @@
+// The elastic phase (thermalization) as a plain hard-disk event-driven gas: every cluster is
+// a single particle there, so the cluster machinery (trees, windows, refresh events) is
+// replaced by a cell list with cell-crossing events and one event per particle
+// (ParticleEventHeap). Invariant: each particle's event is the earlier of its next cell
+// crossing and the first contact with any particle it has seen since its last collision
+// (the best one kept, checked by collision counters when it comes due), which makes the
+// sequence of collisions exactly that of an all-pairs search.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "fractal/particle_state.hpp"
+#include "fractal/simulation.hpp"
+
+namespace fractal {
+
+class ElasticGas {
+ public:
+  // Boxes with fewer than five cells of side > 1 per axis (L < ~5) run on the general
+  // engine (Simulation with the elastic rule); everything else on the cell list.
+  // options.log_merges logs every collision (time and the two particles) for tests.
+  ElasticGas(const ParticleState& initial, SimulationOptions options = {});
+  ~ElasticGas();
+  ElasticGas(const ElasticGas&) = delete;
+  ElasticGas& operator=(const ElasticGas&) = delete;
+
+  // Runs until every particle has collided at least `collisions` times.
+  StopReason thermalize(std::uint32_t collisions);
+
+  double time() const;
+  std::size_t particle_count() const;
+  // Positions wrapped into [0, L) and velocities at the current time.
+  ParticleState state() const;
+  const SimulationCounters& counters() const;  // refreshes count cell crossings
+  double parallel_seconds() const;
+  double kinetic_energy() const;
+  // Collisions so far (time, lower particle, higher particle), when options.log_merges.
+  const std::vector<MergeRecord>& collisions() const;
+  // True when the cell list runs this gas (false: the general engine does).
+  bool uses_cell_list() const;
+  void validate() const;
+
+  // The whole state; load() continues exactly as this gas would have.
+  std::string save() const;
+  static std::unique_ptr<ElasticGas> load(std::string_view bytes, SimulationOptions options);
+
+  struct CellGas;
+
+ private:
+  ElasticGas() = default;
+  std::unique_ptr<CellGas> cells_;
+  std::unique_ptr<Simulation> general_;
+};
+
+}  // namespace fractal

@@ -1,0 +1,59 @@
+// The observables of a run as JSON, measured from a configuration and a time series held in
+// memory: what `fractal-ed analyze` writes to analysis.json (from the files) and what
+// `simulate` puts under "observables" in summary.json (from the run), one code path for both.
+// Serial, fixed-order sums and seeded centres: the same inputs give the same bytes.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <span>
+#include <vector>
+
+#include "fractal/analysis.hpp"
+#include "fractal/vec.hpp"
+
+namespace fractal::cli {
+
+// A configuration: wrapped positions and cluster ids, one per particle (row = particle id).
+struct Configuration {
+  std::span<const Vec2> position;
+  std::span<const std::uint32_t> cluster_of;
+  double box_size = 0.0;
+};
+
+// The time-series columns, equal lengths.
+struct SeriesColumns {
+  std::span<const double> time;
+  std::span<const std::uint32_t> clusters;
+  std::span<const double> mean_cluster_size;
+  std::span<const double> kinetic_energy;
+};
+
+struct Observables {
+  std::vector<std::uint32_t> largest;         // members of the largest cluster
+  FractalDimensionResult fractal;             // unwrapped distances (the cluster itself)
+  FractalDimensionResult fractal_periodic;    // minimum-image distances (cluster and images)
+  MassRadiusResult mass_radius;               // over the clusters of the configuration
+  std::uint32_t largest_size = 0;
+  bool mass_radius_ok = false;                // enough clusters for a fit
+  ScalingRangeRule rule;
+  TimeSeriesFits series;
+  // fractal_dimension, cluster_mass_radius, scaling_range_rule, mean_cluster_size,
+  // kinetic_energy: the keys of analysis.json, in its order.
+  nlohmann::ordered_json json;
+};
+
+// `fractal-ed analyze`'s --centres and --seed defaults, which simulate uses for its summary.
+inline constexpr std::uint32_t kDefaultCentres = 10;
+inline constexpr std::uint64_t kDefaultCentreSeed = 1;
+
+// The fractal dimension of the largest cluster (K = centres, mt19937_64(seed)), the
+// mass-radius fit over the configuration's clusters and the power laws of the time series.
+Observables measure_observables(const Configuration& configuration, const SeriesColumns& series,
+                                std::uint32_t centres, std::uint64_t seed);
+
+// Mass-radius over the clusters of one configuration (a snapshot, say) as JSON: d_f with its
+// error and fit range, or d_f null with the reason.
+nlohmann::ordered_json cluster_mass_radius_json(const Configuration& configuration);
+
+}  // namespace fractal::cli

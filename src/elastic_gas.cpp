@@ -1,0 +1,622 @@
+// The hard-disk gas of the elastic phase. Why it is exact: for every two particles in
+// neighbouring cells, their contact time is no earlier than the best contact one of them
+// holds (its own event comes no later than that). A collision re-predicts both particles
+// over their whole 3x3 neighbourhood; a crossing predicts the crossing particle against the
+// row or column of cells it newly neighbours and keeps its best contact if that is still
+// valid (its partner has not collided since), otherwise it re-predicts over the whole
+// neighbourhood; a best contact found stale when it comes due is re-predicted the same way.
+// Disks in cells that are not neighbours are more than one cell side (> 1) apart.
+#include "fractal/elastic_gas.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+
+#include "fractal/archive.hpp"
+#include "fractal/contact_time.hpp"
+#include "fractal/particle_event_heap.hpp"
+#include "fractal/vec.hpp"
+
+namespace fractal {
+
+namespace {
+
+using Entry = ParticleEventHeap::Entry;
+constexpr std::uint32_t kNone = ParticleEventHeap::kNoPartner;
+
+// The minimum image of a neighbour is its neighbouring-cell image only when two cells are
+// less than half the box: at least five cells per axis.
+constexpr std::int64_t kMinCellsPerAxis = 5;
+// Cells a little wider than a diameter, so that a position off by round-off near a cell
+// boundary never hides a contact.
+constexpr double kMinCellSide = 1.0 + 1e-6;
+// Cell side in mean particle spacings L/sqrt(N). Larger cells mean fewer crossings and more
+// candidates per query; measured at N = 10^5 (bench/RESULTS.md, "elastic gas cell size").
+constexpr double kCellSpacings = 1.5;
+
+constexpr std::uint64_t kProgressEvery = 4096;
+// Re-sort the particles by cell after this many events per particle (each event moves one
+// particle by at most a cell): O(N) each time, a small part of the run.
+constexpr std::uint64_t kSortEveryEventsPerParticle = 4;
+constexpr std::uint64_t kMotionCheckEvery = 65536;
+constexpr std::uint64_t kStallEventsBase = 1'000'000;
+constexpr std::uint64_t kStallEventsPerParticle = 1000;
+constexpr std::uint32_t kFormat = 0x47415331;  // "GAS1"
+constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
+
+// One particle, 64 bytes (one cache line): its straight path since its last collision and
+// its place in the cell list. ix, iy count cells along the path from the anchor's own frame
+// (they run past the box edges; the cell index wraps them).
+struct Disk {
+  Vec2 anchor;          // position at anchor_time, wrapped into [0, L)
+  Vec2 velocity;
+  double anchor_time;
+  std::int32_t ix, iy;
+  std::uint32_t cell;
+  std::uint32_t next;           // next particle of the same cell, kNone at the end
+  std::uint32_t collisions;
+  std::uint32_t last_partner;   // the particle of its last collision, kNone before any
+};
+static_assert(sizeof(Disk) == 64);
+
+// The first contact a particle has found since its last collision (partner kNone: none).
+struct BestContact {
+  double time;
+  std::uint32_t partner;
+  std::uint32_t partner_collisions;  // the partner's collision count when it was found
+};
+
+std::int64_t cells_per_axis_for(double box, std::size_t particles) {
+  if (particles < 2 || !(box > 0.0)) return 0;
+  const double spacing = box / std::sqrt(static_cast<double>(particles));
+  const double side = std::max(kMinCellSide, kCellSpacings * spacing);
+  // Few particles in a big box: still five cells, when they are wide enough.
+  const double cells = std::max(std::floor(box / side), std::min(5.0, std::floor(box / kMinCellSide)));
+  return cells >= static_cast<double>(kMinCellsPerAxis) ? static_cast<std::int64_t>(cells) : 0;
+}
+
+}  // namespace
+
+struct ElasticGas::CellGas {
+  CellGas(const ParticleState& initial, SimulationOptions opts, std::int64_t cells_per_axis)
+      : options(std::move(opts)),
+        box(initial.box_size),
+        half_box(0.5 * initial.box_size),
+        n(static_cast<std::uint32_t>(initial.size())),
+        m(cells_per_axis),
+        cell_side(box / static_cast<double>(cells_per_axis)),
+        disks(n),
+        head(static_cast<std::size_t>(m * m), kNone),
+        previous(n, kNone),
+        best(n, BestContact{kNever, kNone, 0}),
+        id_of(n) {
+    for (std::uint32_t p = 0; p < n; ++p) id_of[p] = p;
+    for (std::uint32_t p = 0; p < n; ++p) {
+      Disk& d = disks[p];
+      d.anchor = wrap(initial.position[p], box);
+      d.velocity = initial.velocity[p];
+      d.anchor_time = 0.0;
+      d.collisions = 0;
+      d.last_partner = kNone;
+      place_in_cell(p);
+      link(p);
+    }
+  }
+
+  // --- cells ---------------------------------------------------------------------------
+
+  std::int32_t cell_coordinate(double x) const {
+    const auto c = static_cast<std::int64_t>(std::floor(x / cell_side));
+    return static_cast<std::int32_t>(std::clamp<std::int64_t>(c, 0, m - 1));
+  }
+  std::uint32_t wrapped(std::int64_t c) const { return static_cast<std::uint32_t>(((c % m) + m) % m); }
+  std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const {
+    return wrapped(cy) * static_cast<std::uint32_t>(m) + wrapped(cx);
+  }
+  // Cell coordinates from the (wrapped) anchor.
+  void place_in_cell(std::uint32_t p) {
+    Disk& d = disks[p];
+    d.ix = cell_coordinate(d.anchor.x());
+    d.iy = cell_coordinate(d.anchor.y());
+    d.cell = cell_index(d.ix, d.iy);
+  }
+  void link(std::uint32_t p) {
+    Disk& d = disks[p];
+    d.next = head[d.cell];
+    if (d.next != kNone) previous[d.next] = p;
+    previous[p] = kNone;
+    head[d.cell] = p;
+  }
+  void unlink(std::uint32_t p) {
+    const Disk& d = disks[p];
+    if (previous[p] != kNone) {
+      disks[previous[p]].next = d.next;
+    } else {
+      head[d.cell] = d.next;
+    }
+    if (d.next != kNone) previous[d.next] = previous[p];
+  }
+
+  // --- paths ---------------------------------------------------------------------------
+
+  Vec2 position_at(const Disk& d, double t) const { return d.anchor + d.velocity * (t - d.anchor_time); }
+
+  // Times at which the path leaves its cell through a vertical / horizontal side.
+  double crossing_x(const Disk& d) const {
+    if (d.velocity.x() > 0.0) return d.anchor_time + ((d.ix + 1) * cell_side - d.anchor.x()) / d.velocity.x();
+    if (d.velocity.x() < 0.0) return d.anchor_time + (d.ix * cell_side - d.anchor.x()) / d.velocity.x();
+    return kNever;
+  }
+  double crossing_y(const Disk& d) const {
+    if (d.velocity.y() > 0.0) return d.anchor_time + ((d.iy + 1) * cell_side - d.anchor.y()) / d.velocity.y();
+    if (d.velocity.y() < 0.0) return d.anchor_time + (d.iy * cell_side - d.anchor.y()) / d.velocity.y();
+    return kNever;
+  }
+
+  // The nearest image of a displacement between two paths: a neighbour is less than half
+  // a box away, and a path runs at most a few boxes from its anchor, so a step or two of
+  // L does it (cheaper than std::nearbyint, a library call on baseline x86-64).
+  double nearest(double d) const {
+    while (d > half_box) d -= box;
+    while (d < -half_box) d += box;
+    return d;
+  }
+
+  // Contact time of i (at position x now) and j from now, in the nearest image (their
+  // neighbouring-cell image). Two particles that have just collided with each other and
+  // still touch are receding, whatever the round-off in their relative velocity says.
+  double contact(std::uint32_t i, const Vec2& x, std::uint32_t j) const {
+    const Disk& a = disks[i];
+    const Disk& b = disks[j];
+    const Vec2 d = position_at(b, now) - x;
+    const Vec2 r(nearest(d.x()), nearest(d.y()));
+    const double tau = contact_time(r, Vec2(b.velocity - a.velocity));
+    if (tau == kNever) return kNever;
+    if (tau == 0.0 && a.last_partner == j && b.last_partner == i) return kNever;
+    return now + tau;
+  }
+
+  // A best contact still bounds every contact with the particles it was chosen among when
+  // its partner has not collided since (none found is a valid bound too: never).
+  bool valid(const BestContact& c) const {
+    return c.partner == kNone || disks[c.partner].collisions == c.partner_collisions;
+  }
+
+  // --- prediction ----------------------------------------------------------------------
+
+  // Offers every particle of one cell to i's best contact.
+  void offer_cell(std::uint32_t i, const Vec2& x, std::uint32_t cell, Entry& found) {
+    for (std::uint32_t j = head[cell]; j != kNone; j = disks[j].next) {
+      if (j == i) continue;
+      ++counters.candidate_pairs;
+      const double t = contact(i, x, j);
+      if (t == kNever) continue;
+      const Entry e{t, i, j};
+      if (e.before(found)) found = e;
+    }
+  }
+
+  void keep(std::uint32_t i, const Entry& found) {
+    best[i] = found.partner == kNone ? BestContact{kNever, kNone, 0}
+                                     : BestContact{found.time, found.partner, disks[found.partner].collisions};
+  }
+
+  // i against its whole 3x3 neighbourhood.
+  void predict_neighbourhood(std::uint32_t i) {
+    ++counters.predictions;
+    const Disk& d = disks[i];
+    const Vec2 x = position_at(d, now);
+    Entry found{kNever, i, kNone};
+    for (std::int64_t dy = -1; dy <= 1; ++dy) {
+      for (std::int64_t dx = -1; dx <= 1; ++dx) offer_cell(i, x, cell_index(d.ix + dx, d.iy + dy), found);
+    }
+    keep(i, found);
+  }
+
+  // After i stepped one cell along x (axis 0) or y (axis 1) in direction step: the three
+  // cells it newly neighbours, on top of a still valid best contact.
+  void predict_entered(std::uint32_t i, int axis, int step) {
+    if (!valid(best[i])) {
+      predict_neighbourhood(i);
+      return;
+    }
+    ++counters.predictions;
+    const Disk& d = disks[i];
+    const Vec2 x = position_at(d, now);
+    Entry found{best[i].time, i, best[i].partner};
+    for (std::int64_t k = -1; k <= 1; ++k) {
+      const std::uint32_t c = axis == 0 ? cell_index(d.ix + step, d.iy + k) : cell_index(d.ix + k, d.iy + step);
+      offer_cell(i, x, c, found);
+    }
+    keep(i, found);
+  }
+
+  // i's event: its best contact or its next crossing, whichever comes first.
+  Entry event_of(std::uint32_t i) const {
+    const Disk& d = disks[i];
+    const Entry crossing{std::max(now, std::min(crossing_x(d), crossing_y(d))), i, kNone};
+    const Entry contact_event{best[i].time, i, best[i].partner};
+    return best[i].partner != kNone && contact_event.before(crossing) ? contact_event : crossing;
+  }
+
+  void predict_all() {
+    std::vector<Entry> entries(n);
+    for (std::uint32_t p = 0; p < n; ++p) {
+      predict_neighbourhood(p);
+      entries[p] = event_of(p);
+    }
+    heap.assign(std::move(entries));
+  }
+
+  // Stores the particles cell by cell (row-major over cells), so that a neighbourhood is a
+  // few runs of adjacent memory instead of a cache miss per candidate. Events are the same
+  // after it (each is recomputed from the same numbers); only internal indices change.
+  void sort_by_cell() {
+    std::vector<std::uint32_t> order;
+    order.reserve(n);
+    for (std::uint32_t c = 0; c < head.size(); ++c) {
+      const std::size_t first = order.size();
+      for (std::uint32_t p = head[c]; p != kNone; p = disks[p].next) order.push_back(p);
+      std::sort(order.begin() + static_cast<std::ptrdiff_t>(first), order.end());  // list order is history
+    }
+    std::vector<std::uint32_t> index_of(n);
+    for (std::uint32_t k = 0; k < n; ++k) index_of[order[k]] = k;
+    const auto moved = [&](std::uint32_t p) { return p == kNone ? kNone : index_of[p]; };
+    std::vector<Disk> sorted(n);
+    std::vector<BestContact> sorted_best(n);
+    std::vector<std::uint32_t> sorted_ids(n);
+    for (std::uint32_t k = 0; k < n; ++k) {
+      sorted[k] = disks[order[k]];
+      sorted[k].last_partner = moved(sorted[k].last_partner);
+      sorted_best[k] = best[order[k]];
+      sorted_best[k].partner = moved(sorted_best[k].partner);
+      sorted_ids[k] = id_of[order[k]];
+    }
+    disks = std::move(sorted);
+    best = std::move(sorted_best);
+    id_of = std::move(sorted_ids);
+    std::fill(head.begin(), head.end(), kNone);
+    for (std::uint32_t p = n; p-- > 0;) link(p);
+    std::vector<Entry> entries(n);
+    for (std::uint32_t p = 0; p < n; ++p) entries[p] = event_of(p);
+    heap.assign(std::move(entries));
+  }
+
+  // --- events --------------------------------------------------------------------------
+
+  void cross(std::uint32_t i) {
+    ++counters.refreshes;
+    Disk& d = disks[i];
+    const bool along_x = crossing_x(d) <= crossing_y(d);
+    const int step = (along_x ? d.velocity.x() : d.velocity.y()) > 0.0 ? 1 : -1;
+    unlink(i);
+    if (along_x) {
+      d.ix += step;
+    } else {
+      d.iy += step;
+    }
+    d.cell = cell_index(d.ix, d.iy);
+    link(i);
+    predict_entered(i, along_x ? 0 : 1, step);
+    heap.update(event_of(i));
+  }
+
+  // Moves a particle's anchor to now (wrapped); its cell is recomputed from the new anchor.
+  void anchor(std::uint32_t p) {
+    Disk& d = disks[p];
+    d.anchor = wrap(position_at(d, now), box);
+    d.anchor_time = now;
+    const std::uint32_t old_cell = d.cell;
+    place_in_cell(p);
+    if (d.cell != old_cell) {
+      const std::uint32_t new_cell = d.cell;
+      d.cell = old_cell;
+      unlink(p);
+      d.cell = new_cell;
+      link(p);
+    }
+  }
+
+  void collide(std::uint32_t i, std::uint32_t j) {
+    anchor(i);
+    anchor(j);
+    Disk& a = disks[i];
+    Disk& b = disks[j];
+    const Vec2 d = minimum_image(Vec2(b.anchor - a.anchor), box);
+    const Vec2 normal = d / d.norm();
+    const Vec2 delta = (a.velocity - b.velocity).dot(normal) * normal;
+    a.velocity -= delta;
+    b.velocity += delta;
+    ++counters.elastic_collisions;
+    for (Disk* x : {&a, &b}) {
+      if (++x->collisions == target) --below_target;
+    }
+    a.last_partner = j;
+    b.last_partner = i;
+    if (options.log_merges) log.push_back({now, std::min(id_of[i], id_of[j]), std::max(id_of[i], id_of[j]), 2});
+    predict_neighbourhood(i);
+    predict_neighbourhood(j);
+    heap.update(event_of(i));
+    heap.update(event_of(j));
+  }
+
+  bool all_velocities_equal() const {
+    for (const Disk& d : disks) {
+      if (d.velocity != disks.front().velocity) return false;
+    }
+    return true;
+  }
+
+  StopReason run() {
+    std::uint64_t since_contact = 0;
+    std::uint64_t validated_at = counters.events;
+    while (below_target > 0) {
+      if (options.validate_every != 0 && counters.events - validated_at >= options.validate_every) {
+        validate_now();
+        validated_at = counters.events;
+      }
+      if (options.between_events && counters.events % kProgressEvery == 0) options.between_events();
+      if (counters.events >= options.max_events) return StopReason::max_events;
+      if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
+        return StopReason::interrupted;
+      }
+      if (counters.events % (kSortEveryEventsPerParticle * n) == 0 && counters.events != 0) sort_by_cell();
+      const Entry e = heap.top();
+      if (e.time == kNever) return StopReason::no_more_events;
+      ++counters.events;
+      if (options.progress && counters.events % kProgressEvery == 0) {
+        options.progress({"thermalize", e.time, n, counters.events, counters.elastic_collisions});
+      }
+      now = e.time;
+      if (e.partner == kNone) {
+        cross(e.owner);
+        if (++since_contact % kMotionCheckEvery == 0 && all_velocities_equal()) return StopReason::no_more_events;
+        if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) return StopReason::stalled;
+        continue;
+      }
+      if (disks[e.partner].collisions != best[e.owner].partner_collisions) {
+        ++counters.stale_events;
+        predict_neighbourhood(e.owner);
+        heap.update(event_of(e.owner));
+        continue;
+      }
+      since_contact = 0;
+      collide(e.owner, e.partner);
+    }
+    if (options.validate_every != 0) validate_now();
+    return StopReason::done;
+  }
+
+  void set_target(std::uint32_t collisions) {
+    target = collisions;
+    below_target = 0;
+    for (const Disk& d : disks) below_target += d.collisions < collisions ? 1 : 0;
+  }
+
+  StopReason thermalize(std::uint32_t collisions) {
+    set_target(collisions);
+    return run();
+  }
+
+  // --- checks --------------------------------------------------------------------------
+
+  void validate() const {
+    heap.validate();
+    std::size_t listed = 0;
+    for (std::uint32_t c = 0; c < head.size(); ++c) {
+      for (std::uint32_t p = head[c]; p != kNone; p = disks[p].next) {
+        if (disks[p].cell != c) throw std::logic_error("particle listed in the wrong cell");
+        if (++listed > n) throw std::logic_error("cell lists form a cycle");
+      }
+    }
+    if (listed != n) throw std::logic_error("a particle is missing from the cell lists");
+    const double slack = 1e-9 * std::max(1.0, box);
+    for (std::uint32_t p = 0; p < n; ++p) {
+      const Disk& d = disks[p];
+      const Vec2 x = position_at(d, now);
+      if (x.x() < d.ix * cell_side - slack || x.x() > (d.ix + 1) * cell_side + slack ||
+          x.y() < d.iy * cell_side - slack || x.y() > (d.iy + 1) * cell_side + slack) {
+        throw std::logic_error("particle " + std::to_string(p) + " outside its cell");
+      }
+      if (d.cell != cell_index(d.ix, d.iy)) throw std::logic_error("cell index and cell coordinates disagree");
+      const Entry e = heap.of(p);
+      if (e.time < now) throw std::logic_error("an event lies in the past");
+      for (std::int64_t dy = -1; dy <= 1; ++dy) {
+        for (std::int64_t dx = -1; dx <= 1; ++dx) {
+          for (std::uint32_t q = head[cell_index(d.ix + dx, d.iy + dy)]; q != kNone; q = disks[q].next) {
+            if (q <= p) continue;
+            const Vec2 r = minimum_image(Vec2(position_at(disks[q], now) - x), box);
+            if (r.squaredNorm() < 1.0 - 1e-9) {
+              throw std::logic_error("particles " + std::to_string(p) + " and " + std::to_string(q) + " overlap");
+            }
+          }
+        }
+      }
+    }
+  }
+
+  void validate_now() const {
+    try {
+      validate();
+    } catch (const std::logic_error& e) {
+      char where[160];
+      std::snprintf(where, sizeof where, "after event %llu at time %.17g (elastic gas): ",
+                    static_cast<unsigned long long>(counters.events), now);
+      throw std::logic_error(where + std::string(e.what()));
+    }
+  }
+
+  // --- state ---------------------------------------------------------------------------
+
+  ParticleState state() const {
+    ParticleState s;
+    s.box_size = box;
+    s.position.resize(n);
+    s.velocity.resize(n);
+    for (std::uint32_t p = 0; p < n; ++p) {
+      s.position[id_of[p]] = wrap(position_at(disks[p], now), box);
+      s.velocity[id_of[p]] = disks[p].velocity;
+    }
+    return s;
+  }
+
+  void save(ArchiveWriter& out) const {
+    out.value(box);
+    out.value<std::uint64_t>(n);
+    out.value(now);
+    out.value(target);
+    out.value(counters);
+    out.value<std::uint8_t>(options.log_merges ? 1 : 0);
+    out.vector(disks);
+    out.vector(best);
+    out.vector(log);
+    out.vector(id_of);
+  }
+
+  static std::unique_ptr<CellGas> load(ArchiveReader& in, SimulationOptions options) {
+    ParticleState shape;
+    shape.box_size = in.value<double>();
+    const auto particles = in.value<std::uint64_t>();
+    const std::int64_t cells = cells_per_axis_for(shape.box_size, particles);
+    if (cells == 0 || particles > UINT32_MAX - 1) throw ArchiveError("elastic gas: box and particle count do not fit a cell list");
+    shape.position.assign(particles, Vec2::Zero());
+    shape.velocity.assign(particles, Vec2::Zero());
+    const double now = in.value<double>();
+    const auto target = in.value<std::uint32_t>();
+    const auto counters = in.value<SimulationCounters>();
+    options.log_merges = in.value<std::uint8_t>() != 0;
+    auto gas = std::make_unique<CellGas>(shape, std::move(options), cells);
+    gas->now = now;
+    gas->counters = counters;
+    std::vector<Disk> disks;
+    in.vector(disks);
+    in.vector(gas->best);
+    in.vector(gas->log);
+    in.vector(gas->id_of);
+    if (disks.size() != particles || gas->best.size() != particles || gas->id_of.size() != particles) {
+      throw ArchiveError("elastic gas: wrong particle count");
+    }
+    std::vector<bool> seen(particles, false);
+    for (const std::uint32_t id : gas->id_of) {
+      if (id >= particles || seen[id]) throw ArchiveError("elastic gas: malformed particle order");
+      seen[id] = true;
+    }
+    std::fill(gas->head.begin(), gas->head.end(), kNone);
+    for (std::uint32_t p = 0; p < particles; ++p) {
+      const Disk& d = disks[p];
+      const BestContact& b = gas->best[p];
+      if (d.cell != gas->cell_index(d.ix, d.iy) || !std::isfinite(d.anchor_time) ||
+          (d.last_partner != kNone && d.last_partner >= particles) || (b.partner != kNone && b.partner >= particles)) {
+        throw ArchiveError("elastic gas: malformed particle record");
+      }
+    }
+    // Cell lists in the saved order of particles: the order within a cell never matters
+    // (contacts are compared under a total order), but relinking in reverse keeps it.
+    gas->disks = std::move(disks);
+    for (std::uint32_t p = static_cast<std::uint32_t>(particles); p-- > 0;) gas->link(p);
+    std::vector<Entry> entries(particles);
+    for (std::uint32_t p = 0; p < particles; ++p) entries[p] = gas->event_of(p);
+    gas->heap.assign(std::move(entries));
+    gas->set_target(target);
+    return gas;
+  }
+
+  SimulationOptions options;
+  double box;
+  double half_box;
+  std::uint32_t n;
+  std::int64_t m;  // cells per axis
+  double cell_side;
+  double now = 0.0;
+  std::vector<Disk> disks;
+  std::vector<std::uint32_t> head;      // first particle of each cell
+  std::vector<std::uint32_t> previous;  // back links of the cell lists
+  std::vector<BestContact> best;
+  std::vector<std::uint32_t> id_of;     // the input id of the particle stored at each index
+  ParticleEventHeap heap;
+  SimulationCounters counters;
+  std::vector<MergeRecord> log;
+  std::uint32_t target = 0;
+  std::size_t below_target = 0;
+};
+
+// --- the public face ---------------------------------------------------------------------
+
+ElasticGas::ElasticGas(const ParticleState& initial, SimulationOptions options) {
+  if (initial.size() >= UINT32_MAX) throw std::invalid_argument("ElasticGas: too many particles");
+  const std::int64_t cells = cells_per_axis_for(initial.box_size, initial.size());
+  if (cells == 0) {
+    general_ = std::make_unique<Simulation>(initial, CollisionRule::elastic, std::move(options));
+    return;
+  }
+  cells_ = std::make_unique<CellGas>(initial, std::move(options), cells);
+  cells_->sort_by_cell();
+  cells_->predict_all();
+}
+
+ElasticGas::~ElasticGas() = default;
+
+StopReason ElasticGas::thermalize(std::uint32_t collisions) {
+  return cells_ ? cells_->thermalize(collisions) : general_->thermalize(collisions);
+}
+
+double ElasticGas::time() const { return cells_ ? cells_->now : general_->time(); }
+std::size_t ElasticGas::particle_count() const { return cells_ ? cells_->n : general_->particle_count(); }
+ParticleState ElasticGas::state() const { return cells_ ? cells_->state() : general_->state(); }
+const SimulationCounters& ElasticGas::counters() const { return cells_ ? cells_->counters : general_->counters(); }
+double ElasticGas::parallel_seconds() const { return cells_ ? 0.0 : general_->parallel_seconds(); }
+bool ElasticGas::uses_cell_list() const { return cells_ != nullptr; }
+
+double ElasticGas::kinetic_energy() const {
+  if (!cells_) return general_->kinetic_energy();
+  double sum = 0.0;
+  for (const auto& d : cells_->disks) sum += 0.5 * d.velocity.squaredNorm();
+  return sum;
+}
+
+const std::vector<MergeRecord>& ElasticGas::collisions() const {
+  static const std::vector<MergeRecord> none;
+  return cells_ ? cells_->log : none;
+}
+
+void ElasticGas::validate() const {
+  if (cells_) {
+    cells_->validate();
+  } else {
+    general_->validate();
+  }
+}
+
+std::string ElasticGas::save() const {
+  ArchiveWriter out;
+  out.value(kFormat);
+  if (cells_) {
+    out.value(kCellListTag);
+    cells_->save(out);
+    return out.bytes();
+  }
+  out.value(kGeneralTag);
+  out.string(general_->save());
+  return out.bytes();
+}
+
+std::unique_ptr<ElasticGas> ElasticGas::load(std::string_view bytes, SimulationOptions options) {
+  ArchiveReader in(bytes);
+  if (in.value<std::uint32_t>() != kFormat) throw ArchiveError("not an elastic-gas state (wrong format tag)");
+  const auto tag = in.value<std::uint8_t>();
+  std::unique_ptr<ElasticGas> gas(new ElasticGas());
+  if (tag == kCellListTag) {
+    gas->cells_ = CellGas::load(in, std::move(options));
+  } else if (tag == kGeneralTag) {
+    const std::string general = in.string();
+    gas->general_ = Simulation::load(general, std::move(options));
+  } else {
+    throw ArchiveError("unknown elastic-gas engine tag");
+  }
+  if (!in.at_end()) throw ArchiveError("trailing bytes after the elastic-gas state");
+  return gas;
+}
+
+}  // namespace fractal

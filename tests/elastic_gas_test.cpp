@@ -1,0 +1,200 @@
+// The elastic gas against an all-pairs search, its conservation laws, its checkpoints and
+// its corner cases (tiny boxes, nothing ever colliding, exactly simultaneous collisions).
+#include "fractal/elastic_gas.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "fractal/archive.hpp"
+#include "fractal/contact_time.hpp"
+#include "fractal/initial_state.hpp"
+
+namespace fractal {
+namespace {
+
+ParticleState random_scene(std::size_t n, double nu, std::uint64_t seed, Lattice lattice = Lattice::square) {
+  ParticleState s = make_lattice(n, box_size_for(n, nu), lattice);
+  assign_random_velocities(s, seed);
+  return s;
+}
+
+// The first collision from `s` by brute force: all pairs, the nine images around the nearest
+// one, ties in the order (time, lower id, higher id); last[p] is p's last partner (a pair
+// that has just collided and still touches is receding). Returns the time from s's time.
+struct NextCollision {
+  double time = kNever;
+  std::uint32_t i = 0, j = 0;
+};
+
+NextCollision all_pairs_next(const ParticleState& s, const std::vector<std::uint32_t>& last) {
+  NextCollision best;
+  for (std::uint32_t i = 0; i < s.size(); ++i) {
+    for (std::uint32_t j = i + 1; j < s.size(); ++j) {
+      const Vec2 r0 = minimum_image(Vec2(s.position[j] - s.position[i]), s.box_size);
+      const Vec2 u = s.velocity[j] - s.velocity[i];
+      for (int sx = -1; sx <= 1; ++sx) {
+        for (int sy = -1; sy <= 1; ++sy) {
+          double t = contact_time(Vec2(r0 + s.box_size * Vec2(sx, sy)), u);
+          if (t == 0.0 && last[i] == j && last[j] == i) t = kNever;
+          if (t < best.time) best = {t, i, j};
+        }
+      }
+    }
+  }
+  return best;
+}
+
+// Steps the gas one event at a time (save, load with max_events one higher) and checks every
+// collision against the brute-force search from the state just before it: each step is
+// exact, so chaos (which soon separates two differently rounded runs) plays no part.
+void expect_every_collision_is_the_first(const ParticleState& start, std::uint32_t collisions) {
+  SimulationOptions log;
+  log.log_merges = true;
+  std::string saved = ElasticGas(start, log).save();
+  std::vector<std::uint32_t> last(start.size(), UINT32_MAX);
+  for (std::uint64_t events = 1;; ++events) {
+    SimulationOptions one_more;
+    one_more.max_events = events;
+    auto gas = ElasticGas::load(saved, one_more);
+    ASSERT_TRUE(gas->uses_cell_list());
+    const ParticleState before = gas->state();
+    const double t0 = gas->time();
+    const std::size_t logged = gas->collisions().size();
+    const StopReason stop = gas->thermalize(collisions);
+    if (gas->collisions().size() > logged) {
+      ASSERT_EQ(gas->collisions().size(), logged + 1);
+      const MergeRecord& got = gas->collisions().back();
+      const NextCollision want = all_pairs_next(before, last);
+      ASSERT_EQ(got.particle_i, want.i) << "collision " << logged;
+      ASSERT_EQ(got.particle_j, want.j) << "collision " << logged;
+      ASSERT_NEAR(got.time, t0 + want.time, 1e-9 * (1.0 + got.time)) << "collision " << logged;
+      last[got.particle_i] = got.particle_j;
+      last[got.particle_j] = got.particle_i;
+    }
+    if (stop != StopReason::max_events) {
+      ASSERT_EQ(stop, StopReason::done);
+      return;
+    }
+    saved = gas->save();
+  }
+}
+
+TEST(ElasticGas, EveryCollisionIsTheFirstOfAnAllPairsSearch) {
+  for (const double nu : {0.01, 0.05, 0.2, 0.45, 0.75}) {
+    for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+      SCOPED_TRACE("nu " + std::to_string(nu) + " seed " + std::to_string(seed));
+      expect_every_collision_is_the_first(random_scene(100, nu, seed), 2);
+    }
+  }
+}
+
+TEST(ElasticGas, ConservesEnergyAndMomentumAndBecomesMaxwellian) {
+  SimulationOptions options;
+  options.validate_every = 5000;
+  const ParticleState start = random_scene(2500, 0.05, 11);
+  ElasticGas gas(start, options);
+  const double energy = gas.kinetic_energy();
+  ASSERT_EQ(gas.thermalize(10), StopReason::done);
+  EXPECT_GE(gas.counters().elastic_collisions, 2500u * 10 / 2);
+  EXPECT_GT(gas.counters().refreshes, 0u);
+  EXPECT_NEAR(gas.kinetic_energy(), energy, 1e-9 * energy);
+  const ParticleState s = gas.state();
+  Vec2 momentum = Vec2::Zero();
+  double speed = 0.0, speed2 = 0.0;
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    momentum += s.velocity[p];
+    speed += s.velocity[p].norm();
+    speed2 += s.velocity[p].squaredNorm();
+    ASSERT_GE(s.position[p].x(), 0.0);
+    ASSERT_LT(s.position[p].x(), s.box_size);
+  }
+  EXPECT_LT(momentum.norm(), 1e-10);
+  speed /= 2500.0;
+  speed2 /= 2500.0;
+  EXPECT_NEAR(speed, std::sqrt(3.14159265358979 * speed2 / 4.0), 0.01);
+  EXPECT_NEAR(speed, 0.36, 0.02);
+}
+
+TEST(ElasticGas, DenseHexagonalStartStaysFreeOfOverlaps) {
+  SimulationOptions options;
+  options.validate_every = 211;
+  ElasticGas gas(random_scene(500, 0.85, 5, Lattice::hexagonal), options);
+  EXPECT_EQ(gas.thermalize(10), StopReason::done);
+}
+
+TEST(ElasticGas, SaveAndLoadContinueBitForBit) {
+  const ParticleState start = random_scene(3000, 0.1, 7);
+  SimulationOptions stop_early;
+  stop_early.max_events = 20000;
+  ElasticGas first(start, stop_early);
+  ASSERT_EQ(first.thermalize(10), StopReason::max_events);
+  const std::string saved = first.save();
+  auto resumed = ElasticGas::load(saved, {});
+  ElasticGas straight(start);
+  ASSERT_EQ(straight.thermalize(10), StopReason::done);
+  ASSERT_EQ(resumed->thermalize(10), StopReason::done);
+  const ParticleState a = straight.state(), b = resumed->state();
+  EXPECT_EQ(straight.time(), resumed->time());
+  EXPECT_EQ(straight.counters().elastic_collisions, resumed->counters().elastic_collisions);
+  EXPECT_EQ(straight.counters().events, resumed->counters().events);
+  for (std::size_t p = 0; p < a.size(); ++p) {
+    ASSERT_EQ(a.position[p], b.position[p]) << p;
+    ASSERT_EQ(a.velocity[p], b.velocity[p]) << p;
+  }
+}
+
+TEST(ElasticGas, DamagedStatesAreErrors) {
+  ElasticGas gas(random_scene(200, 0.1, 3));
+  const std::string saved = gas.save();
+  EXPECT_THROW(ElasticGas::load(saved.substr(0, saved.size() / 2), {}), ArchiveError);
+  EXPECT_THROW(ElasticGas::load(saved + "x", {}), ArchiveError);
+  EXPECT_THROW(ElasticGas::load("nonsense", {}), ArchiveError);
+}
+
+TEST(ElasticGas, TinyBoxRunsOnTheGeneralEngine) {
+  ElasticGas gas(random_scene(12, 0.5, 2));  // L is about 4.3: fewer than five cells per axis
+  EXPECT_FALSE(gas.uses_cell_list());
+  EXPECT_EQ(gas.thermalize(3), StopReason::done);
+  auto again = ElasticGas::load(gas.save(), {});
+  EXPECT_EQ(again->time(), gas.time());
+}
+
+TEST(ElasticGas, EqualVelocitiesNeverCollide) {
+  ParticleState s;
+  s.box_size = 50.0;
+  s.position = {Vec2(1, 1), Vec2(10, 20), Vec2(30, 7)};
+  s.velocity = {Vec2(0.3, 0.1), Vec2(0.3, 0.1), Vec2(0.3, 0.1)};
+  ElasticGas gas(s);
+  ASSERT_TRUE(gas.uses_cell_list());
+  EXPECT_EQ(gas.thermalize(1), StopReason::no_more_events);
+  EXPECT_EQ(gas.counters().elastic_collisions, 0u);
+}
+
+TEST(ElasticGas, ExactlySimultaneousCollisionsAreAllApplied) {
+  // Four head-on pairs on a line of the lattice, all touching at t = 4 exactly.
+  ParticleState s;
+  s.box_size = 80.0;
+  for (int k = 0; k < 4; ++k) {
+    s.position.push_back(Vec2(10.0 + 20.0 * k, 40.0));
+    s.velocity.push_back(Vec2(0.5, 0.0));
+    s.position.push_back(Vec2(19.0 + 20.0 * k, 40.0));
+    s.velocity.push_back(Vec2(-0.5, 0.0));
+  }
+  SimulationOptions options;
+  options.log_merges = true;
+  options.validate_every = 1;
+  ElasticGas gas(s, options);
+  ASSERT_EQ(gas.thermalize(1), StopReason::done);
+  ASSERT_EQ(gas.collisions().size(), 4u);
+  for (std::size_t k = 0; k < 4; ++k) {
+    EXPECT_EQ(gas.collisions()[k].time, 8.0);
+    EXPECT_EQ(gas.collisions()[k].particle_i, 2 * k);  // in id order
+  }
+  const ParticleState after = gas.state();
+  EXPECT_EQ(after.velocity[0], Vec2(-0.5, 0.0));
+  EXPECT_EQ(after.velocity[1], Vec2(0.5, 0.0));
+}
+
+}  // namespace
+}  // namespace fractal
