@@ -192,6 +192,22 @@ h1=$(python3 -c "import json;print(json.load(open('$work/whole/summary.json'))['
 h2=$(python3 -c "import json;print(json.load(open('$work/cut/summary.json'))['state_hash'])")
 [ "$h1" = "$h2" ] && pass "resume reproduces the uninterrupted hash" || fail "resume hash $h2 != $h1"
 grep -q '"resumed": true' "$work/cut/summary.json" && pass "summary says resumed" || fail "resumed flag"
+# Snapshots survive a stop and resume: the resumed run writes the ones not yet taken, the
+# same files as a run without a break, and summary.json lists all of them.
+"$bin" simulate --particles 3000 --thermalize-collisions 0 --quiet --snapshots-at-clusters 2000,100,2 \
+  --out "$work/swhole" > /dev/null
+"$bin" simulate --particles 3000 --thermalize-collisions 0 --quiet --snapshots-at-clusters 2000,100,2 \
+  --checkpoint "$work/snap.ckpt" --max-events 20000 --out "$work/scut" > /dev/null 2>&1
+before=$(ls "$work/scut/snapshots" 2>/dev/null | wc -l)
+"$bin" resume "$work/snap.ckpt" --quiet > /dev/null
+same=1
+for f in "$work/swhole/snapshots/"*; do cmp -s "$f" "$work/scut/snapshots/$(basename "$f")" || same=0; done
+listed=$(python3 -c "import json;print(len(json.load(open('$work/scut/summary.json'))['snapshots']))")
+if [ "$same" -eq 1 ] && [ "$before" -eq 2 ] && [ "$listed" -eq 3 ]; then
+  pass "snapshots across a stop and resume: same files, all three listed ($before files before the stop)"
+else
+  fail "snapshots across resume: same=$same, $before files before the stop, $listed listed"
+fi
 # The same during thermalization (the longest phase of large runs).
 "$bin" simulate --particles 30000 --quiet --threads 1 --log-merges --out "$work/twhole" > /dev/null
 "$bin" simulate --particles 30000 --quiet --threads 1 --log-merges --checkpoint "$work/therm.ckpt" \

@@ -123,6 +123,19 @@ SimulationOptions phase_options(const SimulateOptions& o, ProgressLine& progress
   return options;
 }
 
+// The aggregation's options: phase_options plus the time limit, the merge log and snapshots.
+SimulationOptions aggregation_options(const SimulateOptions& o, SceneRun& r, ProgressLine& progress) {
+  SimulationOptions options = phase_options(o, progress, r);
+  options.log_merges = o.log_merges;
+  options.max_time = o.max_time;
+  options.snapshot_clusters = o.snapshots_at_clusters;
+  options.snapshot_times = o.snapshots_at_times;
+  if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) {
+    options.snapshot = [&o, &r](const Snapshot& s) { write_snapshot(o, r, s); };
+  }
+  return options;
+}
+
 // Runs (or continues) the elastic phase in r.gas to its end; the aggregation's initial state
 // then replaces r.initial, unless the phase was interrupted (r.gas is kept for a checkpoint).
 void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progress) {
@@ -176,19 +189,8 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
 
   // 3. Aggregation.
   const auto t1 = Clock::now();
-  SimulationOptions options;
-  options.log_merges = o.log_merges;
+  SimulationOptions options = aggregation_options(o, r, progress);
   options.progress = report;
-  options.max_time = o.max_time;
-  options.max_events = o.max_events;
-  options.validate_every = o.validate_every;
-  options.interrupt = o.interrupt;
-  options.between_events = checkpoint_hook(o, r);
-  options.snapshot_clusters = o.snapshots_at_clusters;
-  options.snapshot_times = o.snapshots_at_times;
-  if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) {
-    options.snapshot = [&o, &r](const Snapshot& s) { write_snapshot(o, r, s); };
-  }
   r.sim = std::make_unique<Simulation>(r.initial, CollisionRule::sticking, options);
   r.stop = r.sim->aggregate();
   progress.finish_phase();
@@ -216,7 +218,12 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
                       {"thermalize_seconds", r.thermalize_seconds},
                       {"thermal_parallel_seconds", r.thermal_parallel_seconds},
                       {"aggregate_seconds", r.aggregate_seconds},
-                      {"phase", r.sim ? "aggregate" : "thermalize"}};
+                      {"phase", r.sim ? "aggregate" : "thermalize"},
+                      {"snapshots_at_clusters", o.snapshots_at_clusters},
+                      {"snapshots_at_times", o.snapshots_at_times},
+                      {"snapshots", r.snapshots},
+                      {"snapshot_mass_radius", r.snapshot_mass_radius},
+                      {"snapshot_seconds", r.snapshot_seconds}};
   c["thermal_counters"] = to_json(r.thermal_counters);
   return c;
 }
@@ -370,6 +377,11 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
     r.thermal_parallel_seconds = c.at("thermal_parallel_seconds").get<double>();
     r.aggregate_seconds = c.at("aggregate_seconds").get<double>();
     phase = c.at("phase").get<std::string>();
+    o.snapshots_at_clusters = c.at("snapshots_at_clusters").get<std::vector<std::uint32_t>>();
+    o.snapshots_at_times = c.at("snapshots_at_times").get<std::vector<double>>();
+    r.snapshots = c.at("snapshots");
+    r.snapshot_mass_radius = c.at("snapshot_mass_radius");
+    r.snapshot_seconds = c.at("snapshot_seconds").get<double>();
     if (phase != "thermalize" && phase != "aggregate") throw InputError(path + ": unknown phase " + phase);
     const nlohmann::json& t = c.at("thermal_counters");
     SimulationCounters& tc = r.thermal_counters;
@@ -423,10 +435,8 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
     write_outputs(o, r, seconds_since(start));
     return 0;
   }
-  SimulationOptions options = phase_options(o, progress, r);
-  options.max_time = o.max_time;
   try {
-    r.sim = Simulation::load(checkpoint.state, options);
+    r.sim = Simulation::load(checkpoint.state, aggregation_options(o, r, progress));
   } catch (const ArchiveError& e) {
     throw InputError(path + ": malformed checkpoint state: " + e.what());
   }
