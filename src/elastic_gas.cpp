@@ -186,9 +186,21 @@ struct ElasticGas::CellGas {
 
   // --- prediction ----------------------------------------------------------------------
 
-  // Offers every particle of one cell to i's best contact.
-  void offer_cell(std::uint32_t i, const Vec2& x, std::uint32_t cell, Entry& found) {
-    for (std::uint32_t j = head[cell]; j != kNone; j = disks[j].next) {
+  // Offers every particle of the given cells to i's best contact. The cells' first
+  // particles are fetched together before any list is walked: at N = 10^6 each is a DRAM
+  // access, and walking the lists one by one would wait for them one by one.
+  template <std::size_t kCells>
+  void offer_cells(std::uint32_t i, const Vec2& x, const std::uint32_t (&cells)[kCells], Entry& found) {
+    std::uint32_t first[kCells];
+    for (std::size_t k = 0; k < kCells; ++k) {
+      first[k] = head[cells[k]];
+      if (first[k] != kNone) __builtin_prefetch(&disks[first[k]]);
+    }
+    for (std::size_t k = 0; k < kCells; ++k) offer_list(i, x, first[k], found);
+  }
+
+  void offer_list(std::uint32_t i, const Vec2& x, std::uint32_t first, Entry& found) {
+    for (std::uint32_t j = first; j != kNone; j = disks[j].next) {
       if (j == i) continue;
       ++counters.candidate_pairs;
       const double t = contact(i, x, j);
@@ -209,9 +221,11 @@ struct ElasticGas::CellGas {
     const Disk& d = disks[i];
     const Vec2 x = position_at(d, now);
     Entry found{kNever, i, kNone};
-    for (std::int64_t dy = -1; dy <= 1; ++dy) {
-      for (std::int64_t dx = -1; dx <= 1; ++dx) offer_cell(i, x, cell_index(d.ix + dx, d.iy + dy), found);
+    std::uint32_t cells[9];
+    for (std::int64_t dy = -1, k = 0; dy <= 1; ++dy) {
+      for (std::int64_t dx = -1; dx <= 1; ++dx) cells[k++] = cell_index(d.ix + dx, d.iy + dy);
     }
+    offer_cells(i, x, cells, found);
     keep(i, found);
   }
 
@@ -226,10 +240,11 @@ struct ElasticGas::CellGas {
     const Disk& d = disks[i];
     const Vec2 x = position_at(d, now);
     Entry found{best[i].time, i, best[i].partner};
+    std::uint32_t cells[3];
     for (std::int64_t k = -1; k <= 1; ++k) {
-      const std::uint32_t c = axis == 0 ? cell_index(d.ix + step, d.iy + k) : cell_index(d.ix + k, d.iy + step);
-      offer_cell(i, x, c, found);
+      cells[k + 1] = axis == 0 ? cell_index(d.ix + step, d.iy + k) : cell_index(d.ix + k, d.iy + step);
     }
+    offer_cells(i, x, cells, found);
     keep(i, found);
   }
 
@@ -288,6 +303,7 @@ struct ElasticGas::CellGas {
 
   void cross(std::uint32_t i) {
     ++counters.refreshes;
+    if (best[i].partner != kNone) __builtin_prefetch(&disks[best[i].partner]);  // valid() reads it
     Disk& d = disks[i];
     const bool along_x = crossing_x(d) <= crossing_y(d);
     const int step = (along_x ? d.velocity.x() : d.velocity.y()) > 0.0 ? 1 : -1;
@@ -365,6 +381,10 @@ struct ElasticGas::CellGas {
       if (counters.events % (kSortEveryEventsPerParticle * n) == 0 && counters.events != 0) sort_by_cell();
       const Entry e = heap.top();
       if (e.time == kNever) return StopReason::no_more_events;
+      // What this event reads first, fetched together (each a DRAM access at N = 10^6).
+      __builtin_prefetch(&best[e.owner]);
+      __builtin_prefetch(&previous[e.owner]);
+      if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
       ++counters.events;
       if (options.progress && counters.events % kProgressEvery == 0) {
         options.progress({"thermalize", e.time, n, counters.events, counters.elastic_collisions});
