@@ -325,17 +325,27 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
   };
   write_atomically(dir + "summary.json", [&](std::ostream& out) { out << summary.dump(2) << '\n'; });
 
+  // Below ~100 particles a cluster spans too little of a decade in r for a dimension to mean
+  // anything (summary.json still has the numbers).
+  char dimension_buffer[64];
+  if (measured.largest.size() >= 100 && measured.fractal.all.fit.valid()) {
+    std::snprintf(dimension_buffer, sizeof dimension_buffer, "d_f = %.3f ± %.3f", measured.fractal.all.dimension,
+                  measured.fractal.all.error);
+  } else {
+    std::snprintf(dimension_buffer, sizeof dimension_buffer, "too small for d_f (under 100 particles)");
+  }
+  const std::string dimension_text = dimension_buffer;
   std::printf(
       "fractal-ed %s: %zu particles in a box of side %.6g (packing fraction %.4g, %s start, seed %llu). "
       "Thermalization: %llu elastic collisions in %.2f s. Aggregation: %llu merges to %zu cluster%s at time %.6g "
-      "in %.2f s (%llu events, %llu stale). Largest cluster: %zu particles, d_f = %.3f ± %.3f. Peak memory %.1f MB; "
+      "in %.2f s (%llu events, %llu stale). Largest cluster: %zu particles, %s. Peak memory %.1f MB; "
       "state hash %s; outputs in %s\n",
       FRACTAL_VERSION, r.particles, r.box_size, nu, o.initial_file.empty() ? to_string(o.lattice) : "file",
       static_cast<unsigned long long>(o.seed), static_cast<unsigned long long>(t.elastic_collisions),
       r.thermalize_seconds, static_cast<unsigned long long>(c.merges), sim.cluster_count(),
       sim.cluster_count() == 1 ? "" : "s", sim.time(), r.aggregate_seconds, static_cast<unsigned long long>(c.events),
-      static_cast<unsigned long long>(c.stale_events), measured.largest.size(), measured.fractal.all.dimension,
-      measured.fractal.all.error, static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
+      static_cast<unsigned long long>(c.stale_events), measured.largest.size(), dimension_text.c_str(),
+      static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
 }
 
 int run_simulate(const SimulateOptions& o) {
