@@ -174,6 +174,7 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   if (o.initial_file.empty() && o.thermalize_collisions > 0) {
     r.order = spatial_order(r.initial);
     r.gas = std::make_unique<ElasticGas>(reordered(r.initial, r.order), phase_options(o, progress, r));
+    r.initial = ParticleState{};  // the gas holds the state now (32 bytes a particle fewer at the peak)
     thermalize_scene(o, r, progress);
     if (r.thermal_stop == StopReason::interrupted) return r;
   }
@@ -192,6 +193,7 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
   SimulationOptions options = aggregation_options(o, r, progress);
   options.progress = report;
   r.sim = std::make_unique<Simulation>(r.initial, CollisionRule::sticking, options);
+  r.initial = ParticleState{};  // written out already; the engine holds the state now
   r.stop = r.sim->aggregate();
   progress.finish_phase();
   r.aggregate_seconds = seconds_since(t1);

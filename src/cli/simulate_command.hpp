@@ -57,7 +57,7 @@ struct ResumeOverrides {
 
 // A scene run to the end of aggregation: what simulate writes and speedup times.
 struct SceneRun {
-  ParticleState initial;  // the state at the start of aggregation
+  ParticleState initial;  // the state at the start of aggregation (emptied once an engine holds it)
   std::unique_ptr<Simulation> sim;  // null when thermalization was interrupted
   std::unique_ptr<ElasticGas> gas;  // the elastic phase while it runs (particles in `order`)
   std::vector<std::uint32_t> order;
