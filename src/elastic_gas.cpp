@@ -381,10 +381,16 @@ struct ElasticGas::CellGas {
       if (counters.events % (kSortEveryEventsPerParticle * n) == 0 && counters.events != 0) sort_by_cell();
       const Entry e = heap.top();
       if (e.time == kNever) return StopReason::no_more_events;
-      // What this event reads first, fetched together (each a DRAM access at N = 10^6).
+      // What this event reads first, fetched together (each a DRAM access at N = 10^6), and
+      // what the next event most likely reads, fetched while this one is processed.
       __builtin_prefetch(&best[e.owner]);
       __builtin_prefetch(&previous[e.owner]);
       if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
+      if (const Entry* next = heap.runner_up()) {
+        __builtin_prefetch(&disks[next->owner]);
+        __builtin_prefetch(&best[next->owner]);
+        __builtin_prefetch(&previous[next->owner]);
+      }
       ++counters.events;
       if (options.progress && counters.events % kProgressEvery == 0) {
         options.progress({"thermalize", e.time, n, counters.events, counters.elastic_collisions});

@@ -54,6 +54,17 @@ class ParticleEventHeap {
   }
 
   const Entry& top() const { return at(0); }
+  // The earliest of the top's children: the next top unless the top's own replacement comes
+  // earlier (none with fewer than two entries). For prefetching the next event's data.
+  const Entry* runner_up() const {
+    if (size_ < 2) return nullptr;
+    const std::size_t last = size_ < 5 ? size_ : 5;
+    std::size_t best = 1;
+    for (std::size_t c = 2; c < last; ++c) {
+      if (at(c).before(at(best))) best = c;
+    }
+    return &at(best);
+  }
   std::size_t size() const { return size_; }
   const Entry& of(std::uint32_t particle) const { return at(slot_[particle]); }
 
