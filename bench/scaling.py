@@ -55,10 +55,11 @@ def main():
     print(f"Command: `bench/scaling.py --sizes {a.sizes} --packing-fraction {a.packing_fraction} "
           f"--seed {a.seed} --threads {a.threads}` (each row: `fractal-ed simulate --particles N "
           f"--packing-fraction {a.packing_fraction} --seed {a.seed} --threads {a.threads} --quiet`)\n")
-    print("| N | thermalize s | aggregate s | total s | peak RSS MB | bytes/particle | elastic collisions | merges | events | clusters left |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| N | thermalize s | aggregate s | total s | peak RSS MB | bytes/particle | elastic collisions | elastic collisions/s | merges | events | clusters left |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n, th, ag, tot, rss, ec, m, ev, cl in rows:
-        print(f"| {n} | {th:.3f} | {ag:.3f} | {tot:.3f} | {rss/1e6:.1f} | {rss/n:.0f} | {ec} | {m} | {ev} | {cl} |")
+        rate = ec / th if th > 0 else float("nan")
+        print(f"| {n} | {th:.3f} | {ag:.3f} | {tot:.3f} | {rss/1e6:.1f} | {rss/n:.0f} | {ec} | {rate:.3g} | {m} | {ev} | {cl} |")
     if len(rows) >= 2:
         print()
         for (n0, *_r0), (n1, *_r1) in zip(rows, rows[1:]):
