@@ -253,7 +253,7 @@ std::function<void()> checkpoint_hook(const SimulateOptions& o, const SceneRun& 
 }  // namespace
 
 // 4. Outputs of a run that reached the end of aggregation or stopped early.
-void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_seconds) {
+void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) {
   const std::string dir = o.out + "/";
   const Simulation& sim = *r.sim;
   const ParticleState final_state = sim.state();
@@ -263,7 +263,7 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
   if (o.log_merges) {
     write_atomically(dir + "merges.csv", [&](std::ostream& out) { write_merges_csv(out, sim.merges()); });
   }
-  const SimulationCounters& c = sim.counters();
+  const SimulationCounters c = sim.counters();
   const SimulationCounters& t = r.thermal_counters;
   if (sim.snapshots_left() != 0 && !o.quiet) {
     std::fprintf(stderr, "fractal-ed: warning: %zu requested snapshot%s not reached: the run ended at time %.6g with %zu "
@@ -281,6 +281,13 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
     series_mean.push_back(s.mean_cluster_size);
     series_energy.push_back(s.kinetic_energy_per_particle);
   }
+  const std::string hash = sim.state_hash();
+  const double final_time = sim.time();
+  const std::size_t clusters = sim.cluster_count();
+  const double parallel_seconds = r.thermal_parallel_seconds + sim.parallel_seconds();
+  // The engine is done with: free it before measuring, so that the observables reuse its
+  // memory instead of adding to the peak (`sim` is not used below this line).
+  r.sim.reset();
   const Observables measured = measure_observables({final_state.position, cluster_of, r.box_size},
                                                    {series_time, series_clusters, series_mean, series_energy},
                                                    kDefaultCentres, kDefaultCentreSeed);
@@ -293,7 +300,6 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
   observables["snapshots"] = r.snapshot_mass_radius;
   const double observables_seconds = seconds_since(observables_start);
 
-  const std::string hash = sim.state_hash();
   const std::uint64_t rss = peak_rss_bytes();
   const double nu = packing_fraction(r.particles, r.box_size);
   nlohmann::ordered_json summary = {
@@ -308,8 +314,8 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
       {"thermalize_collisions", o.initial_file.empty() ? o.thermalize_collisions : 0},
       {"thermalize_stop", to_string(r.thermal_stop)},
       {"mean_speed_initial", r.mean_speed_initial},
-      {"final_time", sim.time()},
-      {"clusters", sim.cluster_count()},
+      {"final_time", final_time},
+      {"clusters", clusters},
       {"stop", to_string(r.stop)},
       {"resumed", r.resumed},
       {"merges", c.merges},
@@ -317,7 +323,7 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
       {"events", t.events + c.events},
       {"counters", {{"thermalize", to_json(t)}, {"aggregate", to_json(c)}}},
       {"wall_seconds", {{"thermalize", r.thermalize_seconds}, {"aggregate", r.aggregate_seconds}, {"total", total_seconds},
-                        {"parallel_prediction", r.thermal_parallel_seconds + sim.parallel_seconds()},
+                        {"parallel_prediction", parallel_seconds},
                         {"snapshots", r.snapshot_seconds}, {"observables", observables_seconds}}},
       {"peak_rss_bytes", rss},
       {"bytes_per_particle", static_cast<double>(rss) / static_cast<double>(r.particles)},
@@ -344,8 +350,8 @@ void write_outputs(const SimulateOptions& o, const SceneRun& r, double total_sec
       "state hash %s; outputs in %s\n",
       FRACTAL_VERSION, r.particles, r.box_size, nu, o.initial_file.empty() ? to_string(o.lattice) : "file",
       static_cast<unsigned long long>(o.seed), static_cast<unsigned long long>(t.elastic_collisions),
-      r.thermalize_seconds, static_cast<unsigned long long>(c.merges), sim.cluster_count(),
-      sim.cluster_count() == 1 ? "" : "s", sim.time(), r.aggregate_seconds, static_cast<unsigned long long>(c.events),
+      r.thermalize_seconds, static_cast<unsigned long long>(c.merges), clusters,
+      clusters == 1 ? "" : "s", final_time, r.aggregate_seconds, static_cast<unsigned long long>(c.events),
       static_cast<unsigned long long>(c.stale_events), measured.largest.size(), dimension_text.c_str(),
       static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
 }
