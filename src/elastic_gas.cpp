@@ -257,17 +257,28 @@ struct ElasticGas::CellGas {
   }
 
   void predict_all() {
+    for (std::uint32_t p = 0; p < n; ++p) predict_neighbourhood(p);
+    rebuild_heap();
+  }
+
+  // Every particle's event from its best contact and its cell: the heap after the particles
+  // were renumbered or loaded.
+  void rebuild_heap() {
     std::vector<Entry> entries(n);
-    for (std::uint32_t p = 0; p < n; ++p) {
-      predict_neighbourhood(p);
-      entries[p] = event_of(p);
-    }
-    heap.assign(std::move(entries));
+    for (std::uint32_t p = 0; p < n; ++p) entries[p] = event_of(p);
+    heap.assign(entries);
+  }
+
+  // Cell lists rebuilt from the particles' cells: in each cell, particles in index order.
+  void relink_all() {
+    std::fill(head.begin(), head.end(), kNone);
+    for (std::uint32_t p = n; p-- > 0;) link(p);
   }
 
   // Stores the particles cell by cell (row-major over cells), so that a neighbourhood is a
   // few runs of adjacent memory instead of a cache miss per candidate. Events are the same
   // after it (each is recomputed from the same numbers); only internal indices change.
+  // The heap is left to the caller (rebuild_heap), as its entries name the old indices.
   void sort_by_cell() {
     std::vector<std::uint32_t> order;
     order.reserve(n);
@@ -292,11 +303,7 @@ struct ElasticGas::CellGas {
     disks = std::move(sorted);
     best = std::move(sorted_best);
     id_of = std::move(sorted_ids);
-    std::fill(head.begin(), head.end(), kNone);
-    for (std::uint32_t p = n; p-- > 0;) link(p);
-    std::vector<Entry> entries(n);
-    for (std::uint32_t p = 0; p < n; ++p) entries[p] = event_of(p);
-    heap.assign(std::move(entries));
+    relink_all();
   }
 
   // --- events --------------------------------------------------------------------------
@@ -366,6 +373,10 @@ struct ElasticGas::CellGas {
   }
 
   StopReason run() {
+    // Re-sorts when the event count reaches a whole multiple of the interval (not at 0), so
+    // a resumed run sorts where the uninterrupted one does.
+    const std::uint64_t sort_every = kSortEveryEventsPerParticle * n;
+    std::uint64_t next_sort = std::max(sort_every, (counters.events + sort_every - 1) / sort_every * sort_every);
     std::uint64_t since_contact = 0;
     std::uint64_t validated_at = counters.events;
     while (below_target > 0) {
@@ -378,7 +389,11 @@ struct ElasticGas::CellGas {
       if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
         return StopReason::interrupted;
       }
-      if (counters.events % (kSortEveryEventsPerParticle * n) == 0 && counters.events != 0) sort_by_cell();
+      if (counters.events >= next_sort) {
+        sort_by_cell();
+        rebuild_heap();
+        next_sort += sort_every;
+      }
       const Entry e = heap.top();
       if (e.time == kNever) return StopReason::no_more_events;
       // What this event reads first, fetched together (each a DRAM access at N = 10^6), and
@@ -538,13 +553,10 @@ struct ElasticGas::CellGas {
         throw ArchiveError("elastic gas: malformed particle record");
       }
     }
-    // Cell lists in the saved order of particles: the order within a cell never matters
-    // (contacts are compared under a total order), but relinking in reverse keeps it.
+    // The order within a cell's list never matters: contacts are compared under a total order.
     gas->disks = std::move(disks);
-    for (std::uint32_t p = static_cast<std::uint32_t>(particles); p-- > 0;) gas->link(p);
-    std::vector<Entry> entries(particles);
-    for (std::uint32_t p = 0; p < particles; ++p) entries[p] = gas->event_of(p);
-    gas->heap.assign(std::move(entries));
+    gas->relink_all();
+    gas->rebuild_heap();
     gas->set_target(target);
     return gas;
   }
@@ -578,7 +590,7 @@ ElasticGas::ElasticGas(const ParticleState& initial, SimulationOptions options) 
     return;
   }
   cells_ = std::make_unique<CellGas>(initial, std::move(options), cells);
-  cells_->sort_by_cell();
+  cells_->sort_by_cell();  // no predictions yet: predict_all builds the heap
   cells_->predict_all();
 }
 
