@@ -6,6 +6,7 @@
 #include <cmath>
 #include <random>
 
+#include "fractal/broad_phase.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/elastic_gas.hpp"
 #include "fractal/event_queue.hpp"
@@ -113,6 +114,43 @@ void BM_ElasticGas(benchmark::State& state) {
 }
 BENCHMARK(BM_ElasticGas)->Args({10000, 78})->Args({10000, 3000})->Args({100000, 78})->Args({100000, 3000})
     ->Unit(benchmark::kMillisecond)->Iterations(1);
+
+// A window refresh in the broad phase: one cluster's swept box removed, re-inserted one
+// cell further on, and the clusters sharing its cells queried, in a grid of 10^6 single
+// particles (one per cell, as the engine sizes it) at random places.
+void BM_BroadPhaseRefresh(benchmark::State& state) {
+  const auto n = static_cast<std::uint32_t>(state.range(0));
+  const double box = std::sqrt(static_cast<double>(n)) * 10.0;  // spacing 10 d, as at nu = 0.0078
+  const double cell = box / std::sqrt(static_cast<double>(n));
+  BroadPhase grid(box, cell, n);
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> where(0.0, box);
+  std::vector<Vec2> at(n);
+  const auto swept = [&](std::uint32_t c) {
+    return Box{Vec2(at[c].x() - 0.5, at[c].y() - 0.5), Vec2(at[c].x() + 0.5 + cell, at[c].y() + 0.5)};
+  };
+  for (std::uint32_t c = 0; c < n; ++c) {
+    at[c] = {where(rng), where(rng)};
+    const Box b = swept(c);
+    grid.insert(c, {&b, 1});
+  }
+  std::uniform_int_distribution<std::uint32_t> pick(0, n - 1);
+  std::vector<std::uint32_t> found;
+  std::size_t candidates = 0;
+  for (auto _ : state) {
+    const std::uint32_t c = pick(rng);
+    grid.remove(c);
+    at[c].x() = wrap(at[c].x() + cell, box);
+    const Box b = swept(c);
+    grid.insert(c, {&b, 1});
+    found.clear();
+    grid.query({&b, 1}, found);
+    candidates += found.size();
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+  state.counters["candidates_per_refresh"] = static_cast<double>(candidates) / static_cast<double>(state.iterations());
+}
+BENCHMARK(BM_BroadPhaseRefresh)->Arg(10000)->Arg(1000000);
 
 // The elastic phase's event list: one event per particle updated in place, at 10^6.
 void BM_ParticleEventHeapUpdate(benchmark::State& state) {
