@@ -145,6 +145,13 @@ void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std:
       ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
 }
 
+// How often a run with a checkpoint file rewrites it, for simulate and resume.
+void add_checkpoint_every(CLI::App* cmd, double& checkpoint_every) {
+  cmd->add_option("--checkpoint-every", checkpoint_every, "Seconds of wall time between checkpoints")
+      ->default_val(600)
+      ->check(positive);
+}
+
 // The scene flags shared by simulate and speedup.
 struct SceneFlags {
   SimulateOptions options;
@@ -224,10 +231,7 @@ int main(int argc, char** argv) {
   sim->add_option("--checkpoint", simulate_flags.options.checkpoint,
                   "Checkpoint file: the whole run state (either phase), written atomically every --checkpoint-every "
                   "seconds, on SIGINT/SIGTERM and when a limit stops the run; continue with `fractal-ed resume FILE`");
-  sim->add_option("--checkpoint-every", simulate_flags.options.checkpoint_every,
-                  "Seconds of wall time between checkpoints")
-      ->default_val(600)
-      ->check(positive);
+  add_checkpoint_every(sim, simulate_flags.options.checkpoint_every);
   std::string snapshot_clusters_text, snapshot_times_text;  // checked lists, converted after parsing
   sim->add_option("--snapshots-at-clusters", snapshot_clusters_text,
                   "Comma-separated cluster counts, e.g. 400,100,2: when the number of clusters first becomes <= "
@@ -235,7 +239,7 @@ int main(int argc, char** argv) {
                   "time to OUT/snapshots/clusters_NNNNNN.xyz (extended XYZ for OVITO: species, pos, radius, "
                   "cluster, velo; Time= and clusters= in the comment line) and .csv (particle,x,y,vx,vy,cluster), "
                   "named by the number of clusters; summary.json lists them with the mass-radius fit over their "
-                  "clusters. Not written again by resume")
+                  "clusters. A resumed run writes the ones not yet taken")
       ->check(list_of(check_cluster_count, "N,N,..."));
   sim->add_option("--snapshots-at-times", snapshot_times_text,
                   "Comma-separated aggregation times: write the configuration at each time (after every event "
@@ -255,9 +259,7 @@ int main(int argc, char** argv) {
   resume_cmd->add_option("--threads", resume.threads, "Worker threads (default: all hardware threads)")
       ->check(CLI::Range(1, 4096))
       ->default_str(std::to_string(resume.threads));
-  resume_cmd->add_option("--checkpoint-every", resume.checkpoint_every, "Seconds of wall time between checkpoints")
-      ->default_val(600)
-      ->check(positive);
+  add_checkpoint_every(resume_cmd, resume.checkpoint_every);
   add_limits(resume_cmd, resume.max_time, resume.max_events, resume.validate_every);
   resume_cmd->add_flag("-q,--quiet", resume.quiet, "No progress display on stderr");
 
