@@ -1,19 +1,27 @@
-// Periodic cell grid with intrusive doubly linked lists per cell; entries live in one pool
+// Periodic cell grid with intrusive singly linked lists per cell; entries live in one pool
 // and are recycled, so insertion and removal allocate nothing once the pool has grown.
 #include "fractal/broad_phase.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace fractal {
 
 namespace {
 // A grid finer than this many cells per side is never useful and would cost memory.
 constexpr double kMaxCellsPerSide = 32768.0;
+// Entries reserved per cluster up front. Reserved pages cost no memory until written, but a
+// vector that grows holds its old and its new copy at once: at N = 10^5 the pool peaks at
+// 2.9 (nu = 0.0078), 3.7 (0.078) and 6.2 (0.78) entries per cluster, so growing it by
+// doubling added up to 40 MB to the peak of an N = 10^6 run.
+constexpr std::size_t kReservedEntriesPerCluster = 8;
 }  // namespace
 
 BroadPhase::BroadPhase(double box_size, double cell_size, std::size_t clusters)
     : box_size_(box_size), first_entry_(clusters, kNull) {
+  entries_.reserve(kReservedEntriesPerCluster * clusters);
+  free_entries_.reserve(2 * clusters);
   reset(cell_size);
 }
 
@@ -28,6 +36,15 @@ void BroadPhase::reset(double cell_size) {
   entries_.clear();
   free_entries_.clear();
   std::fill(first_entry_.begin(), first_entry_.end(), kNull);
+}
+
+void BroadPhase::release() {
+  cell_head_ = {};
+  cell_stamp_ = {};
+  entries_ = {};
+  free_entries_ = {};
+  first_entry_ = {};
+  cells_per_side_ = 0;
 }
 
 std::uint32_t BroadPhase::new_cell_stamp() {
@@ -75,8 +92,7 @@ void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {
           entries_.emplace_back();
         }
         const std::uint32_t head = cell_head_[cell];
-        entries_[e] = {c, cell, head, kNull, first_entry_[c]};
-        if (head != kNull) entries_[head].prev_in_cell = e;
+        entries_[e] = {c, cell, head, first_entry_[c]};
         cell_head_[cell] = e;
         first_entry_[c] = e;
       }
@@ -88,12 +104,12 @@ void BroadPhase::remove(std::uint32_t c) {
   std::uint32_t e = first_entry_[c];
   while (e != kNull) {
     const Entry& entry = entries_[e];
-    if (entry.prev_in_cell != kNull) {
-      entries_[entry.prev_in_cell].next_in_cell = entry.next_in_cell;
-    } else {
-      cell_head_[entry.cell] = entry.next_in_cell;
+    std::uint32_t* link = &cell_head_[entry.cell];
+    while (*link != e) {
+      if (*link == kNull) throw std::logic_error("broad phase: an entry is missing from its cell's list");
+      link = &entries_[*link].next_in_cell;
     }
-    if (entry.next_in_cell != kNull) entries_[entry.next_in_cell].prev_in_cell = entry.prev_in_cell;
+    *link = entry.next_in_cell;
     free_entries_.push_back(e);
     e = entry.next_of_cluster;
   }
@@ -129,7 +145,7 @@ void BroadPhase::load(ArchiveReader& in) {
   for (const std::uint32_t e : cell_head_) if (bad(e)) throw ArchiveError("broad phase: bad cell entry");
   for (const std::uint32_t e : first_entry_) if (bad(e)) throw ArchiveError("broad phase: bad cluster entry");
   for (const Entry& e : entries_) {
-    if (bad(e.next_in_cell) || bad(e.prev_in_cell) || bad(e.next_of_cluster) || e.cell >= cells || e.cluster >= clusters)
+    if (bad(e.next_in_cell) || bad(e.next_of_cluster) || e.cell >= cells || e.cluster >= clusters)
       throw ArchiveError("broad phase: bad entry");
   }
 }

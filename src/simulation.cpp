@@ -47,8 +47,14 @@ constexpr double kParallelWork = 256.0;
 // Pairs of clusters both at least this large split their tree search into tasks; chosen
 // with BM_RepredictMergedCluster (bench/RESULTS.md): below it a pair takes microseconds.
 constexpr std::uint32_t kSplitPairSize = 256;
-// Clusters per task in the initial prediction of all clusters.
+// Clusters per task in the initial prediction of all clusters, and tasks per wave (a wave's
+// events wait until they are pushed: 64 * 1024 clusters, 3 MB at nu = 0.078).
 constexpr std::size_t kInitialChunk = 1024;
+constexpr std::size_t kInitialWave = 64;
+// Events reserved per particle up front: reserved pages cost nothing until written, but a
+// growing queue holds its old and new copies at once. A dense square start pushes 4.5 per
+// particle (every neighbour pair touches soon), a hexagonal one up to about 7.
+constexpr std::size_t kReservedEventsPerParticle = 8;
 // After this many refreshes without a contact, look (O(M)) for a state with no relative motion.
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 }  // namespace
@@ -95,8 +101,7 @@ struct Simulation::Engine {
         last_member(n),
         live(n),
         grid(box, target_cell_size(n), n),
-        batch_stamp(n, 0),
-        collisions_of(n, 0),
+        collisions_of(rule_ == CollisionRule::elastic ? n : 0, 0),  // only the elastic rule counts
         below_target(0) {
     prepare_snapshot_marks();
   }
@@ -114,7 +119,7 @@ struct Simulation::Engine {
     kinetic = kinetic_energy();
     size_squared_sum = n;
     clusters_at_grid = live;
-    queue.reserve(4 * n);
+    queue.reserve(kReservedEventsPerParticle * n);
     predict_all();
   }
 
@@ -171,6 +176,7 @@ struct Simulation::Engine {
     std::vector<Event> heap;
     in.vector(heap);
     queue.restore(std::move(heap));
+    queue.reserve(kReservedEventsPerParticle * n);
     in.vector(collisions_of);
     below_target = static_cast<std::size_t>(in.value<std::uint64_t>());
     in.value(collision_target);
@@ -185,7 +191,8 @@ struct Simulation::Engine {
     in.value(validated_energy);
     if (!in.at_end()) throw ArchiveError("trailing bytes after the state");
     if (motion.size() != n || cluster_of.size() != n || next_member.size() != n || first_member.size() != n ||
-        last_member.size() != n || collisions_of.size() != n || live == 0 || live > n)
+        last_member.size() != n ||
+        collisions_of.size() != (rule == CollisionRule::elastic ? n : 0) || live == 0 || live > n)
       throw ArchiveError("inconsistent sizes");
     // Indices that the event loop follows without checks must be in range.
     for (std::uint32_t p = 0; p < n; ++p) {
@@ -264,21 +271,16 @@ struct Simulation::Engine {
   // unordered pair once. The set of events pushed does not depend on the order of the
   // pushes (the queue's order is total), so neither does anything that follows.
   void repredict(std::span<const std::uint32_t> changed) {
-    if (++batch_generation == 0) {
-      std::fill(batch_stamp.begin(), batch_stamp.end(), 0);
-      batch_generation = 1;
-    }
-    for (const std::uint32_t c : changed) {
-      batch_stamp[c] = batch_generation;
-      open_window(c);
-    }
+    for (const std::uint32_t c : changed) open_window(c);
+    // changed holds one cluster (a merge, a refresh) or two (an elastic collision).
+    const auto in_batch = [&](std::uint32_t b) { return std::find(changed.begin(), changed.end(), b) != changed.end(); };
     for (const std::uint32_t a : changed) {
       ++counters.predictions;
       if (changed.size() > 1) footprint(a, now, motion[a].window_end);  // else still in boxes
       candidates.clear();
       grid.query(boxes, candidates);
       std::erase_if(candidates, [&](std::uint32_t b) {
-        return b == a || (batch_stamp[b] == batch_generation && b < a);
+        return b == a || (b < a && in_batch(b));
       });
       earliest_contact = kNever;
       predict_candidates(a);
@@ -370,33 +372,40 @@ struct Simulation::Engine {
   }
 
   // Every cluster against every candidate at once (the start of a phase), in fixed chunks
-  // of clusters whose events are pushed in chunk order.
+  // of clusters whose events are pushed in chunk order. The chunks run in waves of
+  // kInitialWave, each pushed before the next is predicted: holding every initial event
+  // beside the queue (1.4 per particle at nu = 0.078, 4.5 at 0.78) set the peak of a run.
   void predict_all() {
     for (std::uint32_t c = 0; c < n; ++c) open_window(c);
     const auto t0 = std::chrono::steady_clock::now();
     const std::size_t chunks = (n + kInitialChunk - 1) / kInitialChunk;
-    std::vector<std::vector<Event>> events(chunks);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
-      NarrowPhaseScratch& local = thread_scratch.local();
-      std::vector<std::uint32_t> found;
-      std::vector<Box> own;
-      std::vector<std::uint32_t> own_stack;
-      for (std::size_t chunk = r.begin(); chunk != r.end(); ++chunk) {
-        const auto first = static_cast<std::uint32_t>(chunk * kInitialChunk);
-        const auto last = static_cast<std::uint32_t>(std::min<std::size_t>(n, first + kInitialChunk));
-        for (std::uint32_t a = first; a < last; ++a) {
-          footprint_into(a, now, motion[a].window_end, own, own_stack);
-          found.clear();
-          grid.query(own, found);
-          Event e;
-          for (const std::uint32_t b : found) {
-            if (b > a && predict_pair(a, b, local, e)) events[chunk].push_back(e);
+    std::vector<std::vector<Event>> events(std::min(chunks, kInitialWave));
+    for (std::size_t wave = 0; wave < chunks; wave += kInitialWave) {
+      const std::size_t wave_end = std::min(chunks, wave + kInitialWave);
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(wave, wave_end, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+        NarrowPhaseScratch& local = thread_scratch.local();
+        std::vector<std::uint32_t> found;
+        std::vector<Box> own;
+        std::vector<std::uint32_t> own_stack;
+        for (std::size_t chunk = r.begin(); chunk != r.end(); ++chunk) {
+          std::vector<Event>& out = events[chunk - wave];
+          out.clear();
+          const auto first = static_cast<std::uint32_t>(chunk * kInitialChunk);
+          const auto last = static_cast<std::uint32_t>(std::min<std::size_t>(n, first + kInitialChunk));
+          for (std::uint32_t a = first; a < last; ++a) {
+            footprint_into(a, now, motion[a].window_end, own, own_stack);
+            found.clear();
+            grid.query(own, found);
+            Event e;
+            for (const std::uint32_t b : found) {
+              if (b > a && predict_pair(a, b, local, e)) out.push_back(e);
+            }
           }
         }
+      });
+      for (std::size_t chunk = wave; chunk < wave_end; ++chunk) {
+        for (const Event& e : events[chunk - wave]) queue.push(e);
       }
-    });
-    for (const auto& chunk : events) {
-      for (const Event& e : chunk) queue.push(e);
     }
     for (std::uint32_t c = 0; c < n; ++c) push_refresh(c);
     counters.predictions += n;
@@ -676,10 +685,16 @@ struct Simulation::Engine {
     }
   }
 
+  // After Simulation::release_predictions(): no queue, no grid, no further events.
+  void require_predictions(const char* what) const {
+    if (predictions_released) throw std::logic_error(std::string(what) + " after release_predictions()");
+  }
+
   double box;
   CollisionRule rule;
   SimulationOptions options;
   std::size_t n;
+  bool predictions_released = false;
 
   ClusterForest forest;  // leaf centres are the particles' body offsets
   std::vector<std::uint32_t> cluster_of;
@@ -707,8 +722,6 @@ struct Simulation::Engine {
   mutable tbb::enumerable_thread_specific<NarrowPhaseScratch> thread_scratch;
   bool parallel = tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
   double parallel_seconds = 0.0;
-  std::vector<std::uint32_t> batch_stamp;
-  std::uint32_t batch_generation = 0;
   double now = 0.0;
   SimulationCounters counters;
 
@@ -796,6 +809,7 @@ Simulation::~Simulation() = default;
 
 StopReason Simulation::thermalize(std::uint32_t collisions) {
   Engine& e = *engine_;
+  e.require_predictions("thermalize");
   if (e.rule != CollisionRule::elastic) throw std::logic_error("thermalize needs the elastic rule");
   e.collision_target = collisions;
   e.below_target = 0;
@@ -806,6 +820,7 @@ StopReason Simulation::thermalize(std::uint32_t collisions) {
 
 StopReason Simulation::aggregate() {
   Engine& e = *engine_;
+  e.require_predictions("aggregate");
   if (e.rule != CollisionRule::sticking) throw std::logic_error("aggregate needs the sticking rule");
   if (e.series.empty()) {
     e.record_sample(e.now);
@@ -859,6 +874,7 @@ std::uint32_t Simulation::cluster_size(std::uint32_t cluster) const { return eng
 
 void Simulation::repredict_cluster(std::uint32_t cluster) {
   Engine& e = *engine_;
+  e.require_predictions("repredict_cluster");
   if (cluster >= e.n || e.motion[cluster].size == 0) throw std::invalid_argument("no such cluster");
   e.anchor(cluster);
   ++e.motion[cluster].version;
@@ -869,14 +885,30 @@ void Simulation::repredict_cluster(std::uint32_t cluster) {
 double Simulation::parallel_seconds() const { return engine_->parallel_seconds; }
 double Simulation::kinetic_energy() const { return engine_->kinetic_energy(); }
 Vec2 Simulation::momentum() const { return engine_->momentum(); }
-void Simulation::validate() const { engine_->validate(); }
+void Simulation::validate() const {
+  engine_->require_predictions("validate");
+  engine_->validate();
+}
+
+void Simulation::release_predictions() {
+  Engine& e = *engine_;
+  e.predictions_released = true;
+  e.queue = EventQueue{};
+  e.grid.release();
+  e.slots = {};
+  e.candidates = {};
+  e.boxes = {};
+  e.stack = {};
+}
 
 namespace {
-// 2: TimeSample gained weight_average_cluster_size.
-constexpr std::uint32_t kStateFormat = 2;
+// 2: TimeSample gained weight_average_cluster_size. 3: cluster-tree nodes are 40 bytes (no
+// padding; a format-2 file read as 3 would be garbage).
+constexpr std::uint32_t kStateFormat = 3;
 }
 
 std::string Simulation::save() const {
+  engine_->require_predictions("save");
   ArchiveWriter out;
   out.value(kStateFormat);
   engine_->save(out);
@@ -903,13 +935,16 @@ std::unique_ptr<Simulation> Simulation::load(std::string_view bytes, SimulationO
 }
 
 std::string Simulation::state_hash() const {
-  const ParticleState s = state();
+  // The values of state(), particle by particle: no copy of the state beside the engine.
+  const Engine& e = *engine_;
   XXH3_state_t* h = XXH3_createState();
   XXH3_128bits_reset(h);
-  const double t = engine_->now;
+  const double t = e.now;
   XXH3_128bits_update(h, &t, sizeof t);
-  for (std::uint32_t p = 0; p < s.size(); ++p) {
-    const double values[4] = {s.position[p].x(), s.position[p].y(), s.velocity[p].x(), s.velocity[p].y()};
+  for (std::uint32_t p = 0; p < e.n; ++p) {
+    const Vec2 x = wrap(e.position_of(p), e.box);
+    const Vec2 v = e.motion[e.cluster_of[p]].velocity;
+    const double values[4] = {x.x(), x.y(), v.x(), v.y()};
     XXH3_128bits_update(h, values, sizeof values);
     XXH3_128bits_update(h, &engine_->cluster_of[p], sizeof(std::uint32_t));
   }

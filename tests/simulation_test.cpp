@@ -150,6 +150,23 @@ TEST(Simulation, SameInputGivesTheSameHash) {
   EXPECT_NE(a.state_hash(), c.state_hash());
 }
 
+// Freeing the queue and the grid at the end keeps the state and its hash, and stops the run.
+TEST(Simulation, ReleasePredictionsKeepsTheStateAndEndsTheRun) {
+  Simulation sim(random_scene(300, 0.1, 5), CollisionRule::sticking);
+  sim.aggregate();
+  const std::string hash = sim.state_hash();
+  const ParticleState before = sim.state();
+  const std::vector<std::uint32_t> clusters = sim.cluster_ids();
+  sim.release_predictions();
+  EXPECT_EQ(sim.state_hash(), hash);
+  EXPECT_EQ(sim.state().position, before.position);
+  EXPECT_EQ(sim.state().velocity, before.velocity);
+  EXPECT_EQ(sim.cluster_ids(), clusters);
+  EXPECT_THROW(sim.aggregate(), std::logic_error);
+  EXPECT_THROW(sim.save(), std::logic_error);
+  EXPECT_THROW(sim.validate(), std::logic_error);
+}
+
 // Sum of S^2 over the clusters of a state, divided by N: the weight-average size.
 double weight_average(const std::vector<std::uint32_t>& cluster_of) {
   std::vector<std::uint64_t> size(cluster_of.size(), 0);

@@ -45,16 +45,21 @@ class BroadPhase {
 
   std::size_t entry_count() const { return entries_.size() - free_entries_.size(); }
 
+  // Frees all memory; the grid is unusable afterwards (for an engine that has finished).
+  void release();
+
   void save(ArchiveWriter& out) const;
   // Restores a grid saved from one of the same box and cluster count.
   void load(ArchiveReader& in);
 
  private:
-  struct Entry {  // 20 bytes
+  // 16 bytes. The cell lists are singly linked: a removal walks its cell's list (the few
+  // clusters a query of that cell returns anyway) instead of every entry carrying a back
+  // link (4 bytes of 20, about 15 MB at N = 10^6).
+  struct Entry {
     std::uint32_t cluster;
     std::uint32_t cell;
     std::uint32_t next_in_cell;
-    std::uint32_t prev_in_cell;
     std::uint32_t next_of_cluster;
   };
 

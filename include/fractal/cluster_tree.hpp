@@ -17,9 +17,9 @@ class ClusterForest {
   static constexpr std::uint32_t kNull = UINT32_MAX;
   static constexpr double kParticleRadius = 0.5;
 
-  // 56 bytes: centre 16, radius 8, links 12, height 4 (+padding).
+  // 40 bytes: centre 16, radius 8, links 12, height 4 (2 n nodes for n particles).
   struct Node {
-    Vec2 centre = Vec2::Zero();
+    PackedVec2 centre = PackedVec2::Zero();
     double radius = kParticleRadius;
     std::uint32_t parent = kNull;
     std::uint32_t child1 = kNull;
@@ -34,7 +34,7 @@ class ClusterForest {
   bool is_leaf(std::uint32_t node) const { return node < leaf_count_; }
   const Node& node(std::uint32_t index) const { return nodes_[index]; }
   // The body offset of particle p.
-  const Vec2& offset(std::uint32_t particle) const { return nodes_[particle].centre; }
+  Vec2 offset(std::uint32_t particle) const { return nodes_[particle].centre; }
   void set_offset(std::uint32_t particle, const Vec2& offset);
 
   // Moves every leaf of tree `from` into tree `into` after translating it by `shift`
@@ -60,6 +60,7 @@ class ClusterForest {
 
   std::size_t leaf_count_;
   std::vector<Node> nodes_;
+  static_assert(sizeof(Node) == 40);
   std::vector<std::uint32_t> free_internal_;
   std::vector<std::uint32_t> scratch_;
   std::vector<std::uint32_t> stack_;

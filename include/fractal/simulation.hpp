@@ -143,6 +143,11 @@ class Simulation {
   void repredict_cluster(std::uint32_t cluster);
   // Checks every internal invariant; throws std::logic_error naming the first breach.
   void validate() const;
+  // Frees what only further events need (the event queue and the broad phase, about half of
+  // the engine), so that the final state and the observables fit in that memory. The state,
+  // its readers and state_hash() stay; thermalize(), aggregate(), save(), validate() and
+  // repredict_cluster() throw std::logic_error afterwards.
+  void release_predictions();
 
   // The whole state, from which load() continues exactly as this run would have: the same
   // events, the same bytes. Taken between events (after a phase stopped).

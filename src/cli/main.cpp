@@ -3,6 +3,8 @@
 #include <tbb/global_control.h>
 #include <tbb/info.h>
 
+#include <malloc.h>
+
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <cmath>
@@ -44,6 +46,13 @@ void install_signal_handlers() {
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
 }
+
+// glibc serves a block from the heap, not from its own mapping, once a freed mapping raised
+// its threshold (up to 32 MB); a freed heap block is kept, not returned. The elastic phase
+// frees its arrays before the aggregation allocates its own, so with the moving threshold
+// the aggregation's arrays landed in the heap beside the gas's left-overs: a fixed 1 MiB
+// threshold took 10 % off the peak at N = 3*10^5, nu = 0.078 (139 -> 126 MB).
+void return_freed_arrays_to_the_system() { mallopt(M_MMAP_THRESHOLD, 1 << 20); }
 
 // Exit status and message after a run that a signal stopped.
 int report_interrupt(const std::string& out, bool wrote_outputs, const std::string& checkpoint) {
@@ -214,6 +223,7 @@ struct SceneFlags {
 }  // namespace
 
 int main(int argc, char** argv) {
+  return_freed_arrays_to_the_system();
   CLI::App app{"fractal-ed " FRACTAL_VERSION
                ": exact event-driven simulation of fractal cluster formation in a 2D periodic box "
                "(Gonzalez, Thornton & Luding). Units: particle diameter d = 1, mass m = 1."};

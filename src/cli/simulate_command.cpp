@@ -46,8 +46,8 @@ nlohmann::json to_json(const SimulationCounters& c) {
           {"grid_rebuilds", c.grid_rebuilds}, {"parallel_predictions", c.parallel_predictions}};
 }
 
-// Peak memory per particle, measured (bench/RESULTS.md: about 400 bytes at N = 10^6) with
-// a margin for the event queue of dense runs.
+// Peak memory per particle, measured (bench/RESULTS.md: 300 bytes at N = 10^6, nu = 0.0078;
+// about 450 at nu = 0.78, where the event queue holds 4.5 contacts per particle) with a margin.
 constexpr double kBytesPerParticle = 700.0;
 
 // Refuses, before allocating anything, a run that cannot fit in this machine's memory.
@@ -152,7 +152,7 @@ void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progr
   }
   r.initial = restored(r.gas->state(), r.order);
   r.gas.reset();
-  r.order.clear();
+  r.order = {};  // freed, not only emptied: 4 bytes a particle at the peak
 }
 
 }  // namespace
@@ -255,6 +255,9 @@ std::function<void()> checkpoint_hook(const SimulateOptions& o, const SceneRun& 
 // 4. Outputs of a run that reached the end of aggregation or stopped early.
 void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) {
   const std::string dir = o.out + "/";
+  // A checkpoint, if any, is written: the final state and the observables take the memory
+  // of the event queue and the broad phase instead of adding to the peak.
+  r.sim->release_predictions();
   const Simulation& sim = *r.sim;
   const ParticleState final_state = sim.state();
   const std::vector<std::uint32_t> cluster_of = sim.cluster_ids();
