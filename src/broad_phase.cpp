@@ -55,7 +55,7 @@ std::uint32_t BroadPhase::new_cell_stamp() {
   return cell_generation_;
 }
 
-void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& out) const {
+void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& out, std::uint32_t except) const {
   const std::size_t first = out.size();
   for (const Box& box : boxes) {
     const CellRange r = cells_of(box);
@@ -63,7 +63,7 @@ void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& o
       const std::uint32_t row = wrap_cell(iy) * cells_per_side_;
       for (long ix = r.x0; ix <= r.x1; ++ix) {
         for (std::uint32_t e = cell_head_[row + wrap_cell(ix)]; e != kNull; e = entries_[e].next_in_cell) {
-          out.push_back(entries_[e].cluster);
+          if (entries_[e].cluster != except) out.push_back(entries_[e].cluster);
         }
       }
     }

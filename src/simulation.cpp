@@ -278,7 +278,7 @@ struct Simulation::Engine {
       ++counters.predictions;
       if (changed.size() > 1) footprint(a, now, motion[a].window_end);  // else still in boxes
       candidates.clear();
-      grid.query(boxes, candidates);
+      grid.query(boxes, candidates, a);
       std::erase_if(candidates, [&](std::uint32_t b) {
         return b == a || (b < a && in_batch(b));
       });
@@ -395,7 +395,7 @@ struct Simulation::Engine {
           for (std::uint32_t a = first; a < last; ++a) {
             footprint_into(a, now, motion[a].window_end, own, own_stack);
             found.clear();
-            grid.query(own, found);
+            grid.query(own, found, a);
             Event e;
             for (const std::uint32_t b : found) {
               if (b > a && predict_pair(a, b, local, e)) out.push_back(e);

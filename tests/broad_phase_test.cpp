@@ -29,6 +29,19 @@ TEST(BroadPhase, FindsNeighboursAndNotFarClusters) {
   EXPECT_EQ(found(grid, {{50, 50}, {51, 51}}), (std::vector<std::uint32_t>{2}));
 }
 
+TEST(BroadPhase, AQueryCanLeaveOneClusterOut) {
+  BroadPhase grid(100.0, 10.0, 3);
+  const Box big[1] = {{{1, 1}, {38, 38}}}, small[1] = {{{5, 5}, {6, 6}}};
+  grid.insert(0, big);
+  grid.insert(1, small);
+  std::vector<std::uint32_t> out;
+  grid.query(big, out, 0);
+  EXPECT_EQ(out, (std::vector<std::uint32_t>{1}));
+  out.clear();
+  grid.query(big, out, 1);
+  EXPECT_EQ(out, (std::vector<std::uint32_t>{0}));
+}
+
 TEST(BroadPhase, WrapsAcrossTheBoundary) {
   BroadPhase grid(100.0, 10.0, 2);
   const Box near_right[1] = {{{99, 50}, {101, 51}}};  // sticks out past x = L

@@ -39,9 +39,11 @@ class BroadPhase {
   void remove(std::uint32_t c);
   bool contains(std::uint32_t c) const { return first_entry_[c] != kNull; }
 
-  // Appends to `out` every cluster sharing a cell with the boxes, each once, in increasing
-  // id order. Const and thread-safe: concurrent queries may run while nothing is inserted.
-  void query(std::span<const Box> boxes, std::vector<std::uint32_t>& out) const;
+  // Appends to `out` every cluster other than `except` sharing a cell with the boxes, each
+  // once, in increasing id order. Const and thread-safe: concurrent queries may run while
+  // nothing is inserted. (A large cluster querying its own boxes meets itself in each of its
+  // cells: skipping it keeps the list to sort short, 11 % of a re-prediction at S = 10^4.)
+  void query(std::span<const Box> boxes, std::vector<std::uint32_t>& out, std::uint32_t except = kNull) const;
 
   std::size_t entry_count() const { return entries_.size() - free_entries_.size(); }
 
