@@ -57,16 +57,31 @@ std::uint32_t BroadPhase::new_cell_stamp() {
 
 void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& out, std::uint32_t except) const {
   const std::size_t first = out.size();
-  for (const Box& box : boxes) {
-    const CellRange r = cells_of(box);
-    for (long iy = r.y0; iy <= r.y1; ++iy) {
-      const std::uint32_t row = wrap_cell(iy) * cells_per_side_;
-      for (long ix = r.x0; ix <= r.x1; ++ix) {
-        for (std::uint32_t e = cell_head_[row + wrap_cell(ix)]; e != kNull; e = entries_[e].next_in_cell) {
-          if (entries_[e].cluster != except) out.push_back(entries_[e].cluster);
-        }
+  const auto list_cell = [&](std::uint32_t cell) {
+    for (std::uint32_t e = cell_head_[cell]; e != kNull; e = entries_[e].next_in_cell) {
+      if (entries_[e].cluster != except) out.push_back(entries_[e].cluster);
+    }
+  };
+  const auto for_each_cell = [&](auto&& visit) {
+    for (const Box& box : boxes) {
+      const CellRange r = cells_of(box);
+      for (long iy = r.y0; iy <= r.y1; ++iy) {
+        const std::uint32_t row = wrap_cell(iy) * cells_per_side_;
+        for (long ix = r.x0; ix <= r.x1; ++ix) visit(row + wrap_cell(ix));
       }
     }
+  };
+  if (boxes.size() == 1) {
+    for_each_cell(list_cell);
+  } else {
+    // A large cluster's swept boxes (one per tree node about a cell wide) overlap: each cell
+    // is listed once, so the sort below sees each entry once, not once per covering box.
+    thread_local std::vector<std::uint32_t> cells;
+    cells.clear();
+    for_each_cell([&](std::uint32_t cell) { cells.push_back(cell); });
+    std::sort(cells.begin(), cells.end());
+    cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+    for (const std::uint32_t cell : cells) list_cell(cell);
   }
   // A cluster in several of the cells is listed once.
   std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());
