@@ -280,7 +280,7 @@ struct Simulation::Engine {
       candidates.clear();
       grid.query(boxes, candidates, a);
       std::erase_if(candidates, [&](std::uint32_t b) {
-        return b == a || (b < a && in_batch(b));
+        return b < a && in_batch(b);  // the query leaves a itself out
       });
       earliest_contact = kNever;
       predict_candidates(a);
@@ -373,8 +373,8 @@ struct Simulation::Engine {
 
   // Every cluster against every candidate at once (the start of a phase), in fixed chunks
   // of clusters whose events are pushed in chunk order. The chunks run in waves of
-  // kInitialWave, each pushed before the next is predicted: holding every initial event
-  // beside the queue (1.4 per particle at nu = 0.078, 4.5 at 0.78) set the peak of a run.
+  // kInitialWave, each pushed before the next is predicted, instead of holding every initial
+  // event (1.4 per particle at nu = 0.078, 4.5 at 0.78) beside the queue at once.
   void predict_all() {
     for (std::uint32_t c = 0; c < n; ++c) open_window(c);
     const auto t0 = std::chrono::steady_clock::now();

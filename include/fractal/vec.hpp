@@ -9,7 +9,8 @@ namespace fractal {
 
 using Vec2 = Eigen::Vector2d;
 // The same vector without the 16-byte alignment, for records that would otherwise be padded
-// (a cluster-tree node is 40 bytes with it, 48 without). Converts to and from Vec2 exactly.
+// (a cluster-tree node is 48 bytes with the alignment, 40 without). Converts to and from
+// Vec2 exactly.
 using PackedVec2 = Eigen::Matrix<double, 2, 1, Eigen::DontAlign>;
 
 // Wraps a coordinate into [0, L). The second test guards against x + L rounding to L.
