@@ -36,6 +36,7 @@ add_library(fractal_engine
   src/narrow_phase.cpp
   src/output_files.cpp
   src/overlap.cpp
+  src/particle_event_calendar.cpp
   src/simulation.cpp
   src/spatial_order.cpp
 )

@@ -12,7 +12,7 @@
 #include "fractal/event_queue.hpp"
 #include "fractal/initial_state.hpp"
 #include "fractal/narrow_phase.hpp"
-#include "fractal/particle_event_heap.hpp"
+#include "fractal/particle_event_calendar.hpp"
 #include "fractal/simulation.hpp"
 
 namespace fractal {
@@ -153,22 +153,22 @@ void BM_BroadPhaseRefresh(benchmark::State& state) {
 BENCHMARK(BM_BroadPhaseRefresh)->Arg(10000)->Arg(1000000);
 
 // The elastic phase's event list: one event per particle updated in place, at 10^6.
-void BM_ParticleEventHeapUpdate(benchmark::State& state) {
+void BM_ParticleEventCalendarUpdate(benchmark::State& state) {
   const auto n = static_cast<std::uint32_t>(state.range(0));
   std::mt19937_64 rng(3);
   std::exponential_distribution<double> gap(1.0);
-  std::vector<ParticleEventHeap::Entry> entries(n);
-  for (std::uint32_t p = 0; p < n; ++p) entries[p] = {gap(rng) * n, p, ParticleEventHeap::kNoPartner};
-  ParticleEventHeap heap;
-  heap.assign(std::move(entries));
+  std::vector<ParticleEvent> entries(n);
+  for (std::uint32_t p = 0; p < n; ++p) entries[p] = {gap(rng) * n, p, ParticleEvent::kNoPartner};
+  ParticleEventCalendar calendar;
+  calendar.assign(entries);
   for (auto _ : state) {
-    ParticleEventHeap::Entry e = heap.top();
+    ParticleEvent e = calendar.top();
     e.time += gap(rng) * n;  // the popped particle's next event, as in the gas
-    heap.update(e);
+    calendar.update(e);
   }
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }
-BENCHMARK(BM_ParticleEventHeapUpdate)->Arg(1000000);
+BENCHMARK(BM_ParticleEventCalendarUpdate)->Arg(1000000);
 
 }  // namespace
 }  // namespace fractal

@@ -16,15 +16,15 @@
 
 #include "fractal/archive.hpp"
 #include "fractal/contact_time.hpp"
-#include "fractal/particle_event_heap.hpp"
+#include "fractal/particle_event_calendar.hpp"
 #include "fractal/vec.hpp"
 
 namespace fractal {
 
 namespace {
 
-using Entry = ParticleEventHeap::Entry;
-constexpr std::uint32_t kNone = ParticleEventHeap::kNoPartner;
+using Entry = ParticleEvent;
+constexpr std::uint32_t kNone = ParticleEvent::kNoPartner;
 
 // The minimum image of a neighbour is its neighbouring-cell image only when two cells are
 // less than half the box: at least five cells per axis.
@@ -111,7 +111,12 @@ struct ElasticGas::CellGas {
     const auto c = static_cast<std::int64_t>(std::floor(x / cell_side));
     return static_cast<std::int32_t>(std::clamp<std::int64_t>(c, 0, m - 1));
   }
-  std::uint32_t wrapped(std::int64_t c) const { return static_cast<std::uint32_t>(((c % m) + m) % m); }
+  // Most coordinates are already in [0, m): the division (tens of cycles, several per
+  // prediction) only for the few that ran past a box edge.
+  std::uint32_t wrapped(std::int64_t c) const {
+    if (c >= 0 && c < m) return static_cast<std::uint32_t>(c);
+    return static_cast<std::uint32_t>(((c % m) + m) % m);
+  }
   std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const {
     return wrapped(cy) * static_cast<std::uint32_t>(m) + wrapped(cx);
   }
@@ -258,15 +263,15 @@ struct ElasticGas::CellGas {
 
   void predict_all() {
     for (std::uint32_t p = 0; p < n; ++p) predict_neighbourhood(p);
-    rebuild_heap();
+    rebuild_queue();
   }
 
-  // Every particle's event from its best contact and its cell: the heap after the particles
+  // Every particle's event from its best contact and its cell: the queue after the particles
   // were renumbered or loaded.
-  void rebuild_heap() {
+  void rebuild_queue() {
     std::vector<Entry> entries(n);
     for (std::uint32_t p = 0; p < n; ++p) entries[p] = event_of(p);
-    heap.assign(entries);
+    queue.assign(entries);
   }
 
   // Cell lists rebuilt from the particles' cells: in each cell, particles in index order.
@@ -278,7 +283,7 @@ struct ElasticGas::CellGas {
   // Stores the particles cell by cell (row-major over cells), so that a neighbourhood is a
   // few runs of adjacent memory instead of a cache miss per candidate. Events are the same
   // after it (each is recomputed from the same numbers); only internal indices change.
-  // The heap is left to the caller (rebuild_heap), as its entries name the old indices.
+  // The queue is left to the caller (rebuild_queue), as its entries name the old indices.
   void sort_by_cell() {
     std::vector<std::uint32_t> order;
     order.reserve(n);
@@ -323,7 +328,7 @@ struct ElasticGas::CellGas {
     d.cell = cell_index(d.ix, d.iy);
     link(i);
     predict_entered(i, along_x ? 0 : 1, step);
-    heap.update(event_of(i));
+    queue.update(event_of(i));
   }
 
   // Moves a particle's anchor to now (wrapped); its cell is recomputed from the new anchor.
@@ -361,8 +366,8 @@ struct ElasticGas::CellGas {
     if (options.log_merges) log.push_back({now, std::min(id_of[i], id_of[j]), std::max(id_of[i], id_of[j]), 2});
     predict_neighbourhood(i);
     predict_neighbourhood(j);
-    heap.update(event_of(i));
-    heap.update(event_of(j));
+    queue.update(event_of(i));
+    queue.update(event_of(j));
   }
 
   bool all_velocities_equal() const {
@@ -391,17 +396,17 @@ struct ElasticGas::CellGas {
       }
       if (counters.events >= next_sort) {
         sort_by_cell();
-        rebuild_heap();
+        rebuild_queue();
         next_sort += sort_every;
       }
-      const Entry e = heap.top();
+      const Entry e = queue.top();
       if (e.time == kNever) return StopReason::no_more_events;
       // What this event reads first, fetched together (each a DRAM access at N = 10^6), and
       // what the next event most likely reads, fetched while this one is processed.
       __builtin_prefetch(&best[e.owner]);
       __builtin_prefetch(&previous[e.owner]);
       if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
-      if (const Entry* next = heap.runner_up()) {
+      if (const Entry* next = queue.runner_up()) {
         __builtin_prefetch(&disks[next->owner]);
         __builtin_prefetch(&best[next->owner]);
         __builtin_prefetch(&previous[next->owner]);
@@ -420,7 +425,7 @@ struct ElasticGas::CellGas {
       if (disks[e.partner].collisions != best[e.owner].partner_collisions) {
         ++counters.stale_events;
         predict_neighbourhood(e.owner);
-        heap.update(event_of(e.owner));
+        queue.update(event_of(e.owner));
         continue;
       }
       since_contact = 0;
@@ -444,7 +449,7 @@ struct ElasticGas::CellGas {
   // --- checks --------------------------------------------------------------------------
 
   void validate() const {
-    heap.validate();
+    queue.validate();
     std::size_t listed = 0;
     for (std::uint32_t c = 0; c < head.size(); ++c) {
       for (std::uint32_t p = head[c]; p != kNone; p = disks[p].next) {
@@ -454,6 +459,7 @@ struct ElasticGas::CellGas {
     }
     if (listed != n) throw std::logic_error("a particle is missing from the cell lists");
     const double slack = 1e-9 * std::max(1.0, box);
+    const std::vector<Entry> pending = queue.events();
     for (std::uint32_t p = 0; p < n; ++p) {
       const Disk& d = disks[p];
       const Vec2 x = position_at(d, now);
@@ -462,7 +468,7 @@ struct ElasticGas::CellGas {
         throw std::logic_error("particle " + std::to_string(p) + " outside its cell");
       }
       if (d.cell != cell_index(d.ix, d.iy)) throw std::logic_error("cell index and cell coordinates disagree");
-      const Entry e = heap.of(p);
+      const Entry& e = pending[p];
       if (e.time < now) throw std::logic_error("an event lies in the past");
       for (std::int64_t dy = -1; dy <= 1; ++dy) {
         for (std::int64_t dx = -1; dx <= 1; ++dx) {
@@ -556,7 +562,7 @@ struct ElasticGas::CellGas {
     // The order within a cell's list never matters: contacts are compared under a total order.
     gas->disks = std::move(disks);
     gas->relink_all();
-    gas->rebuild_heap();
+    gas->rebuild_queue();
     gas->set_target(target);
     return gas;
   }
@@ -573,7 +579,7 @@ struct ElasticGas::CellGas {
   std::vector<std::uint32_t> previous;  // back links of the cell lists
   std::vector<BestContact> best;
   std::vector<std::uint32_t> id_of;     // the input id of the particle stored at each index
-  ParticleEventHeap heap;
+  ParticleEventCalendar queue;
   SimulationCounters counters;
   std::vector<MergeRecord> log;
   std::uint32_t target = 0;
@@ -590,7 +596,7 @@ ElasticGas::ElasticGas(const ParticleState& initial, SimulationOptions options) 
     return;
   }
   cells_ = std::make_unique<CellGas>(initial, std::move(options), cells);
-  cells_->sort_by_cell();  // no predictions yet: predict_all builds the heap
+  cells_->sort_by_cell();  // no predictions yet: predict_all builds the queue
   cells_->predict_all();
 }
 

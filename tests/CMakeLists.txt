@@ -17,7 +17,7 @@ set(FRACTAL_UNIT_TESTS
   initial_state_test
   narrow_phase_test
   output_files_test
-  particle_event_heap_test
+  particle_event_calendar_test
   simulation_test
   simulation_reference_test
 )

@@ -1,7 +1,7 @@
 // The elastic phase (thermalization) as a plain hard-disk event-driven gas: every cluster is
 // a single particle there, so the cluster machinery (trees, windows, refresh events) is
 // replaced by a cell list with cell-crossing events and one event per particle
-// (ParticleEventHeap). Invariant: each particle's event is the earlier of its next cell
+// (ParticleEventCalendar). Invariant: each particle's event is the earlier of its next cell
 // crossing and the first contact with any particle it has seen since its last collision
 // (the best one kept, checked by collision counters when it comes due), which makes the
 // sequence of collisions exactly that of an all-pairs search.

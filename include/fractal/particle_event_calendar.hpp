@@ -1,0 +1,156 @@
+// One pending event per particle in a calendar queue (bucketed by time, as in Paul's O(1)
+// event list for event-driven MD and Smallenburg's EDMD): the elastic phase's event list.
+//
+// An event goes into the bucket of floor(time / width). Buckets ahead of the current one
+// are chained chunks in a ring; the current bucket is a small binary heap; events beyond
+// the ring (and never-events) wait in a far heap and move into the ring as it advances.
+// Replacing a particle's event bumps its generation, which makes the old entry stale; stale
+// entries are dropped when they surface. Only the current bucket is ever ordered, so a new
+// event costs an append (no sift through DRAM-resident levels as in a heap of 10^6), and the
+// top is always the earliest live event under ParticleEvent::before: the order of a run
+// does not depend on the width or the ring size, which assign() derives from the events.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+#include "fractal/particle_event.hpp"
+
+namespace fractal {
+
+class ParticleEventCalendar {
+ public:
+  using Entry = ParticleEvent;
+  static constexpr std::uint32_t kNoPartner = ParticleEvent::kNoPartner;
+
+  // Starts over from one entry per particle, entries[p].owner == p.
+  void assign(const std::vector<Entry>& entries);
+
+  // The earliest event (time kNever-like infinity with owner kNoPartner when none is finite).
+  const Entry& top() const { return now_.empty() ? sentinel_ : now_.front().event; }
+  // The most likely next top after this one, for prefetching (nullptr when none is known).
+  const Entry* runner_up() const {
+    if (now_.size() < 2) return nullptr;
+    if (now_.size() == 2 || later(now_[2], now_[1])) return &now_[1].event;
+    return &now_[2].event;
+  }
+  std::size_t size() const { return generation_.size(); }
+
+  // Replaces the event of e.owner (its old entry, wherever it is, becomes stale).
+  void update(const Entry& e) {
+    const std::uint32_t g = ++generation_[e.owner];
+    place({e, g});
+    settle();
+  }
+
+  // Each particle's live event, in particle order (O(size), for checks).
+  std::vector<Entry> events() const;
+  void validate() const;
+
+ private:
+  struct Queued {
+    Entry event;
+    std::uint32_t generation;
+  };
+  // Ring buckets are lists of chunks of this many entries (two 64-byte lines a chunk).
+  static constexpr std::uint32_t kChunkEntries = 5;
+  struct Chunk {
+    Queued entries[kChunkEntries];
+    std::uint32_t next;  // the bucket's next older chunk (full), or the free list's
+  };
+  static constexpr std::uint32_t kNoChunk = UINT32_MAX;
+  // A ring bucket: its newest chunk and how full that chunk is, kept here so that an append
+  // reads only the ring (small enough for the cache) and merely stores into the chunk.
+  struct Bucket {
+    std::uint32_t head = kNoChunk;
+    std::uint32_t fill = 0;
+  };
+
+  // The comparator of the binary heaps: a max-heap under "later" is a min-heap of events.
+  static bool later(const Queued& a, const Queued& b) { return b.event.before(a.event); }
+  bool live(const Queued& q) const { return generation_[q.event.owner] == q.generation; }
+
+  // The bucket of a time as a double (exact for the integers that fit the ring).
+  double bucket_of(double time) const { return std::floor(time / width_); }
+
+  void place(const Queued& q) {
+    const double b = bucket_of(q.event.time);
+    if (b <= static_cast<double>(current_)) {
+      now_.push_back(q);
+      std::push_heap(now_.begin(), now_.end(), later);
+    } else if (b < static_cast<double>(current_) + static_cast<double>(ring_.size())) {
+      append(static_cast<std::uint64_t>(b), q);
+    } else {
+      far_.push_back(q);
+      std::push_heap(far_.begin(), far_.end(), later);
+    }
+  }
+
+  void append(std::uint64_t bucket, const Queued& q) {
+    Bucket& b = ring_[bucket & mask_];
+    if (b.head == kNoChunk || b.fill == kChunkEntries) {
+      std::uint32_t c = free_;
+      if (c != kNoChunk) {
+        free_ = chunks_[c].next;
+      } else {
+        c = static_cast<std::uint32_t>(chunks_.size());
+        chunks_.emplace_back();
+      }
+      chunks_[c].next = b.head;
+      b.head = c;
+      b.fill = 0;
+    }
+    chunks_[b.head].entries[b.fill++] = q;
+    ++ring_entries_;
+  }
+
+  // Drops stale tops; when the current bucket runs dry, moves on to the next one that has
+  // entries (taking in the far events that the ring now reaches).
+  void settle() {
+    for (;;) {
+      while (!now_.empty() && !live(now_.front())) {
+        std::pop_heap(now_.begin(), now_.end(), later);
+        now_.pop_back();
+      }
+      if (!now_.empty()) {
+        if (now_.size() > 1) __builtin_prefetch(&generation_[runner_up()->owner]);
+        return;
+      }
+      if (!advance()) return;
+    }
+  }
+
+  // Calls f(slot, entry) for every entry (live or stale) in the ring.
+  template <class F>
+  void for_each_in_ring(F&& f) const {
+    for (std::uint64_t slot = 0; slot < ring_.size(); ++slot) {
+      std::uint32_t count = ring_[slot].fill;
+      for (std::uint32_t c = ring_[slot].head; c != kNoChunk; c = chunks_[c].next, count = kChunkEntries) {
+        for (std::uint32_t k = 0; k < count; ++k) f(slot, chunks_[c].entries[k]);
+      }
+    }
+  }
+
+  bool advance();
+  void drain(std::uint64_t bucket);
+  void take_far();
+
+  double width_ = 1.0;
+  std::uint64_t current_ = 0;          // the bucket now_ holds
+  std::uint64_t mask_ = 0;             // ring_.size() - 1 (a power of two)
+  std::uint64_t ring_entries_ = 0;     // entries (live or stale) in the ring
+  std::vector<Bucket> ring_;           // the buckets ahead
+  std::vector<Chunk> chunks_;
+  std::uint32_t free_ = kNoChunk;      // reusable chunks, most recently drained first
+  std::vector<Queued> now_;            // heap of the current bucket
+  std::vector<Queued> far_;            // heap of events beyond the ring
+  std::vector<std::uint32_t> generation_;
+  Entry sentinel_{std::numeric_limits<double>::infinity(), kNoPartner, kNoPartner};
+};
+
+}  // namespace fractal

@@ -1,0 +1,163 @@
+#include "fractal/particle_event_calendar.hpp"
+
+#include <string>
+
+namespace fractal {
+
+namespace {
+
+// Events that the current bucket holds on average, and the ring's reach in mean horizons
+// (the time from the earliest event to a particle's own, averaged at assign()). Wider
+// buckets make the current heap deeper, a shorter ring sends more events through the far
+// heap; neither changes the order of events.
+constexpr double kEventsPerBucket = 16.0;
+constexpr double kRingHorizons = 4.0;
+constexpr std::size_t kMinRing = 16;
+// Bucket numbers stay exact integers in a double.
+constexpr double kMaxBucket = 0x1p50;
+
+}  // namespace
+
+void ParticleEventCalendar::assign(const std::vector<Entry>& entries) {
+  const std::size_t n = entries.size();
+  double earliest = std::numeric_limits<double>::infinity();
+  std::size_t finite = 0;
+  for (std::uint32_t p = 0; p < n; ++p) {
+    if (entries[p].owner != p) throw std::logic_error("ParticleEventCalendar::assign: entry p must belong to particle p");
+    if (std::isfinite(entries[p].time)) {
+      earliest = std::min(earliest, entries[p].time);
+      ++finite;
+    }
+  }
+  double horizon = 0.0;
+  for (const Entry& e : entries) {
+    if (std::isfinite(e.time)) horizon += e.time - earliest;
+  }
+  horizon = finite > 0 ? horizon / static_cast<double>(finite) : 0.0;
+  // Events come due at about finite / horizon per unit time.
+  width_ = horizon > 0.0 ? kEventsPerBucket * horizon / static_cast<double>(finite) : 1.0;
+  if (finite > 0 && earliest / width_ > kMaxBucket) width_ = earliest / kMaxBucket;
+  std::size_t ring = kMinRing;
+  const double wanted = kRingHorizons * static_cast<double>(finite) / kEventsPerBucket;
+  while (static_cast<double>(ring) < wanted) ring *= 2;
+
+  ring_.assign(ring, Bucket{});
+  mask_ = ring - 1;
+  ring_entries_ = 0;
+  chunks_.clear();
+  free_ = kNoChunk;
+  now_.clear();
+  far_.clear();
+  generation_.assign(n, 0);
+  current_ = finite > 0 ? static_cast<std::uint64_t>(bucket_of(earliest)) : 0;
+  for (const Entry& e : entries) place({e, 0});
+  settle();
+}
+
+bool ParticleEventCalendar::advance() {
+  if (ring_entries_ > 0) {
+    std::uint64_t b = current_ + 1;
+    while (ring_[b & mask_].head == kNoChunk) ++b;  // a bucket within the ring holds entries
+    current_ = b;
+  } else {
+    while (!far_.empty() && !live(far_.front())) {
+      std::pop_heap(far_.begin(), far_.end(), later);
+      far_.pop_back();
+    }
+    if (far_.empty() || !std::isfinite(far_.front().event.time)) return false;
+    const double b = bucket_of(far_.front().event.time);
+    if (b > kMaxBucket) {
+      assign(events());  // a fresh width for times this late
+      return true;
+    }
+    current_ = static_cast<std::uint64_t>(b);
+  }
+  take_far();
+  drain(current_);
+  return true;
+}
+
+void ParticleEventCalendar::take_far() {
+  const double limit = static_cast<double>(current_) + static_cast<double>(ring_.size());
+  while (!far_.empty() && bucket_of(far_.front().event.time) < limit) {
+    std::pop_heap(far_.begin(), far_.end(), later);
+    const Queued q = far_.back();
+    far_.pop_back();
+    if (live(q)) place(q);
+  }
+}
+
+void ParticleEventCalendar::drain(std::uint64_t bucket) {
+  Bucket& b = ring_[bucket & mask_];
+  std::uint32_t c = b.head;
+  std::uint32_t count = b.fill;  // the newest chunk's; older ones are full
+  b = Bucket{};
+  while (c != kNoChunk) {
+    Chunk& chunk = chunks_[c];
+    for (std::uint32_t k = 0; k < count; ++k) {
+      if (live(chunk.entries[k])) now_.push_back(chunk.entries[k]);
+    }
+    ring_entries_ -= count;
+    const std::uint32_t next = chunk.next;
+    chunk.next = free_;
+    free_ = c;
+    c = next;
+    count = kChunkEntries;
+  }
+  std::make_heap(now_.begin(), now_.end(), later);
+  // The next bucket's newest chunk, ready when this bucket is done.
+  const Bucket& after = ring_[(bucket + 1) & mask_];
+  if (after.head != kNoChunk) __builtin_prefetch(&chunks_[after.head]);
+}
+
+std::vector<ParticleEvent> ParticleEventCalendar::events() const {
+  std::vector<Entry> out(generation_.size(), sentinel_);
+  const auto take = [&](const Queued& q) {
+    if (live(q)) out[q.event.owner] = q.event;
+  };
+  for (const Queued& q : now_) take(q);
+  for (const Queued& q : far_) take(q);
+  for_each_in_ring([&](std::uint64_t, const Queued& q) { take(q); });
+  return out;
+}
+
+void ParticleEventCalendar::validate() const {
+  const auto fail = [](const std::string& what) { throw std::logic_error("ParticleEventCalendar: " + what); };
+  std::vector<std::uint32_t> seen(generation_.size(), 0);
+  const auto count = [&](const Queued& q) {
+    if (q.event.owner >= generation_.size()) fail("entry of an unknown particle");
+    if (q.generation > generation_[q.event.owner]) fail("entry from a future generation");
+    if (live(q)) ++seen[q.event.owner];
+  };
+  if (!std::is_heap(now_.begin(), now_.end(), later) || !std::is_heap(far_.begin(), far_.end(), later)) {
+    fail("heap order broken");
+  }
+  for (const Queued& q : now_) {
+    count(q);
+    if (bucket_of(q.event.time) > static_cast<double>(current_)) fail("a later bucket's event in the current one");
+  }
+  const double limit = static_cast<double>(current_) + static_cast<double>(ring_.size());
+  for (const Queued& q : far_) {
+    count(q);
+    if (live(q) && bucket_of(q.event.time) < limit) fail("a far event within the ring");
+  }
+  std::uint64_t in_ring = 0;
+  for_each_in_ring([&](std::uint64_t slot, const Queued& q) {
+    ++in_ring;
+    count(q);
+    const double b = bucket_of(q.event.time);
+    if (!(b > static_cast<double>(current_) && b < limit) || (static_cast<std::uint64_t>(b) & mask_) != slot) {
+      fail("an event in the wrong bucket");
+    }
+  });
+  if (in_ring != ring_entries_) fail("ring entry count broken");
+  for (std::size_t p = 0; p < seen.size(); ++p) {
+    if (seen[p] != 1) fail("particle " + std::to_string(p) + " has " + std::to_string(seen[p]) + " live events");
+  }
+  if (!now_.empty() && !live(now_.front())) fail("stale top");
+  for (const Entry& e : events()) {
+    if (now_.empty() ? std::isfinite(e.time) : e.before(top())) fail("an event earlier than the top");
+  }
+}
+
+}  // namespace fractal

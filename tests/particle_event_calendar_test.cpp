@@ -1,0 +1,139 @@
+// The calendar queue of the elastic phase: after any sequence of updates its top is the
+// earliest live entry under ParticleEvent::before, whatever buckets, ring and far heap the
+// entries went through, and its bookkeeping (one live entry per particle) holds.
+#include "fractal/particle_event_calendar.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <limits>
+#include <random>
+#include <vector>
+
+namespace fractal {
+namespace {
+
+using Entry = ParticleEvent;
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+Entry earliest(const std::vector<Entry>& entries) {
+  return *std::min_element(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.before(b); });
+}
+
+std::uint32_t random_partner(std::mt19937_64& rng, std::uint32_t owner, std::uint32_t n) {
+  const std::uint32_t partner = rng() % 3 == 0 ? Entry::kNoPartner : static_cast<std::uint32_t>(rng() % n);
+  return partner == owner ? Entry::kNoPartner : partner;
+}
+
+// A new event some time after `now`: mostly near (the current bucket and the ring), some
+// far beyond the ring, some never, and times on a coarse grid so that many entries tie.
+Entry next_event(std::mt19937_64& rng, std::uint32_t owner, std::uint32_t n, double now) {
+  const auto kind = rng() % 20;
+  double time;
+  if (kind == 0) {
+    time = kInfinity;
+  } else if (kind == 1) {
+    time = now + static_cast<double>(rng() % 100000);
+  } else if (kind < 5) {
+    time = now;  // due at once: ties with the top
+  } else {
+    time = std::floor(now) + static_cast<double>(rng() % 40) * 0.25;
+    time = std::max(time, now);
+  }
+  return {time, owner, random_partner(rng, owner, n)};
+}
+
+void expect_top(const ParticleEventCalendar& calendar, const std::vector<Entry>& current, const char* where, int step) {
+  const Entry expected = earliest(current);
+  if (std::isfinite(expected.time)) {
+    ASSERT_EQ(calendar.top().owner, expected.owner) << where << ", step " << step;
+    ASSERT_EQ(calendar.top().partner, expected.partner) << where << ", step " << step;
+    ASSERT_EQ(calendar.top().time, expected.time) << where << ", step " << step;
+  } else {
+    ASSERT_FALSE(std::isfinite(calendar.top().time)) << where << ", step " << step;
+  }
+}
+
+TEST(ParticleEventCalendar, TopIsTheEarliestLiveEventThroughTheEventLoopsUpdates) {
+  for (const std::uint32_t n : {1u, 2u, 3u, 5u, 17u, 1000u}) {
+    std::mt19937_64 rng(n);
+    std::vector<Entry> current(n);
+    for (std::uint32_t p = 0; p < n; ++p) current[p] = next_event(rng, p, n, 0.0);
+    ParticleEventCalendar calendar;
+    calendar.assign(current);
+    for (int step = 0; step < 4000; ++step) {
+      if (step % 97 == 0) calendar.validate();
+      expect_top(calendar, current, "n", step);
+      const Entry top = calendar.top();
+      if (!std::isfinite(top.time)) {
+        // Nothing left: restart everybody from the latest finite time.
+        for (std::uint32_t p = 0; p < n; ++p) current[p] = next_event(rng, p, n, static_cast<double>(step));
+        calendar.assign(current);
+        continue;
+      }
+      // As in the gas: the top's owner gets its next event, after a collision its partner
+      // too; sometimes any other particle.
+      current[top.owner] = next_event(rng, top.owner, n, top.time);
+      calendar.update(current[top.owner]);
+      if (top.partner != Entry::kNoPartner) {
+        current[top.partner] = next_event(rng, top.partner, n, top.time);
+        calendar.update(current[top.partner]);
+      }
+      if (rng() % 5 == 0) {
+        const auto other = static_cast<std::uint32_t>(rng() % n);
+        current[other] = next_event(rng, other, n, top.time);
+        calendar.update(current[other]);
+      }
+      if (step % 1000 == 999) calendar.assign(current);  // as after a re-sort: same order
+    }
+    calendar.validate();
+    const std::vector<Entry> events = calendar.events();
+    for (std::uint32_t p = 0; p < n; ++p) {
+      EXPECT_EQ(events[p].time, current[p].time);
+      EXPECT_EQ(events[p].partner, current[p].partner);
+    }
+  }
+}
+
+TEST(ParticleEventCalendar, RunnerUpIsALiveEntryOfTheCurrentBucket) {
+  const std::uint32_t n = 200;
+  std::vector<Entry> current(n);
+  for (std::uint32_t p = 0; p < n; ++p) current[p] = {static_cast<double>(p % 7), p, Entry::kNoPartner};
+  ParticleEventCalendar calendar;
+  calendar.assign(current);
+  const Entry* next = calendar.runner_up();
+  ASSERT_NE(next, nullptr);
+  EXPECT_EQ(next->time, 0.0);
+  EXPECT_NE(next->owner, calendar.top().owner);
+}
+
+TEST(ParticleEventCalendar, NeverEventsOnlyGiveANeverTop) {
+  ParticleEventCalendar calendar;
+  calendar.assign({{kInfinity, 0, Entry::kNoPartner}, {kInfinity, 1, Entry::kNoPartner}});
+  EXPECT_FALSE(std::isfinite(calendar.top().time));
+  EXPECT_EQ(calendar.runner_up(), nullptr);
+  calendar.update({3.0, 1, 0});
+  EXPECT_EQ(calendar.top().time, 3.0);
+  EXPECT_EQ(calendar.top().owner, 1u);
+  calendar.validate();
+}
+
+TEST(ParticleEventCalendar, VeryLateTimesKeepTheirOrder) {
+  ParticleEventCalendar calendar;
+  calendar.assign({{0.0, 0, Entry::kNoPartner}, {1e-9, 1, Entry::kNoPartner}, {2e-9, 2, Entry::kNoPartner}});
+  calendar.update({1e300, 0, Entry::kNoPartner});
+  calendar.update({1e299, 1, Entry::kNoPartner});
+  calendar.update({1e301, 2, Entry::kNoPartner});
+  EXPECT_EQ(calendar.top().owner, 1u);
+  calendar.update({kInfinity, 1, Entry::kNoPartner});
+  EXPECT_EQ(calendar.top().owner, 0u);
+  calendar.validate();
+}
+
+TEST(ParticleEventCalendar, AssignRejectsEntriesOutOfOwnerOrder) {
+  ParticleEventCalendar calendar;
+  EXPECT_THROW(calendar.assign({{1.0, 1, Entry::kNoPartner}, {2.0, 0, Entry::kNoPartner}}), std::logic_error);
+}
+
+}  // namespace
+}  // namespace fractal
