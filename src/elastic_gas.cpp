@@ -37,9 +37,6 @@ constexpr double kMinCellSide = 1.0 + 1e-6;
 constexpr double kCellSpacings = 1.5;
 
 constexpr std::uint64_t kProgressEvery = 4096;
-// Re-sort the particles by cell after this many events per particle (each event moves one
-// particle by at most a cell): O(N) each time, a small part of the run.
-constexpr std::uint64_t kSortEveryEventsPerParticle = 4;
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerParticle = 1000;
@@ -55,11 +52,35 @@ struct Disk {
   double anchor_time;
   std::int32_t ix, iy;
   std::uint32_t cell;
-  std::uint32_t next;           // next particle of the same cell, kNone at the end
+  std::uint32_t next;           // next particle of its cell's overflow list, kNone at the end
   std::uint32_t collisions;
   std::uint32_t last_partner;   // the particle of its last collision, kNone before any
 };
 static_assert(sizeof(Disk) == 64);
+
+// A particle's path as its cell holds it: what the predictions of its neighbours read.
+struct Path {
+  Vec2 anchor;
+  Vec2 velocity;
+  double anchor_time;
+  std::uint32_t particle;
+  std::uint32_t unused;
+};
+static_assert(sizeof(Path) == 48);
+
+// A cell holds the paths of its first kSlots particles in one 256-byte block, so that a
+// prediction reads a neighbour cell and its candidates in one DRAM access instead of a cell
+// head and then each candidate (at N = 10^6 a dependent access costs about 300 ns). A cell
+// holds 2.25 particles on average; further ones (a few % of cells in a dilute gas, none in a
+// dense one: a cell of side 1.5 fits five disks at most) are listed through Disk::next and
+// read from the disks. Slot copies are rewritten whenever a path changes (collide).
+constexpr std::uint32_t kSlots = 5;
+struct alignas(64) Cell {
+  std::uint32_t count = 0;     // slots in use
+  std::uint32_t overflow = kNone;  // first particle beyond the slots
+  Path slot[kSlots];
+};
+static_assert(sizeof(Cell) == 256);
 
 // The first contact a particle has found since its last collision (partner kNone: none).
 struct BestContact {
@@ -88,20 +109,31 @@ struct ElasticGas::CellGas {
         m(cells_per_axis),
         cell_side(box / static_cast<double>(cells_per_axis)),
         disks(n),
-        head(static_cast<std::size_t>(m * m), kNone),
-        previous(n, kNone),
+        cells(static_cast<std::size_t>(m * m)),
         best(n, BestContact{kNever, kNone, 0}),
         id_of(n) {
-    for (std::uint32_t p = 0; p < n; ++p) id_of[p] = p;
-    for (std::uint32_t p = 0; p < n; ++p) {
-      Disk& d = disks[p];
+    // Particles are stored cell by cell (row-major over cells, input order within a cell),
+    // so that neighbours start out near each other in memory (a counting sort by cell).
+    {
+      std::vector<std::uint32_t> cell_of(n), start(cells.size() + 1, 0);
+      for (std::uint32_t p = 0; p < n; ++p) {
+        const Vec2 x = wrap(initial.position[p], box);
+        cell_of[p] = cell_index(cell_coordinate(x.x()), cell_coordinate(x.y()));
+        ++start[cell_of[p] + 1];
+      }
+      for (std::size_t c = 0; c < cells.size(); ++c) start[c + 1] += start[c];
+      for (std::uint32_t p = 0; p < n; ++p) id_of[start[cell_of[p]]++] = p;
+    }
+    for (std::uint32_t k = 0; k < n; ++k) {
+      const std::uint32_t p = id_of[k];
+      Disk& d = disks[k];
       d.anchor = wrap(initial.position[p], box);
       d.velocity = initial.velocity[p];
       d.anchor_time = 0.0;
       d.collisions = 0;
       d.last_partner = kNone;
-      place_in_cell(p);
-      link(p);
+      place_in_cell(k);
+      link(k);
     }
   }
 
@@ -127,21 +159,51 @@ struct ElasticGas::CellGas {
     d.iy = cell_coordinate(d.anchor.y());
     d.cell = cell_index(d.ix, d.iy);
   }
+  Path path_of(std::uint32_t p) const {
+    const Disk& d = disks[p];
+    return {d.anchor, d.velocity, d.anchor_time, p, 0};
+  }
   void link(std::uint32_t p) {
     Disk& d = disks[p];
-    d.next = head[d.cell];
-    if (d.next != kNone) previous[d.next] = p;
-    previous[p] = kNone;
-    head[d.cell] = p;
+    Cell& c = cells[d.cell];
+    if (c.count < kSlots) {
+      c.slot[c.count++] = path_of(p);
+    } else {
+      d.next = c.overflow;
+      c.overflow = p;
+    }
   }
   void unlink(std::uint32_t p) {
-    const Disk& d = disks[p];
-    if (previous[p] != kNone) {
-      disks[previous[p]].next = d.next;
-    } else {
-      head[d.cell] = d.next;
+    Cell& c = cells[disks[p].cell];
+    for (std::uint32_t s = 0; s < c.count; ++s) {
+      if (c.slot[s].particle != p) continue;
+      c.slot[s] = c.slot[--c.count];
+      if (c.overflow != kNone) {  // the first particle beyond the slots takes the free one
+        const std::uint32_t q = c.overflow;
+        c.overflow = disks[q].next;
+        c.slot[c.count++] = path_of(q);
+      }
+      return;
     }
-    if (d.next != kNone) previous[d.next] = previous[p];
+    std::uint32_t* at = &c.overflow;
+    while (*at != p) at = &disks[*at].next;
+    *at = disks[p].next;
+  }
+  // After p's path changed: its slot copy (none when it is beyond the slots).
+  void copy_path(std::uint32_t p) {
+    Cell& c = cells[disks[p].cell];
+    for (std::uint32_t s = 0; s < c.count; ++s) {
+      if (c.slot[s].particle == p) {
+        c.slot[s] = path_of(p);
+        return;
+      }
+    }
+  }
+  // Calls f(path) for every particle of cell c.
+  template <class F>
+  void for_each_in_cell(const Cell& c, F&& f) const {
+    for (std::uint32_t s = 0; s < c.count; ++s) f(c.slot[s]);
+    for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) f(path_of(q));
   }
 
   // --- paths ---------------------------------------------------------------------------
@@ -169,17 +231,17 @@ struct ElasticGas::CellGas {
     return d;
   }
 
-  // Contact time of i (at position x now) and j from now, in the nearest image (their
-  // neighbouring-cell image). Two particles that have just collided with each other and
-  // still touch are receding, whatever the round-off in their relative velocity says.
-  double contact(std::uint32_t i, const Vec2& x, std::uint32_t j) const {
+  // Contact time of i (at position x now) and the particle of path b from now, in the
+  // nearest image (their neighbouring-cell image). Two particles that have just collided with
+  // each other and still touch are receding, whatever the round-off in their relative
+  // velocity says.
+  double contact(std::uint32_t i, const Vec2& x, const Path& b) const {
     const Disk& a = disks[i];
-    const Disk& b = disks[j];
-    const Vec2 d = position_at(b, now) - x;
+    const Vec2 d = (b.anchor + b.velocity * (now - b.anchor_time)) - x;
     const Vec2 r(nearest(d.x()), nearest(d.y()));
     const double tau = contact_time(r, Vec2(b.velocity - a.velocity));
     if (tau == kNever) return kNever;
-    if (tau == 0.0 && a.last_partner == j && b.last_partner == i) return kNever;
+    if (tau == 0.0 && a.last_partner == b.particle && disks[b.particle].last_partner == i) return kNever;
     return now + tau;
   }
 
@@ -191,27 +253,26 @@ struct ElasticGas::CellGas {
 
   // --- prediction ----------------------------------------------------------------------
 
-  // Offers every particle of the given cells to i's best contact. The cells' first
-  // particles are fetched together before any list is walked: at N = 10^6 each is a DRAM
-  // access, and walking the lists one by one would wait for them one by one.
+  // Offers every particle of the given cells to i's best contact. The cells' blocks (the
+  // lines that hold the count and the first three slots) are fetched together before any is
+  // read: at N = 10^6 each is a DRAM access.
   template <std::size_t kCells>
-  void offer_cells(std::uint32_t i, const Vec2& x, const std::uint32_t (&cells)[kCells], Entry& found) {
-    std::uint32_t first[kCells];
+  void offer_cells(std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], Entry& found) {
     for (std::size_t k = 0; k < kCells; ++k) {
-      first[k] = head[cells[k]];
-      if (first[k] != kNone) __builtin_prefetch(&disks[first[k]]);
+      const char* block = reinterpret_cast<const char*>(&cells[near[k]]);
+      __builtin_prefetch(block);
+      __builtin_prefetch(block + 64);
+      __builtin_prefetch(block + 128);
     }
-    for (std::size_t k = 0; k < kCells; ++k) offer_list(i, x, first[k], found);
-  }
-
-  void offer_list(std::uint32_t i, const Vec2& x, std::uint32_t first, Entry& found) {
-    for (std::uint32_t j = first; j != kNone; j = disks[j].next) {
-      if (j == i) continue;
-      ++counters.candidate_pairs;
-      const double t = contact(i, x, j);
-      if (t == kNever) continue;
-      const Entry e{t, i, j};
-      if (e.before(found)) found = e;
+    for (std::size_t k = 0; k < kCells; ++k) {
+      for_each_in_cell(cells[near[k]], [&](const Path& b) {
+        if (b.particle == i) return;
+        ++counters.candidate_pairs;
+        const double t = contact(i, x, b);
+        if (t == kNever) return;
+        const Entry e{t, i, b.particle};
+        if (e.before(found)) found = e;
+      });
     }
   }
 
@@ -226,11 +287,11 @@ struct ElasticGas::CellGas {
     const Disk& d = disks[i];
     const Vec2 x = position_at(d, now);
     Entry found{kNever, i, kNone};
-    std::uint32_t cells[9];
+    std::uint32_t near[9];
     for (std::int64_t dy = -1, k = 0; dy <= 1; ++dy) {
-      for (std::int64_t dx = -1; dx <= 1; ++dx) cells[k++] = cell_index(d.ix + dx, d.iy + dy);
+      for (std::int64_t dx = -1; dx <= 1; ++dx) near[k++] = cell_index(d.ix + dx, d.iy + dy);
     }
-    offer_cells(i, x, cells, found);
+    offer_cells(i, x, near, found);
     keep(i, found);
   }
 
@@ -245,11 +306,11 @@ struct ElasticGas::CellGas {
     const Disk& d = disks[i];
     const Vec2 x = position_at(d, now);
     Entry found{best[i].time, i, best[i].partner};
-    std::uint32_t cells[3];
+    std::uint32_t near[3];
     for (std::int64_t k = -1; k <= 1; ++k) {
-      cells[k + 1] = axis == 0 ? cell_index(d.ix + step, d.iy + k) : cell_index(d.ix + k, d.iy + step);
+      near[k + 1] = axis == 0 ? cell_index(d.ix + step, d.iy + k) : cell_index(d.ix + k, d.iy + step);
     }
-    offer_cells(i, x, cells, found);
+    offer_cells(i, x, near, found);
     keep(i, found);
   }
 
@@ -266,49 +327,16 @@ struct ElasticGas::CellGas {
     rebuild_queue();
   }
 
-  // Every particle's event from its best contact and its cell: the queue after the particles
-  // were renumbered or loaded.
+  // Every particle's event from its best contact and its cell: the queue after the
+  // predictions or a load.
   void rebuild_queue() {
-    std::vector<Entry> entries(n);
-    for (std::uint32_t p = 0; p < n; ++p) entries[p] = event_of(p);
-    queue.assign(entries);
+    queue.assign(n, [this](std::uint32_t p) { return event_of(p); });
   }
 
-  // Cell lists rebuilt from the particles' cells: in each cell, particles in index order.
+  // Cells rebuilt from the particles' cells: in each cell, particles in index order.
   void relink_all() {
-    std::fill(head.begin(), head.end(), kNone);
-    for (std::uint32_t p = n; p-- > 0;) link(p);
-  }
-
-  // Stores the particles cell by cell (row-major over cells), so that a neighbourhood is a
-  // few runs of adjacent memory instead of a cache miss per candidate. Events are the same
-  // after it (each is recomputed from the same numbers); only internal indices change.
-  // The queue is left to the caller (rebuild_queue), as its entries name the old indices.
-  void sort_by_cell() {
-    std::vector<std::uint32_t> order;
-    order.reserve(n);
-    for (std::uint32_t c = 0; c < head.size(); ++c) {
-      const std::size_t first = order.size();
-      for (std::uint32_t p = head[c]; p != kNone; p = disks[p].next) order.push_back(p);
-      std::sort(order.begin() + static_cast<std::ptrdiff_t>(first), order.end());  // list order is history
-    }
-    std::vector<std::uint32_t> index_of(n);
-    for (std::uint32_t k = 0; k < n; ++k) index_of[order[k]] = k;
-    const auto moved = [&](std::uint32_t p) { return p == kNone ? kNone : index_of[p]; };
-    std::vector<Disk> sorted(n);
-    std::vector<BestContact> sorted_best(n);
-    std::vector<std::uint32_t> sorted_ids(n);
-    for (std::uint32_t k = 0; k < n; ++k) {
-      sorted[k] = disks[order[k]];
-      sorted[k].last_partner = moved(sorted[k].last_partner);
-      sorted_best[k] = best[order[k]];
-      sorted_best[k].partner = moved(sorted_best[k].partner);
-      sorted_ids[k] = id_of[order[k]];
-    }
-    disks = std::move(sorted);
-    best = std::move(sorted_best);
-    id_of = std::move(sorted_ids);
-    relink_all();
+    std::fill(cells.begin(), cells.end(), Cell{});
+    for (std::uint32_t p = 0; p < n; ++p) link(p);
   }
 
   // --- events --------------------------------------------------------------------------
@@ -363,6 +391,8 @@ struct ElasticGas::CellGas {
     }
     a.last_partner = j;
     b.last_partner = i;
+    copy_path(i);
+    copy_path(j);
     if (options.log_merges) log.push_back({now, std::min(id_of[i], id_of[j]), std::max(id_of[i], id_of[j]), 2});
     predict_neighbourhood(i);
     predict_neighbourhood(j);
@@ -378,10 +408,6 @@ struct ElasticGas::CellGas {
   }
 
   StopReason run() {
-    // Re-sorts when the event count reaches a whole multiple of the interval (not at 0), so
-    // a resumed run sorts where the uninterrupted one does.
-    const std::uint64_t sort_every = kSortEveryEventsPerParticle * n;
-    std::uint64_t next_sort = std::max(sort_every, (counters.events + sort_every - 1) / sort_every * sort_every);
     std::uint64_t since_contact = 0;
     std::uint64_t validated_at = counters.events;
     while (below_target > 0) {
@@ -394,22 +420,15 @@ struct ElasticGas::CellGas {
       if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
         return StopReason::interrupted;
       }
-      if (counters.events >= next_sort) {
-        sort_by_cell();
-        rebuild_queue();
-        next_sort += sort_every;
-      }
       const Entry e = queue.top();
       if (e.time == kNever) return StopReason::no_more_events;
       // What this event reads first, fetched together (each a DRAM access at N = 10^6), and
       // what the next event most likely reads, fetched while this one is processed.
       __builtin_prefetch(&best[e.owner]);
-      __builtin_prefetch(&previous[e.owner]);
       if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
       if (const Entry* next = queue.runner_up()) {
         __builtin_prefetch(&disks[next->owner]);
         __builtin_prefetch(&best[next->owner]);
-        __builtin_prefetch(&previous[next->owner]);
       }
       ++counters.events;
       if (options.progress && counters.events % kProgressEvery == 0) {
@@ -451,13 +470,21 @@ struct ElasticGas::CellGas {
   void validate() const {
     queue.validate();
     std::size_t listed = 0;
-    for (std::uint32_t c = 0; c < head.size(); ++c) {
-      for (std::uint32_t p = head[c]; p != kNone; p = disks[p].next) {
-        if (disks[p].cell != c) throw std::logic_error("particle listed in the wrong cell");
-        if (++listed > n) throw std::logic_error("cell lists form a cycle");
+    for (std::uint32_t c = 0; c < cells.size(); ++c) {
+      if (cells[c].count > kSlots || (cells[c].overflow != kNone && cells[c].count < kSlots)) {
+        throw std::logic_error("cell slots broken");
       }
+      for_each_in_cell(cells[c], [&](const Path& b) {
+        if (b.particle >= n) throw std::logic_error("an unknown particle in a cell");
+        const Path own = path_of(b.particle);
+        if (disks[b.particle].cell != c) throw std::logic_error("particle listed in the wrong cell");
+        if (b.anchor != own.anchor || b.velocity != own.velocity || b.anchor_time != own.anchor_time) {
+          throw std::logic_error("a cell's copy of a path is out of date");
+        }
+        if (++listed > n) throw std::logic_error("cells list a particle twice");
+      });
     }
-    if (listed != n) throw std::logic_error("a particle is missing from the cell lists");
+    if (listed != n) throw std::logic_error("a particle is missing from the cells");
     const double slack = 1e-9 * std::max(1.0, box);
     const std::vector<Entry> pending = queue.events();
     for (std::uint32_t p = 0; p < n; ++p) {
@@ -472,13 +499,14 @@ struct ElasticGas::CellGas {
       if (e.time < now) throw std::logic_error("an event lies in the past");
       for (std::int64_t dy = -1; dy <= 1; ++dy) {
         for (std::int64_t dx = -1; dx <= 1; ++dx) {
-          for (std::uint32_t q = head[cell_index(d.ix + dx, d.iy + dy)]; q != kNone; q = disks[q].next) {
-            if (q <= p) continue;
+          for_each_in_cell(cells[cell_index(d.ix + dx, d.iy + dy)], [&](const Path& b) {
+            const std::uint32_t q = b.particle;
+            if (q <= p) return;
             const Vec2 r = minimum_image(Vec2(position_at(disks[q], now) - x), box);
             if (r.squaredNorm() < 1.0 - 1e-9) {
               throw std::logic_error("particles " + std::to_string(p) + " and " + std::to_string(q) + " overlap");
             }
-          }
+          });
         }
       }
     }
@@ -550,7 +578,6 @@ struct ElasticGas::CellGas {
       if (id >= particles || seen[id]) throw ArchiveError("elastic gas: malformed particle order");
       seen[id] = true;
     }
-    std::fill(gas->head.begin(), gas->head.end(), kNone);
     for (std::uint32_t p = 0; p < particles; ++p) {
       const Disk& d = disks[p];
       const BestContact& b = gas->best[p];
@@ -575,8 +602,7 @@ struct ElasticGas::CellGas {
   double cell_side;
   double now = 0.0;
   std::vector<Disk> disks;
-  std::vector<std::uint32_t> head;      // first particle of each cell
-  std::vector<std::uint32_t> previous;  // back links of the cell lists
+  std::vector<Cell> cells;
   std::vector<BestContact> best;
   std::vector<std::uint32_t> id_of;     // the input id of the particle stored at each index
   ParticleEventCalendar queue;
@@ -588,7 +614,7 @@ struct ElasticGas::CellGas {
 
 // --- the public face ---------------------------------------------------------------------
 
-ElasticGas::ElasticGas(const ParticleState& initial, SimulationOptions options) {
+ElasticGas::ElasticGas(ParticleState initial, SimulationOptions options) {
   if (initial.size() >= UINT32_MAX) throw std::invalid_argument("ElasticGas: too many particles");
   const std::int64_t cells = cells_per_axis_for(initial.box_size, initial.size());
   if (cells == 0) {
@@ -596,7 +622,7 @@ ElasticGas::ElasticGas(const ParticleState& initial, SimulationOptions options) 
     return;
   }
   cells_ = std::make_unique<CellGas>(initial, std::move(options), cells);
-  cells_->sort_by_cell();  // no predictions yet: predict_all builds the queue
+  initial = ParticleState{};  // the disks hold it now
   cells_->predict_all();
 }
 

@@ -18,22 +18,7 @@ constexpr double kMaxBucket = 0x1p50;
 
 }  // namespace
 
-void ParticleEventCalendar::assign(const std::vector<Entry>& entries) {
-  const std::size_t n = entries.size();
-  double earliest = std::numeric_limits<double>::infinity();
-  std::size_t finite = 0;
-  for (std::uint32_t p = 0; p < n; ++p) {
-    if (entries[p].owner != p) throw std::logic_error("ParticleEventCalendar::assign: entry p must belong to particle p");
-    if (std::isfinite(entries[p].time)) {
-      earliest = std::min(earliest, entries[p].time);
-      ++finite;
-    }
-  }
-  double horizon = 0.0;
-  for (const Entry& e : entries) {
-    if (std::isfinite(e.time)) horizon += e.time - earliest;
-  }
-  horizon = finite > 0 ? horizon / static_cast<double>(finite) : 0.0;
+void ParticleEventCalendar::start_over(std::size_t n, double earliest, std::size_t finite, double horizon) {
   // Events come due at about finite / horizon per unit time.
   width_ = horizon > 0.0 ? kEventsPerBucket * horizon / static_cast<double>(finite) : 1.0;
   if (finite > 0 && earliest / width_ > kMaxBucket) width_ = earliest / kMaxBucket;
@@ -44,14 +29,12 @@ void ParticleEventCalendar::assign(const std::vector<Entry>& entries) {
   ring_.assign(ring, Bucket{});
   mask_ = ring - 1;
   ring_entries_ = 0;
-  chunks_.clear();
+  chunk_count_ = 0;  // the blocks stay allocated for reuse
   free_ = kNoChunk;
   now_.clear();
   far_.clear();
   generation_.assign(n, 0);
   current_ = finite > 0 ? static_cast<std::uint64_t>(bucket_of(earliest)) : 0;
-  for (const Entry& e : entries) place({e, 0});
-  settle();
 }
 
 bool ParticleEventCalendar::advance() {
@@ -93,13 +76,13 @@ void ParticleEventCalendar::drain(std::uint64_t bucket) {
   std::uint32_t count = b.fill;  // the newest chunk's; older ones are full
   b = Bucket{};
   while (c != kNoChunk) {
-    Chunk& chunk = chunks_[c];
+    Chunk& drained = chunk(c);
     for (std::uint32_t k = 0; k < count; ++k) {
-      if (live(chunk.entries[k])) now_.push_back(chunk.entries[k]);
+      if (live(drained.entries[k])) now_.push_back(drained.entries[k]);
     }
     ring_entries_ -= count;
-    const std::uint32_t next = chunk.next;
-    chunk.next = free_;
+    const std::uint32_t next = drained.next;
+    drained.next = free_;
     free_ = c;
     c = next;
     count = kChunkEntries;
@@ -107,7 +90,7 @@ void ParticleEventCalendar::drain(std::uint64_t bucket) {
   std::make_heap(now_.begin(), now_.end(), later);
   // The next bucket's newest chunk, ready when this bucket is done.
   const Bucket& after = ring_[(bucket + 1) & mask_];
-  if (after.head != kNoChunk) __builtin_prefetch(&chunks_[after.head]);
+  if (after.head != kNoChunk) __builtin_prefetch(&chunk(after.head));
 }
 
 std::vector<ParticleEvent> ParticleEventCalendar::events() const {

@@ -242,6 +242,12 @@ head -1 "$work/speed/speedup.csv" | grep -q "threads,thermalize_seconds,aggregat
 [ -s "$work/speed/speedup.png" ] && pass "speedup.png drawn" || fail "speedup.png missing"
 grep -q "for every thread count" "$work/speed.out" && pass "speedup reports equal hashes" || fail "speedup report"
 expect_error "bad threads list" speedup --threads-list 1,0 --out "$work/e"
+# --repeat: every round is checked and counted, one row per thread count.
+"$bin" speedup --particles 300 --packing-fraction 0.2 --threads-list 1,2 --repeat 3 --out "$work/speed3" \
+  > "$work/speed3.out" 2> "$work/speed3.err" && [ "$(wc -l < "$work/speed3/speedup.csv")" -eq 3 ] &&
+  [ "$(grep -c "round" "$work/speed3.err")" -eq 6 ] && tail -1 "$work/speed3/speedup.csv" | grep -q ',3$' &&
+  grep -q "fastest of 3 runs" "$work/speed3.out" && pass "speedup --repeat 3" || fail "speedup --repeat 3"
+expect_error "bad repeat" speedup --repeat 0 --out "$work/e"
 
 # --help documents every flag, in plain text.
 help=$("$bin" simulate --help)

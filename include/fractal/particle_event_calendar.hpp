@@ -16,6 +16,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <vector>
 
@@ -28,8 +29,28 @@ class ParticleEventCalendar {
   using Entry = ParticleEvent;
   static constexpr std::uint32_t kNoPartner = ParticleEvent::kNoPartner;
 
-  // Starts over from one entry per particle, entries[p].owner == p.
-  void assign(const std::vector<Entry>& entries);
+  // Starts over from one event per particle: event_of(p) for p < n, whose owner must be p
+  // (called twice per particle, so it should be cheap).
+  template <class EventOf>
+  void assign(std::size_t n, EventOf&& event_of) {
+    double earliest = std::numeric_limits<double>::infinity(), sum = 0.0;
+    std::size_t finite = 0;
+    for (std::uint32_t p = 0; p < n; ++p) {
+      const Entry e = event_of(p);
+      if (e.owner != p) throw std::logic_error("ParticleEventCalendar::assign: event p must belong to particle p");
+      if (std::isfinite(e.time)) {
+        earliest = std::min(earliest, e.time);
+        sum += e.time;
+        ++finite;
+      }
+    }
+    start_over(n, earliest, finite, finite > 0 ? sum / static_cast<double>(finite) - earliest : 0.0);
+    for (std::uint32_t p = 0; p < n; ++p) place({event_of(p), 0});
+    settle();
+  }
+  void assign(const std::vector<Entry>& entries) {
+    assign(entries.size(), [&](std::uint32_t p) { return entries[p]; });
+  }
 
   // The earliest event (time kNever-like infinity with owner kNoPartner when none is finite).
   const Entry& top() const { return now_.empty() ? sentinel_ : now_.front().event; }
@@ -96,16 +117,15 @@ class ParticleEventCalendar {
     if (b.head == kNoChunk || b.fill == kChunkEntries) {
       std::uint32_t c = free_;
       if (c != kNoChunk) {
-        free_ = chunks_[c].next;
+        free_ = chunk(c).next;
       } else {
-        c = static_cast<std::uint32_t>(chunks_.size());
-        chunks_.emplace_back();
+        c = new_chunk();
       }
-      chunks_[c].next = b.head;
+      chunk(c).next = b.head;
       b.head = c;
       b.fill = 0;
     }
-    chunks_[b.head].entries[b.fill++] = q;
+    chunk(b.head).entries[b.fill++] = q;
     ++ring_entries_;
   }
 
@@ -130,12 +150,15 @@ class ParticleEventCalendar {
   void for_each_in_ring(F&& f) const {
     for (std::uint64_t slot = 0; slot < ring_.size(); ++slot) {
       std::uint32_t count = ring_[slot].fill;
-      for (std::uint32_t c = ring_[slot].head; c != kNoChunk; c = chunks_[c].next, count = kChunkEntries) {
-        for (std::uint32_t k = 0; k < count; ++k) f(slot, chunks_[c].entries[k]);
+      for (std::uint32_t c = ring_[slot].head; c != kNoChunk; c = chunk(c).next, count = kChunkEntries) {
+        for (std::uint32_t k = 0; k < count; ++k) f(slot, chunk(c).entries[k]);
       }
     }
   }
 
+  // Empties the calendar for n particles and sizes the buckets from the events to come: the
+  // earliest time, how many are finite and their mean time after the earliest.
+  void start_over(std::size_t n, double earliest, std::size_t finite, double horizon);
   bool advance();
   void drain(std::uint64_t bucket);
   void take_far();
@@ -145,7 +168,17 @@ class ParticleEventCalendar {
   std::uint64_t mask_ = 0;             // ring_.size() - 1 (a power of two)
   std::uint64_t ring_entries_ = 0;     // entries (live or stale) in the ring
   std::vector<Bucket> ring_;           // the buckets ahead
-  std::vector<Chunk> chunks_;
+  // Chunks live in blocks that never move: growing the pool copies nothing (a vector of
+  // chunks would hold its old and new copy at once when it doubles).
+  static constexpr std::uint32_t kBlockShift = 12;
+  Chunk& chunk(std::uint32_t c) { return blocks_[c >> kBlockShift][c & ((1u << kBlockShift) - 1)]; }
+  const Chunk& chunk(std::uint32_t c) const { return blocks_[c >> kBlockShift][c & ((1u << kBlockShift) - 1)]; }
+  std::uint32_t new_chunk() {
+    if ((chunk_count_ >> kBlockShift) == blocks_.size()) blocks_.push_back(std::make_unique<Chunk[]>(1u << kBlockShift));
+    return chunk_count_++;
+  }
+  std::vector<std::unique_ptr<Chunk[]>> blocks_;
+  std::uint32_t chunk_count_ = 0;      // chunks handed out so far (the free list reuses them)
   std::uint32_t free_ = kNoChunk;      // reusable chunks, most recently drained first
   std::vector<Queued> now_;            // heap of the current bucket
   std::vector<Queued> far_;            // heap of events beyond the ring

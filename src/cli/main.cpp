@@ -285,6 +285,12 @@ int main(int argc, char** argv) {
       ->delimiter(',')
       ->check(CLI::Range(1, 4096))
       ->default_str("1,2");
+  int speedup_repeat = 1;
+  speed->add_option("--repeat", speedup_repeat,
+                    "Run the whole list K times, interleaved (forward, then backward), and report each thread count's "
+                    "fastest run: on a shared or noisy machine single runs differ by more than the effect measured")
+      ->check(CLI::Range(1, 1000))
+      ->default_val(1);
   speed->add_option("--out", speedup_flags.options.out, "Output directory for speedup.csv and speedup.png")
       ->default_val("out/speedup");
 
@@ -358,7 +364,7 @@ int main(int argc, char** argv) {
     if (*analyze) return fractal::cli::run_analyze(analyze_dir, analyze_centres, analyze_seed);
     if (*speed) {
       if (const std::string error = speedup_flags.finish(); !error.empty()) return fail(error);
-      return fractal::cli::run_speedup(speedup_flags.options, threads_list);
+      return fractal::cli::run_speedup(speedup_flags.options, threads_list, speedup_repeat);
     }
   } catch (const fractal::InputError& e) {
     return fail(e.what());

@@ -150,8 +150,9 @@ void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progr
     std::fprintf(stderr, "fractal-ed: warning: thermalization ended early (%s): not every particle collided %u times\n",
                  to_string(r.thermal_stop), o.thermalize_collisions);
   }
-  r.initial = restored(r.gas->state(), r.order);
-  r.gas.reset();
+  ParticleState final_state = r.gas->state();
+  r.gas.reset();  // before the reordered copy: one state beside the gas at most
+  r.initial = restored(final_state, r.order);
   r.order = {};  // freed, not only emptied: 4 bytes a particle at the peak
 }
 
@@ -173,8 +174,10 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   r.box_size = r.initial.box_size;
   if (o.initial_file.empty() && o.thermalize_collisions > 0) {
     r.order = spatial_order(r.initial);
-    r.gas = std::make_unique<ElasticGas>(reordered(r.initial, r.order), phase_options(o, progress, r));
-    r.initial = ParticleState{};  // the gas holds the state now (32 bytes a particle fewer at the peak)
+    // The gas holds the state from here; one copy at a time (32 bytes a particle each).
+    ParticleState start = reordered(r.initial, r.order);
+    r.initial = ParticleState{};
+    r.gas = std::make_unique<ElasticGas>(std::move(start), phase_options(o, progress, r));
     thermalize_scene(o, r, progress);
     if (r.thermal_stop == StopReason::interrupted) return r;
   }

@@ -1,5 +1,6 @@
-// speedup: runs the scene once per thread count (each in a fresh tbb::global_control), fails
-// with status 1 if any state hash differs from the first, and reports per-phase wall times.
+// speedup: runs the scene once per thread count and round (each in a fresh
+// tbb::global_control), fails with status 1 if any state hash differs from the first, and
+// reports per-phase wall times of each thread count's fastest run.
 #include "speedup_command.hpp"
 
 #include <tbb/global_control.h>
@@ -27,24 +28,40 @@ struct Row {
 
 }  // namespace
 
-int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_list) {
+int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_list, int repeat) {
   ensure_output_directory(scene.out);
-  std::vector<Row> rows;
-  for (const int t : threads_list) {
-    const tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(t));
-    SimulateOptions o = scene;
-    o.threads = t;
-    ProgressLine progress(!scene.quiet);
-    const auto start = std::chrono::steady_clock::now();
-    SceneRun r = run_scene(o, progress);
-    const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    rows.push_back({t, r.thermalize_seconds, r.aggregate_seconds, total,
-                    r.thermal_parallel_seconds + r.sim->parallel_seconds(), r.sim->state_hash()});
-    if (!scene.quiet) std::fprintf(stderr, "fractal-ed speedup: %d thread%s: %.3f s\n", t, t == 1 ? "" : "s", total);
-    if (rows.back().hash != rows.front().hash) {
-      std::fprintf(stderr, "fractal-ed: error: state hash with %d threads (%s) differs from %d threads (%s): not deterministic\n",
-                   t, rows.back().hash.c_str(), rows.front().threads, rows.front().hash.c_str());
-      return 1;
+  // rows[k]: the fastest run of threads_list[k]. Rounds alternate forward and backward
+  // through the list, so that a drift of the machine's speed over the rounds falls on every
+  // thread count alike.
+  std::vector<Row> rows(threads_list.size());
+  std::string first_hash;
+  int first_threads = 0;
+  for (int round = 0; round < repeat; ++round) {
+    for (std::size_t i = 0; i < threads_list.size(); ++i) {
+      const std::size_t k = round % 2 == 0 ? i : threads_list.size() - 1 - i;
+      const int t = threads_list[k];
+      const tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(t));
+      SimulateOptions o = scene;
+      o.threads = t;
+      ProgressLine progress(!scene.quiet);
+      const auto start = std::chrono::steady_clock::now();
+      SceneRun r = run_scene(o, progress);
+      const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      const Row row{t, r.thermalize_seconds, r.aggregate_seconds, total,
+                    r.thermal_parallel_seconds + r.sim->parallel_seconds(), r.sim->state_hash()};
+      if (!scene.quiet) {
+        std::fprintf(stderr, "fractal-ed speedup: %d thread%s%s: %.3f s\n", t, t == 1 ? "" : "s",
+                     repeat > 1 ? (" (round " + std::to_string(round + 1) + ")").c_str() : "", total);
+      }
+      if (first_hash.empty()) {
+        first_hash = row.hash;
+        first_threads = t;
+      } else if (row.hash != first_hash) {
+        std::fprintf(stderr, "fractal-ed: error: state hash with %d threads (%s) differs from %d threads (%s): not deterministic\n",
+                     t, row.hash.c_str(), first_threads, first_hash.c_str());
+        return 1;
+      }
+      if (round == 0 || total < rows[k].total) rows[k] = row;
     }
   }
   const Row& base = rows.front();
@@ -53,7 +70,7 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
   const std::string csv = scene.out + "/speedup.csv";
   write_atomically(csv, [&](std::ostream& out) {
     out << "threads,thermalize_seconds,aggregate_seconds,total_seconds,speedup,efficiency,parallel_seconds,"
-           "parallel_fraction,amdahl_limit,state_hash\n";
+           "parallel_fraction,amdahl_limit,state_hash,runs\n";
     for (const Row& r : rows) {
       const double speedup = base.total / r.total;
       const double amdahl = 1.0 / ((1.0 - fraction) + fraction / r.threads * base.threads);
@@ -61,7 +78,7 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
           << format_double(r.total) << ',' << format_double(speedup) << ','
           << format_double(speedup * base.threads / r.threads) << ',' << format_double(r.parallel) << ','
           << format_double(r.total > 0 ? r.parallel / r.total : 0.0) << ',' << format_double(amdahl) << ','
-          << r.hash << '\n';
+          << r.hash << ',' << repeat << '\n';
     }
   });
   std::printf("threads  thermalize_s  aggregate_s  total_s  speedup  efficiency  parallel_fraction\n");
@@ -70,9 +87,10 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
     std::printf("%7d  %12.3f  %11.3f  %7.3f  %7.3f  %10.3f  %17.3f\n", r.threads, r.thermalize, r.aggregate, r.total,
                 speedup, speedup * base.threads / r.threads, r.total > 0 ? r.parallel / r.total : 0.0);
   }
-  std::printf("state hash %s for every thread count. Parallel fraction at %d thread%s: %.3f (Amdahl limit %.2f). "
+  std::printf("state hash %s for every thread count%s. Parallel fraction at %d thread%s: %.3f (Amdahl limit %.2f). "
               "Table in %s\n",
-              base.hash.c_str(), base.threads, base.threads == 1 ? "" : "s", fraction,
+              base.hash.c_str(), repeat > 1 ? (" and run; each row the fastest of " + std::to_string(repeat) + " runs").c_str() : "",
+              base.threads, base.threads == 1 ? "" : "s", fraction,
               fraction < 1.0 ? 1.0 / (1.0 - fraction) : 1e9, csv.c_str());
   const std::string plot = std::string("'") + FRACTAL_SOURCE_DIR + "/tools/plot-speedup' '" + csv + "' '" +
                            scene.out + "/speedup.png'";

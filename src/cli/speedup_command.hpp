@@ -8,6 +8,7 @@
 
 namespace fractal::cli {
 
-int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_list);
+// Runs the list `repeat` times (rounds alternate direction) and reports each count's fastest run.
+int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_list, int repeat);
 
 }  // namespace fractal::cli
