@@ -89,6 +89,29 @@ TEST(ElasticGas, EveryCollisionIsTheFirstOfAnAllPairsSearch) {
   }
 }
 
+// A cell holds five paths in its block and lists the rest through the disks: a crowd of 30
+// particles in one cell (side 15) makes most of them overflow, and every collision must
+// still be the first of an all-pairs search, with the cells' copies of the paths valid.
+TEST(ElasticGas, CrowdedCellsOverflowTheirSlotsExactly) {
+  ParticleState s;
+  s.box_size = 100.0;
+  for (int k = 0; k < 100; ++k) {
+    const Vec2 x = k < 30 ? Vec2(1.0 + 1.2 * (k % 6), 1.0 + 1.2 * (k / 6))
+                          : Vec2(20.0 + 8.5 * ((k - 30) % 9), 20.0 + 8.5 * ((k - 30) / 9));
+    s.position.push_back(x);
+    s.velocity.push_back(Vec2::Zero());
+  }
+  assign_random_velocities(s, 7);
+  {
+    SimulationOptions check;
+    check.validate_every = 1;
+    ElasticGas gas(s, check);
+    ASSERT_TRUE(gas.uses_cell_list());
+    EXPECT_EQ(gas.thermalize(3), StopReason::done);
+  }
+  expect_every_collision_is_the_first(s, 2);
+}
+
 TEST(ElasticGas, ConservesEnergyAndMomentumAndBecomesMaxwellian) {
   SimulationOptions options;
   options.validate_every = 5000;
