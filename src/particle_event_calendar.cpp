@@ -13,15 +13,18 @@ namespace {
 constexpr double kEventsPerBucket = 16.0;
 constexpr double kRingHorizons = 4.0;
 constexpr std::size_t kMinRing = 16;
-// Bucket numbers stay exact integers in a double.
+// Bucket numbers stay exact integers in a double: past kMaxBucket the calendar starts over
+// with a width that puts the earliest event at kRestartBucket.
 constexpr double kMaxBucket = 0x1p50;
+constexpr double kRestartBucket = 0x1p40;
 
 }  // namespace
 
 void ParticleEventCalendar::start_over(std::size_t n, double earliest, std::size_t finite, double horizon) {
   // Events come due at about finite / horizon per unit time.
   width_ = horizon > 0.0 ? kEventsPerBucket * horizon / static_cast<double>(finite) : 1.0;
-  if (finite > 0 && earliest / width_ > kMaxBucket) width_ = earliest / kMaxBucket;
+  if (!(width_ > 0.0) || !std::isfinite(width_)) width_ = 1.0;  // an underflow: any width is exact
+  if (finite > 0 && earliest / width_ > kMaxBucket) width_ = earliest / kRestartBucket;
   std::size_t ring = kMinRing;
   const double wanted = kRingHorizons * static_cast<double>(finite) / kEventsPerBucket;
   while (static_cast<double>(ring) < wanted) ring *= 2;
@@ -34,13 +37,18 @@ void ParticleEventCalendar::start_over(std::size_t n, double earliest, std::size
   now_.clear();
   far_.clear();
   generation_.assign(n, 0);
-  current_ = finite > 0 ? static_cast<std::uint64_t>(bucket_of(earliest)) : 0;
+  // (Negative times, which the gas never makes, all fall into the current bucket.)
+  current_ = finite > 0 && earliest > 0.0 ? static_cast<std::uint64_t>(bucket_of(earliest)) : 0;
 }
 
 bool ParticleEventCalendar::advance() {
   if (ring_entries_ > 0) {
     std::uint64_t b = current_ + 1;
     while (ring_[b & mask_].head == kNoChunk) ++b;  // a bucket within the ring holds entries
+    if (static_cast<double>(b) > kMaxBucket) {
+      assign(events());  // a fresh width for times this late
+      return true;
+    }
     current_ = b;
   } else {
     while (!far_.empty() && !live(far_.front())) {
@@ -49,7 +57,7 @@ bool ParticleEventCalendar::advance() {
     }
     if (far_.empty() || !std::isfinite(far_.front().event.time)) return false;
     const double b = bucket_of(far_.front().event.time);
-    if (b > kMaxBucket) {
+    if (!(b <= kMaxBucket)) {
       assign(events());  // a fresh width for times this late
       return true;
     }

@@ -84,7 +84,7 @@ TEST(ParticleEventCalendar, TopIsTheEarliestLiveEventThroughTheEventLoopsUpdates
         current[other] = next_event(rng, other, n, top.time);
         calendar.update(current[other]);
       }
-      if (step % 1000 == 999) calendar.assign(current);  // as after a re-sort: same order
+      if (step % 1000 == 999) calendar.assign(current);  // as after a load: same order
     }
     calendar.validate();
     const std::vector<Entry> events = calendar.events();
@@ -95,7 +95,7 @@ TEST(ParticleEventCalendar, TopIsTheEarliestLiveEventThroughTheEventLoopsUpdates
   }
 }
 
-TEST(ParticleEventCalendar, RunnerUpIsALiveEntryOfTheCurrentBucket) {
+TEST(ParticleEventCalendar, RunnerUpIsAnotherEntryOfTheCurrentBucket) {
   const std::uint32_t n = 200;
   std::vector<Entry> current(n);
   for (std::uint32_t p = 0; p < n; ++p) current[p] = {static_cast<double>(p % 7), p, Entry::kNoPartner};

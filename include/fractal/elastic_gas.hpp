@@ -23,7 +23,8 @@ class ElasticGas {
   // Boxes with fewer than five cells of side > 1 per axis (L < ~5) run on the general
   // engine (Simulation with the elastic rule); everything else on the cell list.
   // options.log_merges logs every collision (time and the two particles) for tests.
-  // The state is taken by value and freed before the first prediction (move it in).
+  // The state is taken by value (move it in); the cell-list gas frees it before its first
+  // prediction.
   ElasticGas(ParticleState initial, SimulationOptions options = {});
   ~ElasticGas();
   ElasticGas(const ElasticGas&) = delete;

@@ -80,7 +80,7 @@ class ParticleEventCalendar {
   };
   // Ring buckets are lists of chunks of this many entries (two 64-byte lines a chunk).
   static constexpr std::uint32_t kChunkEntries = 5;
-  struct Chunk {
+  struct alignas(64) Chunk {
     Queued entries[kChunkEntries];
     std::uint32_t next;  // the bucket's next older chunk (full), or the free list's
   };
