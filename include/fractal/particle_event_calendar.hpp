@@ -60,7 +60,6 @@ class ParticleEventCalendar {
     if (now_.size() == 2 || later(now_[2], now_[1])) return &now_[1].event;
     return &now_[2].event;
   }
-  std::size_t size() const { return generation_.size(); }
 
   // Replaces the event of e.owner (its old entry, wherever it is, becomes stale).
   void update(const Entry& e) {
