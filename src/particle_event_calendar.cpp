@@ -46,7 +46,7 @@ bool ParticleEventCalendar::advance() {
     std::uint64_t b = current_ + 1;
     while (ring_[b & mask_].head == kNoChunk) ++b;  // a bucket within the ring holds entries
     if (static_cast<double>(b) > kMaxBucket) {
-      restart();
+      assign(events());  // a fresh width for times this late
       return true;
     }
     current_ = b;
@@ -58,7 +58,7 @@ bool ParticleEventCalendar::advance() {
     if (far_.empty() || !std::isfinite(far_.front().event.time)) return false;
     const double b = bucket_of(far_.front().event.time);
     if (!(b <= kMaxBucket)) {
-      restart();
+      assign(events());  // a fresh width for times this late
       return true;
     }
     current_ = static_cast<std::uint64_t>(b);
@@ -66,19 +66,6 @@ bool ParticleEventCalendar::advance() {
   take_far();
   drain(current_);
   return true;
-}
-
-void ParticleEventCalendar::restart() {
-  const std::vector<Entry> all = events();
-  if (every_particle_) {
-    assign(all);
-    return;
-  }
-  std::vector<std::uint32_t> holding;
-  for (std::uint32_t p = 0; p < all.size(); ++p) {
-    if (all[p].owner == p) holding.push_back(p);
-  }
-  assign_some(all.size(), holding, [&](std::uint32_t p) { return all[p]; });
 }
 
 void ParticleEventCalendar::take_far() {
@@ -156,7 +143,7 @@ void ParticleEventCalendar::validate() const {
   });
   if (in_ring != ring_entries_) fail("ring entry count broken");
   for (std::size_t p = 0; p < seen.size(); ++p) {
-    if (seen[p] > 1 || (every_particle_ && seen[p] == 0)) fail("particle " + std::to_string(p) + " has " + std::to_string(seen[p]) + " live events");
+    if (seen[p] != 1) fail("particle " + std::to_string(p) + " has " + std::to_string(seen[p]) + " live events");
   }
   if (!now_.empty() && !live(now_.front())) fail("stale top");
   for (const Entry& e : events()) {

@@ -4,7 +4,6 @@
 
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <cmath>
 
 #include "fractal/archive.hpp"
@@ -218,107 +217,6 @@ TEST(ElasticGas, ExactlySimultaneousCollisionsAreAllApplied) {
   const ParticleState after = gas.state();
   EXPECT_EQ(after.velocity[0], Vec2(-0.5, 0.0));
   EXPECT_EQ(after.velocity[1], Vec2(0.5, 0.0));
-}
-
-// The box cut into strips that run concurrently is the same run as one strip, bit for bit:
-// every collision in the same order, the same state, the same counters. Scenes large enough
-// for four strips (26 rows of cells each), dilute to dense, and a lattice whose velocities
-// make many collisions exactly simultaneous; on one thread the strips take turns (each runs
-// until it must wait for a neighbour), which is the hardest order for the rules between them.
-struct GasRun {
-  ParticleState state;
-  std::vector<MergeRecord> log;
-  SimulationCounters counters;
-  double time;
-};
-
-GasRun run_in_strips(const ParticleState& start, std::uint32_t strips, std::uint32_t collisions,
-                     std::uint64_t validate_every = 0) {
-  SimulationOptions options;
-  options.log_merges = true;
-  options.gas_strips = strips;
-  options.validate_every = validate_every;
-  ElasticGas gas(start, options);
-  EXPECT_TRUE(gas.uses_cell_list());
-  EXPECT_EQ(gas.thermalize(collisions), StopReason::done);
-  return {gas.state(), gas.collisions(), gas.counters(), gas.time()};
-}
-
-void expect_same_run(const GasRun& a, const GasRun& b) {
-  ASSERT_EQ(a.time, b.time);
-  ASSERT_EQ(a.log.size(), b.log.size());
-  for (std::size_t k = 0; k < a.log.size(); ++k) {
-    ASSERT_EQ(a.log[k].time, b.log[k].time) << "collision " << k;
-    ASSERT_EQ(a.log[k].particle_i, b.log[k].particle_i) << "collision " << k;
-    ASSERT_EQ(a.log[k].particle_j, b.log[k].particle_j) << "collision " << k;
-  }
-  for (std::size_t p = 0; p < a.state.size(); ++p) {
-    ASSERT_EQ(a.state.position[p], b.state.position[p]) << p;
-    ASSERT_EQ(a.state.velocity[p], b.state.velocity[p]) << p;
-  }
-  EXPECT_EQ(a.counters.events, b.counters.events);
-  EXPECT_EQ(a.counters.stale_events, b.counters.stale_events);
-  EXPECT_EQ(a.counters.elastic_collisions, b.counters.elastic_collisions);
-  EXPECT_EQ(a.counters.refreshes, b.counters.refreshes);
-  EXPECT_EQ(a.counters.predictions, b.counters.predictions);
-  EXPECT_EQ(a.counters.candidate_pairs, b.counters.candidate_pairs);
-}
-
-TEST(ElasticGas, StripsRunTheSameGasBitForBit) {
-  for (const double nu : {0.01, 0.3, 0.78}) {
-    SCOPED_TRACE("nu " + std::to_string(nu));
-    const ParticleState start = random_scene(160 * 160, nu, 5);
-    const GasRun one = run_in_strips(start, 1, 3);
-    EXPECT_GT(one.log.size(), 160u * 160u);
-    for (const std::uint32_t strips : {2u, 3u, 4u}) {
-      SCOPED_TRACE("strips " + std::to_string(strips));
-      expect_same_run(one, run_in_strips(start, strips, 3));
-    }
-  }
-}
-
-TEST(ElasticGas, StripsKeepExactlySimultaneousCollisionsInOrder) {
-  // A square lattice whose columns move alternately left and right at the same speed: every
-  // pair of columns meets at the same instant, across every strip edge at once.
-  const std::size_t side = 150;
-  ParticleState s = make_lattice(side * side, box_size_for(side * side, 0.3), Lattice::square);
-  for (std::size_t p = 0; p < s.size(); ++p) {
-    const bool even = static_cast<std::size_t>(std::floor(s.position[p].x() / (s.box_size / side))) % 2 == 0;
-    s.velocity[p] = Vec2(even ? 0.25 : -0.25, (p % 7 == 0) ? 0.125 : 0.0);
-  }
-  const GasRun one = run_in_strips(s, 1, 2);
-  EXPECT_GT(one.log.size(), side * side / 2);
-  for (const std::uint32_t strips : {2u, 4u}) {
-    SCOPED_TRACE("strips " + std::to_string(strips));
-    expect_same_run(one, run_in_strips(s, strips, 2, 20000));
-  }
-}
-
-TEST(ElasticGas, StripsSaveAndLoadAtAWindowsEnd) {
-  const ParticleState start = random_scene(160 * 160, 0.05, 9);
-  SimulationOptions options;
-  options.gas_strips = 3;
-  ElasticGas straight(start, options);
-  ASSERT_EQ(straight.thermalize(3), StopReason::done);
-  // Stop after a few windows by a checkpoint-style callback, save, and go on from the file.
-  std::string saved;
-  std::atomic<bool> stop{false};
-  SimulationOptions interrupted = options;
-  interrupted.interrupt = &stop;
-  interrupted.progress = [&](const Progress& p) {
-    if (p.events > 40000) stop = true;
-  };
-  ElasticGas first(start, interrupted);
-  ASSERT_EQ(first.thermalize(3), StopReason::interrupted);
-  auto resumed = ElasticGas::load(first.save(), options);
-  ASSERT_EQ(resumed->thermalize(3), StopReason::done);
-  EXPECT_EQ(resumed->time(), straight.time());
-  EXPECT_EQ(resumed->counters().events, straight.counters().events);
-  const ParticleState a = straight.state(), b = resumed->state();
-  for (std::size_t p = 0; p < a.size(); ++p) {
-    ASSERT_EQ(a.position[p], b.position[p]) << p;
-    ASSERT_EQ(a.velocity[p], b.velocity[p]) << p;
-  }
 }
 
 }  // namespace

@@ -95,54 +95,6 @@ TEST(ParticleEventCalendar, TopIsTheEarliestLiveEventThroughTheEventLoopsUpdates
   }
 }
 
-// A strip's calendar holds some particles only: particles come (update) and go (remove) as
-// in the gas's strips, and the top stays the earliest event of those it holds.
-TEST(ParticleEventCalendar, SomeParticlesComeAndGo) {
-  const std::uint32_t n = 300;
-  std::mt19937_64 rng(3);
-  std::vector<Entry> current(n);
-  std::vector<bool> held(n, false);
-  std::vector<std::uint32_t> first;
-  for (std::uint32_t p = 0; p < n; ++p) {
-    current[p] = next_event(rng, p, n, 0.0);
-    if (p % 3 == 0) {
-      held[p] = true;
-      first.push_back(p);
-    }
-  }
-  ParticleEventCalendar calendar;
-  calendar.assign_some(n, first, [&](std::uint32_t p) { return current[p]; });
-  const auto held_events = [&] {
-    std::vector<Entry> out;
-    for (std::uint32_t p = 0; p < n; ++p) out.push_back(held[p] ? current[p] : Entry{kInfinity, p, Entry::kNoPartner});
-    return out;
-  };
-  for (int step = 0; step < 3000; ++step) {
-    if (step % 101 == 0) calendar.validate();
-    expect_top(calendar, held_events(), "some", step);
-    const auto p = static_cast<std::uint32_t>(rng() % n);
-    const double now = std::isfinite(calendar.top().time) ? calendar.top().time : static_cast<double>(step);
-    if (held[p] && rng() % 2 == 0) {
-      held[p] = false;
-      calendar.remove(p);
-    } else {
-      held[p] = true;
-      current[p] = next_event(rng, p, n, now);
-      calendar.update(current[p]);
-    }
-  }
-  calendar.validate();
-  const std::vector<Entry> events = calendar.events();
-  for (std::uint32_t p = 0; p < n; ++p) {
-    if (held[p]) {
-      EXPECT_EQ(events[p].owner, p);
-      EXPECT_EQ(events[p].time, current[p].time);
-    } else {
-      EXPECT_EQ(events[p].owner, Entry::kNoPartner) << p;
-    }
-  }
-}
-
 TEST(ParticleEventCalendar, RunnerUpIsAnotherEntryOfTheCurrentBucket) {
   const std::uint32_t n = 200;
   std::vector<Entry> current(n);

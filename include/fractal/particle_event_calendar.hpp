@@ -17,7 +17,6 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
-#include <ranges>
 #include <stdexcept>
 #include <vector>
 
@@ -34,16 +33,23 @@ class ParticleEventCalendar {
   // (called twice per particle, so it should be cheap).
   template <class EventOf>
   void assign(std::size_t n, EventOf&& event_of) {
-    fill(n, std::views::iota(std::uint32_t{0}, static_cast<std::uint32_t>(n)), event_of, true);
+    double earliest = std::numeric_limits<double>::infinity(), sum = 0.0;
+    std::size_t finite = 0;
+    for (std::uint32_t p = 0; p < n; ++p) {
+      const Entry e = event_of(p);
+      if (e.owner != p) throw std::logic_error("ParticleEventCalendar::assign: event p must belong to particle p");
+      if (std::isfinite(e.time)) {
+        earliest = std::min(earliest, e.time);
+        sum += e.time;
+        ++finite;
+      }
+    }
+    start_over(n, earliest, finite, finite > 0 ? sum / static_cast<double>(finite) - earliest : 0.0);
+    for (std::uint32_t p = 0; p < n; ++p) place({event_of(p), 0});
+    settle();
   }
   void assign(const std::vector<Entry>& entries) {
     assign(entries.size(), [&](std::uint32_t p) { return entries[p]; });
-  }
-  // The same for some of the n particles only (the others hold no event until update()):
-  // one calendar per strip of the gas.
-  template <class EventOf>
-  void assign_some(std::size_t n, const std::vector<std::uint32_t>& particles, EventOf&& event_of) {
-    fill(n, particles, event_of, false);
   }
 
   // The earliest event (time kNever-like infinity with owner kNoPartner when none is finite).
@@ -62,14 +68,7 @@ class ParticleEventCalendar {
     settle();
   }
 
-  // Drops p's event (p then holds none here until update()).
-  void remove(std::uint32_t p) {
-    ++generation_[p];
-    settle();
-  }
-
-  // Each particle's live event, in particle order (O(size), for checks); a particle without
-  // one (assign_some, remove) gets an event of time infinity and owner kNoPartner.
+  // Each particle's live event, in particle order (O(size), for checks).
   std::vector<Entry> events() const;
   void validate() const;
 
@@ -182,30 +181,7 @@ class ParticleEventCalendar {
   std::uint32_t free_ = kNoChunk;      // reusable chunks, most recently drained first
   std::vector<Queued> now_;            // heap of the current bucket
   std::vector<Queued> far_;            // heap of events beyond the ring
-  // Starts over with the live events (a fresh width for late times).
-  void restart();
-
-  template <class Particles, class EventOf>
-  void fill(std::size_t n, const Particles& particles, EventOf& event_of, bool every_particle) {
-    double earliest = std::numeric_limits<double>::infinity(), sum = 0.0;
-    std::size_t finite = 0;
-    for (const std::uint32_t p : particles) {
-      const Entry e = event_of(p);
-      if (e.owner != p) throw std::logic_error("ParticleEventCalendar: event p must belong to particle p");
-      if (std::isfinite(e.time)) {
-        earliest = std::min(earliest, e.time);
-        sum += e.time;
-        ++finite;
-      }
-    }
-    start_over(n, earliest, finite, finite > 0 ? sum / static_cast<double>(finite) - earliest : 0.0);
-    every_particle_ = every_particle;
-    for (const std::uint32_t p : particles) place({event_of(p), 0});
-    settle();
-  }
-
   std::vector<std::uint32_t> generation_;
-  bool every_particle_ = true;  // each particle holds exactly one event (assign), else at most one
   Entry sentinel_{std::numeric_limits<double>::infinity(), kNoPartner, kNoPartner};
 };
 

@@ -85,9 +85,6 @@ struct SimulationOptions {
   std::uint32_t stop_at_cluster_size = 0;
   // Validation mode: run validate() every this many events (0: never). O(N) each time.
   std::uint64_t validate_every = 0;
-  // Elastic gas: how many strips of the box run concurrently (0: one per thread of the
-  // task pool, as many as fit; see ElasticGas). Any value gives the same run; tests set it.
-  std::uint32_t gas_strips = 0;
   // Called every few thousand events; the caller decides whether to print.
   std::function<void(const Progress&)> progress;
   // Called every few thousand events between two events, when the state is whole (save()

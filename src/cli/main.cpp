@@ -144,7 +144,7 @@ void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std:
   cmd->add_option("--max-time", max_time,
                   "Stop aggregation before the first event later than this time (outputs show the state then)")
       ->check(positive);
-  cmd->add_option("--max-events", max_events, "Stop each phase after this many events (popped, stale included; the elastic phase then runs in one strip, on one thread)")
+  cmd->add_option("--max-events", max_events, "Stop each phase after this many events (popped, stale included)")
       ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
   cmd->add_option("--validate", validate_every,
                   "Validation mode: check invariants (no overlap between clusters, momentum, energy, "
@@ -191,7 +191,7 @@ struct SceneFlags {
                         ->transform(CLI::IsMember({"square", "hexagonal"}, CLI::ignore_case))
                         ->default_str("square");
     auto* thermalize = cmd->add_option("--thermalize-collisions", o.thermalize_collisions,
-                                       "Elastic phase: run until every particle has collided K times, to the end of that time window (about one event per particle; 0 skips it)")
+                                       "Elastic phase: run until every particle has collided K times (0 skips it)")
                            ->default_val(10);
     initial = cmd->add_option("--initial", o.initial_file,
                               "Start aggregation from a CSV file with header x,y,vx,vy (row = particle id), used "
@@ -201,7 +201,7 @@ struct SceneFlags {
     if (with_threads) {
       const int hardware_threads = tbb::info::default_concurrency();
       o.threads = hardware_threads;
-      cmd->add_option("--threads", o.threads, "Worker threads: strips of the elastic gas and the parallel predictor of aggregation; the run is the same for any count (default: all hardware threads)")
+      cmd->add_option("--threads", o.threads, "Worker threads for the parallel predictor (default: all hardware threads)")
           ->check(CLI::Range(1, 4096))
           ->default_str(std::to_string(hardware_threads));
     }
