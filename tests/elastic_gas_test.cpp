@@ -112,6 +112,15 @@ TEST(ElasticGas, CrowdedCellsOverflowTheirSlotsExactly) {
   expect_every_collision_is_the_first(s, 2);
 }
 
+// One disk a thousand times faster than the rest crosses many cells between two events and
+// hands its speed on through its collisions: every collision must still be the first of an
+// all-pairs search (a scene that broke the parallel strips tried in the fifth session).
+TEST(ElasticGas, AVeryFastDiskThroughASlowLatticeStaysExact) {
+  ParticleState s = random_scene(100, 0.02, 4);
+  s.velocity[37] = Vec2(0.3, 400.0);
+  expect_every_collision_is_the_first(s, 1);
+}
+
 TEST(ElasticGas, ConservesEnergyAndMomentumAndBecomesMaxwellian) {
   SimulationOptions options;
   options.validate_every = 5000;
