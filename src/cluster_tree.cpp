@@ -13,6 +13,26 @@ namespace {
 // Absolute slack added to every parent circle: far above the round-off of coordinates
 // up to ~1e6 (1e-10), far below anything that changes pruning.
 constexpr double kEnclosureSlack = 1e-9;
+
+// Depth-first over the tree of `root` (child1 first): leaf(n) for leaves in order,
+// internal(n) for internal nodes in pre-order.
+template <class Leaf, class Internal>
+void walk(const ClusterForest& forest, std::uint32_t root, std::vector<std::uint32_t>& stack, Leaf&& leaf,
+          Internal&& internal) {
+  stack.clear();
+  if (root != ClusterForest::kNull) stack.push_back(root);
+  while (!stack.empty()) {
+    const std::uint32_t n = stack.back();
+    stack.pop_back();
+    if (forest.is_leaf(n)) {
+      leaf(n);
+    } else {
+      stack.push_back(forest.node(n).child2);
+      stack.push_back(forest.node(n).child1);
+      internal(n);
+    }
+  }
+}
 }  // namespace
 
 Circle enclose(const Circle& a, const Circle& b) {
@@ -48,38 +68,16 @@ std::uint32_t ClusterForest::allocate_internal() {
 void ClusterForest::release_internal(std::uint32_t node) { free_internal_.push_back(node); }
 
 void ClusterForest::collect_leaves(std::uint32_t root, std::vector<std::uint32_t>& out) const {
-  if (root == kNull) return;
-  std::vector<std::uint32_t> stack{root};
-  while (!stack.empty()) {
-    const std::uint32_t n = stack.back();
-    stack.pop_back();
-    if (is_leaf(n)) {
-      out.push_back(n);
-    } else {
-      stack.push_back(nodes_[n].child2);
-      stack.push_back(nodes_[n].child1);
-    }
-  }
+  std::vector<std::uint32_t> stack;
+  walk(*this, root, stack, [&](std::uint32_t leaf) { out.push_back(leaf); }, [](std::uint32_t) {});
 }
 
 std::uint32_t ClusterForest::merge(std::uint32_t into, std::uint32_t from, const Vec2& shift) {
-  // Depth-first walk of `from`: recycle internal nodes, keep the leaves in order.
+  // Recycle the internal nodes of `from`, keep its leaves in order.
   std::vector<std::uint32_t>& leaves = scratch_;
-  std::vector<std::uint32_t>& stack = stack_;
   leaves.clear();
-  stack.clear();
-  if (from != kNull) stack.push_back(from);
-  while (!stack.empty()) {
-    const std::uint32_t n = stack.back();
-    stack.pop_back();
-    if (is_leaf(n)) {
-      leaves.push_back(n);
-    } else {
-      stack.push_back(nodes_[n].child2);
-      stack.push_back(nodes_[n].child1);
-      release_internal(n);
-    }
-  }
+  walk(*this, from, stack_, [&](std::uint32_t leaf) { leaves.push_back(leaf); },
+       [&](std::uint32_t node) { release_internal(node); });
   for (const std::uint32_t leaf : leaves) {
     Node& l = nodes_[leaf];
     l.centre += shift;
@@ -87,6 +85,48 @@ std::uint32_t ClusterForest::merge(std::uint32_t into, std::uint32_t from, const
     insert_leaf(into, leaf);
   }
   return into;
+}
+
+std::uint32_t ClusterForest::rebuild(std::uint32_t root) {
+  if (root == kNull || is_leaf(root)) return root;
+  std::vector<std::uint32_t>& leaves = scratch_;
+  leaves.clear();
+  ids_.clear();
+  walk(*this, root, stack_, [&](std::uint32_t leaf) { leaves.push_back(leaf); },
+       [&](std::uint32_t node) { ids_.push_back(node); });
+  std::sort(ids_.begin(), ids_.end());
+  std::size_t next_id = 0;
+  return build(leaves.data(), leaves.size(), kNull, next_id);
+}
+
+// The subtree over leaves[0, count), under `parent`: its root takes the next id, then the
+// first half's subtree, then the second's (pre-order).
+std::uint32_t ClusterForest::build(std::uint32_t* leaves, std::size_t count, std::uint32_t parent, std::size_t& next_id) {
+  if (count == 1) {
+    nodes_[leaves[0]].parent = parent;
+    return leaves[0];
+  }
+  const std::uint32_t node = ids_[next_id++];
+  Vec2 lo = nodes_[leaves[0]].centre, hi = lo;
+  for (std::size_t k = 1; k < count; ++k) {
+    const Vec2 c = nodes_[leaves[k]].centre;
+    lo = lo.cwiseMin(c);
+    hi = hi.cwiseMax(c);
+  }
+  const int axis = hi.x() - lo.x() >= hi.y() - lo.y() ? 0 : 1;
+  const std::size_t half = count / 2;
+  std::nth_element(leaves, leaves + half, leaves + count, [&](std::uint32_t a, std::uint32_t b) {
+    const double ka = nodes_[a].centre[axis], kb = nodes_[b].centre[axis];
+    return ka != kb ? ka < kb : a < b;
+  });
+  const std::uint32_t first = build(leaves, half, node, next_id);
+  const std::uint32_t second = build(leaves + half, count - half, node, next_id);
+  Node& n = nodes_[node];
+  n.parent = parent;
+  n.child1 = first;
+  n.child2 = second;
+  refit(node);
+  return node;
 }
 
 void ClusterForest::refit(std::uint32_t n) {

@@ -11,6 +11,7 @@
 #include <xxhash.h>
 
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -47,6 +48,8 @@ constexpr double kParallelWork = 256.0;
 // Pairs of clusters both at least this large split their tree search into tasks; chosen
 // with BM_RepredictMergedCluster (bench/RESULTS.md): below it a pair takes microseconds.
 constexpr std::uint32_t kSplitPairSize = 256;
+// Clusters from this size on get their tree rebuilt top-down at each power of two.
+constexpr std::uint32_t kRebuildTreeSize = 64;
 // Clusters per task in the initial prediction of all clusters, and tasks per wave (a wave's
 // events wait until they are pushed: 64 * 1024 clusters, 3 MB at nu = 0.078).
 constexpr std::size_t kInitialChunk = 1024;
@@ -460,8 +463,15 @@ struct Simulation::Engine {
     const Vec2 relative = motion[other].velocity - motion[keeper].velocity;
     kinetic -= 0.5 * (mk * mo / (mk + mo)) * relative.squaredNorm();
     motion[keeper].velocity = (mk * motion[keeper].velocity + mo * motion[other].velocity) / (mk + mo);
+    const std::uint32_t size_before = motion[keeper].size;
     motion[keeper].size += motion[other].size;
     largest_size = std::max(largest_size, motion[keeper].size);
+    // A tree grown by insertions is rebuilt whenever its cluster passes a power of two
+    // (each particle's cluster does so at most log2 N times: O(N log N) in all). The
+    // contacts found never depend on the tree's shape; its search does.
+    if (motion[keeper].size >= kRebuildTreeSize && std::bit_width(motion[keeper].size) > std::bit_width(size_before)) {
+      motion[keeper].root = forest.rebuild(motion[keeper].root);
+    }
     motion[other].size = 0;
     ++motion[keeper].version;
     ++motion[other].version;

@@ -86,5 +86,53 @@ TEST(ClusterForest, HierarchicalMergesOfEqualHalves) {
   EXPECT_LE(forest.node(roots[0]).height, 2 * static_cast<int>(std::log2(n)) + 2);
 }
 
+// A rebuild keeps the leaves, encloses them, is balanced, reuses exactly the tree's internal
+// ids (in depth-first pre-order, ascending), leaves other trees alone, and the tree goes on
+// taking merges.
+TEST(ClusterForest, RebuildIsBalancedAndLaidOutDepthFirst) {
+  const std::size_t n = 3000;
+  ClusterForest forest(n);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-40, 40);
+  for (std::uint32_t p = 0; p < n; ++p) forest.set_offset(p, {u(rng), 0.2 * u(rng)});
+  std::uint32_t root = 0, other = 2000;
+  for (std::uint32_t p = 1; p < 2000; ++p) root = forest.merge(root, p, Vec2::Zero());
+  for (std::uint32_t p = 2001; p < n; ++p) other = forest.merge(other, p, Vec2::Zero());
+  std::vector<std::uint32_t> ids_before;
+  for (std::uint32_t k = 0; k < forest.node_count(); ++k) {
+    if (!forest.is_leaf(k)) {
+      std::uint32_t top = k;
+      while (forest.node(top).parent != ClusterForest::kNull) top = forest.node(top).parent;
+      if (top == root) ids_before.push_back(k);
+    }
+  }
+  const ClusterForest::Node other_root = forest.node(other);
+  root = forest.rebuild(root);
+  forest.validate(root);
+  forest.validate(other);
+  EXPECT_EQ(forest.node(other).centre, other_root.centre);
+  EXPECT_EQ(forest.node(root).height, 11);  // ceil(log2 2000)
+  std::vector<std::uint32_t> leaves;
+  forest.collect_leaves(root, leaves);
+  std::sort(leaves.begin(), leaves.end());
+  ASSERT_EQ(leaves.size(), 2000u);
+  for (std::uint32_t p = 0; p < 2000; ++p) ASSERT_EQ(leaves[p], p);
+  std::vector<std::uint32_t> preorder, stack{root};
+  while (!stack.empty()) {
+    const std::uint32_t k = stack.back();
+    stack.pop_back();
+    if (forest.is_leaf(k)) continue;
+    preorder.push_back(k);
+    stack.push_back(forest.node(k).child2);
+    stack.push_back(forest.node(k).child1);
+  }
+  EXPECT_TRUE(std::is_sorted(preorder.begin(), preorder.end()));
+  std::sort(preorder.begin(), preorder.end());
+  EXPECT_EQ(preorder, ids_before);
+  root = forest.merge(root, other, Vec2(1.0, 2.0));
+  forest.validate(root);
+  EXPECT_LE(forest.node(root).height, 14);
+}
+
 }  // namespace
 }  // namespace fractal
