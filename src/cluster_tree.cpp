@@ -89,14 +89,15 @@ std::uint32_t ClusterForest::merge(std::uint32_t into, std::uint32_t from, const
 
 std::uint32_t ClusterForest::rebuild(std::uint32_t root) {
   if (root == kNull || is_leaf(root)) return root;
-  std::vector<std::uint32_t>& leaves = scratch_;
-  leaves.clear();
-  ids_.clear();
+  // Lists of the cluster's size, freed when done (a rebuild is rare; the peak memory is not).
+  std::vector<std::uint32_t> leaves;
   walk(*this, root, stack_, [&](std::uint32_t leaf) { leaves.push_back(leaf); },
        [&](std::uint32_t node) { ids_.push_back(node); });
   std::sort(ids_.begin(), ids_.end());
   std::size_t next_id = 0;
-  return build(leaves.data(), leaves.size(), kNull, next_id);
+  const std::uint32_t new_root = build(leaves.data(), leaves.size(), kNull, next_id);
+  ids_ = {};
+  return new_root;
 }
 
 // The subtree over leaves[0, count), under `parent`: its root takes the next id, then the
