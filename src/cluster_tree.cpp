@@ -89,25 +89,26 @@ std::uint32_t ClusterForest::merge(std::uint32_t into, std::uint32_t from, const
 
 std::uint32_t ClusterForest::rebuild(std::uint32_t root) {
   if (root == kNull || is_leaf(root)) return root;
+  if (nodes_[root].parent != kNull) throw std::logic_error("ClusterForest::rebuild: not a root");
   // Lists of the cluster's size, freed when done (a rebuild is rare; the peak memory is not).
-  std::vector<std::uint32_t> leaves;
-  walk(*this, root, stack_, [&](std::uint32_t leaf) { leaves.push_back(leaf); },
-       [&](std::uint32_t node) { ids_.push_back(node); });
-  std::sort(ids_.begin(), ids_.end());
+  std::vector<std::uint32_t> leaves, ids;
+  walk(*this, root, stack_, [&](std::uint32_t leaf) { leaves.push_back(leaf); }, [](std::uint32_t) {});
+  ids.reserve(leaves.size() - 1);
+  walk(*this, root, stack_, [](std::uint32_t) {}, [&](std::uint32_t node) { ids.push_back(node); });
+  std::sort(ids.begin(), ids.end());
   std::size_t next_id = 0;
-  const std::uint32_t new_root = build(leaves.data(), leaves.size(), kNull, next_id);
-  ids_ = {};
-  return new_root;
+  return build(leaves.data(), leaves.size(), kNull, ids, next_id);
 }
 
 // The subtree over leaves[0, count), under `parent`: its root takes the next id, then the
 // first half's subtree, then the second's (pre-order).
-std::uint32_t ClusterForest::build(std::uint32_t* leaves, std::size_t count, std::uint32_t parent, std::size_t& next_id) {
+std::uint32_t ClusterForest::build(std::uint32_t* leaves, std::size_t count, std::uint32_t parent,
+                                   const std::vector<std::uint32_t>& ids, std::size_t& next_id) {
   if (count == 1) {
     nodes_[leaves[0]].parent = parent;
     return leaves[0];
   }
-  const std::uint32_t node = ids_[next_id++];
+  const std::uint32_t node = ids[next_id++];
   Vec2 lo = nodes_[leaves[0]].centre, hi = lo;
   for (std::size_t k = 1; k < count; ++k) {
     const Vec2 c = nodes_[leaves[k]].centre;
@@ -120,8 +121,8 @@ std::uint32_t ClusterForest::build(std::uint32_t* leaves, std::size_t count, std
     const double ka = nodes_[a].centre[axis], kb = nodes_[b].centre[axis];
     return ka != kb ? ka < kb : a < b;
   });
-  const std::uint32_t first = build(leaves, half, node, next_id);
-  const std::uint32_t second = build(leaves + half, count - half, node, next_id);
+  const std::uint32_t first = build(leaves, half, node, ids, next_id);
+  const std::uint32_t second = build(leaves + half, count - half, node, ids, next_id);
   Node& n = nodes_[node];
   n.parent = parent;
   n.child1 = first;

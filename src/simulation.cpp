@@ -466,9 +466,10 @@ struct Simulation::Engine {
     const std::uint32_t size_before = motion[keeper].size;
     motion[keeper].size += motion[other].size;
     largest_size = std::max(largest_size, motion[keeper].size);
-    // A tree grown by insertions is rebuilt whenever its cluster passes a power of two
-    // (each particle's cluster does so at most log2 N times: O(N log N) in all). The
-    // contacts found never depend on the tree's shape; its search does.
+    // A tree grown by insertions is rebuilt whenever its cluster passes a power of two:
+    // each particle's cluster does so at most log2 N times, at O(log S) a particle each,
+    // O(N log^2 N) in all (as for the insertions of merges). The contacts found never
+    // depend on the tree's shape; its search does.
     if (motion[keeper].size >= kRebuildTreeSize && std::bit_width(motion[keeper].size) > std::bit_width(size_before)) {
       motion[keeper].root = forest.rebuild(motion[keeper].root);
     }

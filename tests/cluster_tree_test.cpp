@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <stdexcept>
 
 namespace fractal {
 namespace {
@@ -129,9 +130,16 @@ TEST(ClusterForest, RebuildIsBalancedAndLaidOutDepthFirst) {
   EXPECT_TRUE(std::is_sorted(preorder.begin(), preorder.end()));
   std::sort(preorder.begin(), preorder.end());
   EXPECT_EQ(preorder, ids_before);
+  EXPECT_THROW(forest.rebuild(forest.node(root).child1), std::logic_error);  // not a root
+  const std::uint32_t again = forest.rebuild(root);  // the same tree once more
+  EXPECT_EQ(again, root);
+  forest.validate(again);
   root = forest.merge(root, other, Vec2(1.0, 2.0));
   forest.validate(root);
   EXPECT_LE(forest.node(root).height, 14);
+  root = forest.rebuild(root);
+  forest.validate(root);
+  EXPECT_EQ(forest.node(root).height, 12);  // ceil(log2 3000)
 }
 
 }  // namespace

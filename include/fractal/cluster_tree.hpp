@@ -44,8 +44,8 @@ class ClusterForest {
 
   // Rebuilds the tree of `root` top-down (each node splits its leaves at the median along
   // the wider extent of their centres) and returns its new root. The internal nodes keep
-  // the ids the tree held, handed out in depth-first order, so a subtree's nodes lie
-  // together in memory. The tree stays balanced; its leaves are unchanged. O(S log S).
+  // the ids the tree held, handed out in ascending order depth-first (pre-order). The tree
+  // stays balanced (height ceil(log2 S)); its leaves are unchanged. O(S log S).
   std::uint32_t rebuild(std::uint32_t root);
 
   // Appends the leaves (particle ids) below `root` to `out`, in depth-first order.
@@ -63,7 +63,8 @@ class ClusterForest {
   void insert_leaf(std::uint32_t& root, std::uint32_t leaf);
   std::uint32_t balance(std::uint32_t node, std::uint32_t& root);
   void refit(std::uint32_t node);
-  std::uint32_t build(std::uint32_t* leaves, std::size_t count, std::uint32_t parent, std::size_t& next_id);
+  std::uint32_t build(std::uint32_t* leaves, std::size_t count, std::uint32_t parent,
+                      const std::vector<std::uint32_t>& ids, std::size_t& next_id);
 
   std::size_t leaf_count_;
   std::vector<Node> nodes_;
@@ -71,7 +72,6 @@ class ClusterForest {
   std::vector<std::uint32_t> free_internal_;
   std::vector<std::uint32_t> scratch_;
   std::vector<std::uint32_t> stack_;
-  std::vector<std::uint32_t> ids_;  // rebuild: the tree's internal node ids, ascending
 };
 
 // The smallest circle enclosing two circles, grown by a tiny slack so that round-off can
