@@ -20,8 +20,6 @@ constexpr std::size_t kReservedEntriesPerCluster = 8;
 
 BroadPhase::BroadPhase(double box_size, double cell_size, std::size_t clusters)
     : box_size_(box_size), first_entry_(clusters, kNull) {
-  entries_.reserve(kReservedEntriesPerCluster * clusters);
-  free_entries_.reserve(2 * clusters);
   reset(cell_size);
 }
 
@@ -30,11 +28,15 @@ void BroadPhase::reset(double cell_size) {
   cells_per_side_ = static_cast<std::uint32_t>(per_side);
   cell_size_ = box_size_ / per_side;
   const std::size_t cells = static_cast<std::size_t>(cells_per_side_) * cells_per_side_;
-  cell_head_.assign(cells, kNull);
-  cell_stamp_.assign(cells, 0);
+  // Fresh arrays, not cleared ones: a cleared vector keeps every page it ever touched, and
+  // the first grid of a dense start (6.2 entries a cluster) would stay resident to the end.
+  cell_head_ = std::vector<std::uint32_t>(cells, kNull);
+  cell_stamp_ = std::vector<std::uint32_t>(cells, 0);
   cell_generation_ = 0;
-  entries_.clear();
-  free_entries_.clear();
+  entries_ = {};
+  entries_.reserve(kReservedEntriesPerCluster * first_entry_.size());
+  free_head_ = kNull;
+  free_count_ = 0;
   std::fill(first_entry_.begin(), first_entry_.end(), kNull);
 }
 
@@ -42,7 +44,8 @@ void BroadPhase::release() {
   cell_head_ = {};
   cell_stamp_ = {};
   entries_ = {};
-  free_entries_ = {};
+  free_head_ = kNull;
+  free_count_ = 0;
   first_entry_ = {};
   cells_per_side_ = 0;
 }
@@ -99,9 +102,10 @@ void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {
         if (cell_stamp_[cell] == stamp) continue;
         cell_stamp_[cell] = stamp;
         std::uint32_t e;
-        if (!free_entries_.empty()) {
-          e = free_entries_.back();
-          free_entries_.pop_back();
+        if (free_head_ != kNull) {
+          e = free_head_;
+          free_head_ = entries_[e].next_of_cluster;
+          --free_count_;
         } else {
           e = static_cast<std::uint32_t>(entries_.size());
           entries_.emplace_back();
@@ -118,15 +122,18 @@ void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {
 void BroadPhase::remove(std::uint32_t c) {
   std::uint32_t e = first_entry_[c];
   while (e != kNull) {
-    const Entry& entry = entries_[e];
+    Entry& entry = entries_[e];
     std::uint32_t* link = &cell_head_[entry.cell];
     while (*link != e) {
       if (*link == kNull) throw std::logic_error("broad phase: an entry is missing from its cell's list");
       link = &entries_[*link].next_in_cell;
     }
     *link = entry.next_in_cell;
-    free_entries_.push_back(e);
-    e = entry.next_of_cluster;
+    const std::uint32_t next = entry.next_of_cluster;
+    entry.next_of_cluster = free_head_;
+    free_head_ = e;
+    ++free_count_;
+    e = next;
   }
   first_entry_[c] = kNull;
 }
@@ -138,7 +145,8 @@ void BroadPhase::save(ArchiveWriter& out) const {
   out.vector(cell_head_);
   out.vector(cell_stamp_);
   out.vector(entries_);
-  out.vector(free_entries_);
+  out.value(free_head_);
+  out.value<std::uint64_t>(free_count_);
   out.vector(first_entry_);
 }
 
@@ -150,7 +158,8 @@ void BroadPhase::load(ArchiveReader& in) {
   in.vector(cell_head_);
   in.vector(cell_stamp_);
   in.vector(entries_);
-  in.vector(free_entries_);
+  in.value(free_head_);
+  free_count_ = static_cast<std::size_t>(in.value<std::uint64_t>());
   in.vector(first_entry_);
   const std::size_t cells = static_cast<std::size_t>(cells_per_side_) * cells_per_side_;
   if (cells_per_side_ == 0 || cell_head_.size() != cells || cell_stamp_.size() != cells ||
@@ -159,6 +168,12 @@ void BroadPhase::load(ArchiveReader& in) {
   auto bad = [&](std::uint32_t e) { return e != kNull && e >= entries_.size(); };
   for (const std::uint32_t e : cell_head_) if (bad(e)) throw ArchiveError("broad phase: bad cell entry");
   for (const std::uint32_t e : first_entry_) if (bad(e)) throw ArchiveError("broad phase: bad cluster entry");
+  // The free list must hold exactly free_count_ entries and end: a loop would hang insert().
+  std::size_t free_seen = 0;
+  for (std::uint32_t e = free_head_; e != kNull; e = entries_[e].next_of_cluster) {
+    if (bad(e) || ++free_seen > free_count_) throw ArchiveError("broad phase: bad free list");
+  }
+  if (free_seen != free_count_) throw ArchiveError("broad phase: bad free list");
   for (const Entry& e : entries_) {
     if (bad(e.next_in_cell) || bad(e.next_of_cluster) || e.cell >= cells || e.cluster >= clusters)
       throw ArchiveError("broad phase: bad entry");

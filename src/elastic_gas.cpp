@@ -618,7 +618,7 @@ ElasticGas::ElasticGas(ParticleState initial, SimulationOptions options) {
   if (initial.size() >= UINT32_MAX) throw std::invalid_argument("ElasticGas: too many particles");
   const std::int64_t cells = cells_per_axis_for(initial.box_size, initial.size());
   if (cells == 0) {
-    general_ = std::make_unique<Simulation>(initial, CollisionRule::elastic, std::move(options));
+    general_ = std::make_unique<Simulation>(std::move(initial), CollisionRule::elastic, std::move(options));
     return;
   }
   cells_ = std::make_unique<CellGas>(initial, std::move(options), cells);
@@ -629,12 +629,32 @@ ElasticGas::ElasticGas(ParticleState initial, SimulationOptions options) {
 ElasticGas::~ElasticGas() = default;
 
 StopReason ElasticGas::thermalize(std::uint32_t collisions) {
+  require_whole("thermalize");
   return cells_ ? cells_->thermalize(collisions) : general_->thermalize(collisions);
 }
 
 double ElasticGas::time() const { return cells_ ? cells_->now : general_->time(); }
 std::size_t ElasticGas::particle_count() const { return cells_ ? cells_->n : general_->particle_count(); }
 ParticleState ElasticGas::state() const { return cells_ ? cells_->state() : general_->state(); }
+
+ParticleState ElasticGas::take_state() {
+  require_whole("take_state");
+  if (!cells_) {
+    spent_ = true;
+    general_->release_predictions();
+    return general_->state();
+  }
+  // Only the disks and the input ids make the state.
+  cells_->queue = ParticleEventCalendar{};
+  cells_->cells = {};
+  cells_->best = {};
+  spent_ = true;
+  return cells_->state();
+}
+
+void ElasticGas::require_whole(const char* what) const {
+  if (spent_) throw std::logic_error(std::string("ElasticGas::") + what + " after take_state()");
+}
 const SimulationCounters& ElasticGas::counters() const { return cells_ ? cells_->counters : general_->counters(); }
 double ElasticGas::parallel_seconds() const { return cells_ ? 0.0 : general_->parallel_seconds(); }
 bool ElasticGas::uses_cell_list() const { return cells_ != nullptr; }
@@ -652,6 +672,7 @@ const std::vector<MergeRecord>& ElasticGas::collisions() const {
 }
 
 void ElasticGas::validate() const {
+  require_whole("validate");
   if (cells_) {
     cells_->validate();
   } else {
@@ -660,6 +681,7 @@ void ElasticGas::validate() const {
 }
 
 std::string ElasticGas::save() const {
+  require_whole("save");
   ArchiveWriter out;
   out.value(kFormat);
   if (cells_) {

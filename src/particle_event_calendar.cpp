@@ -17,6 +17,8 @@ constexpr std::size_t kMinRing = 16;
 // with a width that puts the earliest event at kRestartBucket.
 constexpr double kMaxBucket = 0x1p50;
 constexpr double kRestartBucket = 0x1p40;
+// The far heap is purged of stale entries once it holds more than max(this, n / 2).
+constexpr std::size_t kMinFarLimit = 1024;
 
 }  // namespace
 
@@ -37,6 +39,7 @@ void ParticleEventCalendar::start_over(std::size_t n, double earliest, std::size
   now_.clear();
   far_.clear();
   generation_.assign(n, 0);
+  far_limit_ = std::max<std::size_t>(kMinFarLimit, n / 2);
   // (Negative times, which the gas never makes, all fall into the current bucket.)
   current_ = finite > 0 && earliest > 0.0 ? static_cast<std::uint64_t>(bucket_of(earliest)) : 0;
 }
@@ -76,6 +79,12 @@ void ParticleEventCalendar::take_far() {
     far_.pop_back();
     if (live(q)) place(q);
   }
+}
+
+void ParticleEventCalendar::drop_stale_far() {
+  std::erase_if(far_, [this](const Queued& q) { return !live(q); });
+  std::make_heap(far_.begin(), far_.end(), later);
+  far_limit_ = std::max(far_limit_, 2 * far_.size());
 }
 
 void ParticleEventCalendar::drain(std::uint64_t bucket) {

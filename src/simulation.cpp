@@ -109,7 +109,8 @@ struct Simulation::Engine {
     prepare_snapshot_marks();
   }
 
-  // Every particle its own cluster, then every cluster predicted.
+  // Every particle its own cluster; predict_all() follows (once the caller has freed the
+  // initial state, which the engine no longer needs).
   Engine(const ParticleState& initial, CollisionRule rule_, SimulationOptions options_)
       : Engine(initial.size(), initial.box_size, rule_, std::move(options_), Unpredicted{}) {
     for (std::uint32_t p = 0; p < n; ++p) {
@@ -123,7 +124,6 @@ struct Simulation::Engine {
     size_squared_sum = n;
     clusters_at_grid = live;
     queue.reserve(kReservedEventsPerParticle * n);
-    predict_all();
   }
 
   void save(ArchiveWriter& out) const {
@@ -285,16 +285,18 @@ struct Simulation::Engine {
       std::erase_if(candidates, [&](std::uint32_t b) {
         return b < a && in_batch(b);  // the query leaves a itself out
       });
-      earliest_contact = kNever;
+      found_contacts.clear();
       predict_candidates(a);
-      shorten_window(a);
+      shorten_window(a, earliest_of(found_contacts));
+      push_within_window(a, found_contacts);
       push_refresh(a);
     }
   }
 
-  void push_contact(const Event& e) {
-    queue.push(e);
-    earliest_contact = std::min(earliest_contact, e.time);
+  static double earliest_of(std::span<const Event> contacts) {
+    double earliest = kNever;
+    for (const Event& e : contacts) earliest = std::min(earliest, e.time);
+    return earliest;
   }
 
   // A cluster with a contact soon gets a window of a few times that delay: the refresh then
@@ -302,10 +304,24 @@ struct Simulation::Engine {
   // do not pile up in dense gases (at nu = 0.78 they were 90 % of the memory). Shrinking is
   // safe: the swept boxes already in the grid cover the shorter window, and pairs predicted
   // over the longer one found real contacts.
-  void shorten_window(std::uint32_t a) {
-    if (earliest_contact == kNever) return;
-    const double end = now + kWindowPerContactDelay * (earliest_contact - now);
+  void shorten_window(std::uint32_t a, double earliest) {
+    if (earliest == kNever) return;
+    const double end = now + kWindowPerContactDelay * (earliest - now);
     if (end < motion[a].window_end) motion[a].window_end = end;
+  }
+
+  // Pushes the contacts of `a` that come no later than its (shortened) window's end. Those
+  // after it are left out, and that is exact: `a` is refreshed at its window's end, before
+  // such a contact, or merges before that, and either way is re-predicted. Take the last
+  // window opening of the pair before its first contact t*: the other cluster's window then
+  // holds t* (else it would reopen before t*), so that opening's prediction finds t*; and
+  // t* is within the opener's shortened window (else it would reopen again before t*), so
+  // the contact is pushed there. Leaving them out keeps the queue to the contacts that come
+  // soon: a dense start found 4.5 per particle within the full windows.
+  void push_within_window(std::uint32_t a, std::span<const Event> contacts) {
+    for (const Event& e : contacts) {
+      if (e.time <= motion[a].window_end) queue.push(e);
+    }
   }
 
   void push_refresh(std::uint32_t a) {
@@ -332,7 +348,7 @@ struct Simulation::Engine {
         for (std::size_t i = r.begin(); i != r.end(); ++i) slots[i].found = predict_pair(a, candidates[i], local, slots[i].event);
       });
       for (std::size_t i = 0; i < k; ++i) {
-        if (slots[i].found) push_contact(slots[i].event);
+        if (slots[i].found) found_contacts.push_back(slots[i].event);
       }
       parallel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       ++counters.parallel_predictions;
@@ -340,7 +356,7 @@ struct Simulation::Engine {
     }
     Event e;
     for (const std::uint32_t b : candidates) {
-      if (predict_pair(a, b, scratch, e)) push_contact(e);
+      if (predict_pair(a, b, scratch, e)) found_contacts.push_back(e);
     }
   }
 
@@ -374,36 +390,68 @@ struct Simulation::Engine {
     return true;
   }
 
-  // Every cluster against every candidate at once (the start of a phase), in fixed chunks
-  // of clusters whose events are pushed in chunk order. The chunks run in waves of
-  // kInitialWave, each pushed before the next is predicted, instead of holding every initial
-  // event (1.4 per particle at nu = 0.078, 4.5 at 0.78) beside the queue at once.
+  // Every cluster against every candidate at once (the start of a phase), in two passes.
+  // The first finds each cluster's earliest contact over all its candidates and shortens its
+  // window (as repredict() does); the second predicts each pair once over the shortened
+  // windows, so only contacts within both are pushed (exact, see push_within_window()): a
+  // dense start found 4.5 contacts per particle within the full windows. Both passes run in
+  // fixed chunks of clusters; the second's events are pushed in chunk order, in waves of
+  // kInitialWave chunks, each pushed before the next is predicted, instead of holding every
+  // initial event beside the queue at once.
   void predict_all() {
     for (std::uint32_t c = 0; c < n; ++c) open_window(c);
     const auto t0 = std::chrono::steady_clock::now();
     const std::size_t chunks = (n + kInitialChunk - 1) / kInitialChunk;
-    std::vector<std::vector<Event>> events(std::min(chunks, kInitialWave));
-    for (std::size_t wave = 0; wave < chunks; wave += kInitialWave) {
-      const std::size_t wave_end = std::min(chunks, wave + kInitialWave);
-      tbb::parallel_for(tbb::blocked_range<std::size_t>(wave, wave_end, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    // Calls visit(chunk, a, candidates of a, scratch) for every cluster a, chunks [from, to).
+    const auto for_each_cluster = [&](std::size_t from, std::size_t to, auto&& visit) {
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(from, to, 1), [&](const tbb::blocked_range<std::size_t>& r) {
         NarrowPhaseScratch& local = thread_scratch.local();
         std::vector<std::uint32_t> found;
         std::vector<Box> own;
         std::vector<std::uint32_t> own_stack;
         for (std::size_t chunk = r.begin(); chunk != r.end(); ++chunk) {
-          std::vector<Event>& out = events[chunk - wave];
-          out.clear();
           const auto first = static_cast<std::uint32_t>(chunk * kInitialChunk);
           const auto last = static_cast<std::uint32_t>(std::min<std::size_t>(n, first + kInitialChunk));
           for (std::uint32_t a = first; a < last; ++a) {
             footprint_into(a, now, motion[a].window_end, own, own_stack);
             found.clear();
             grid.query(own, found, a);
-            Event e;
-            for (const std::uint32_t b : found) {
-              if (b > a && predict_pair(a, b, local, e)) out.push_back(e);
-            }
+            visit(chunk, a, std::span<const std::uint32_t>(found), local);
           }
+        }
+      });
+    };
+    {
+      // Pass 1 reads every window, so the shortened ends wait here until it is done.
+      std::vector<double> window_end(n);
+      for_each_cluster(0, chunks, [&](std::size_t, std::uint32_t a, std::span<const std::uint32_t> found,
+                                      NarrowPhaseScratch& local) {
+        double earliest = kNever;
+        Event e;
+        for (const std::uint32_t b : found) {
+          if (predict_pair(a, b, local, e)) earliest = std::min(earliest, e.time);
+        }
+        window_end[a] = earliest == kNever ? motion[a].window_end
+                                           : std::min(motion[a].window_end, now + kWindowPerContactDelay * (earliest - now));
+      });
+      for (std::uint32_t c = 0; c < n; ++c) motion[c].window_end = window_end[c];
+    }
+    // The grid again, from the shortened windows' boxes, in fresh arrays: a dense start's
+    // full windows held 6.2 entries a cluster (99 MB at N = 10^6), the shortened ones fewer.
+    grid.reset(grid.cell_size());
+    for (std::uint32_t c = 0; c < n; ++c) {
+      footprint(c, now, motion[c].window_end);
+      grid.insert(c, boxes);
+    }
+    std::vector<std::vector<Event>> events(std::min(chunks, kInitialWave));
+    for (std::size_t wave = 0; wave < chunks; wave += kInitialWave) {
+      const std::size_t wave_end = std::min(chunks, wave + kInitialWave);
+      for (std::size_t chunk = wave; chunk < wave_end; ++chunk) events[chunk - wave].clear();
+      for_each_cluster(wave, wave_end, [&](std::size_t chunk, std::uint32_t a, std::span<const std::uint32_t> found,
+                                           NarrowPhaseScratch& local) {
+        Event e;
+        for (const std::uint32_t b : found) {
+          if (b > a && predict_pair(a, b, local, e)) events[chunk - wave].push_back(e);
         }
       });
       for (std::size_t chunk = wave; chunk < wave_end; ++chunk) {
@@ -487,9 +535,12 @@ struct Simulation::Engine {
     repredict(changed);
   }
 
-  // Re-grids for the current number of clusters; windows and events stay as they are.
+  // Re-grids for the current number of clusters; windows stay as they are. The queue
+  // drops its stale events and the pages they held: the dense start's queue is the largest
+  // it gets, and its pages would otherwise stay resident to the end.
   void rebuild_grid() {
     clusters_at_grid = live;
+    counters.dropped_stale_events += queue.drop_stale([this](const Event& e) { return stale(e); });
     const double cell = target_cell_size(live);
     if (cell <= grid.cell_size()) return;
     ++counters.grid_rebuilds;
@@ -724,7 +775,7 @@ struct Simulation::Engine {
   std::vector<Box> boxes;
   std::vector<std::uint32_t> stack;
   std::vector<std::uint32_t> candidates;
-  double earliest_contact = kNever;  // of the cluster being re-predicted
+  std::vector<Event> found_contacts;  // of the cluster being re-predicted, in candidate order
   struct Slot {
     Event event;
     bool found;
@@ -810,10 +861,14 @@ void Simulation::Engine::validate() const {
   }
 }
 
-Simulation::Simulation(const ParticleState& initial, CollisionRule rule, SimulationOptions options) {
+Simulation::Simulation(ParticleState initial, CollisionRule rule, SimulationOptions options) {
   if (initial.size() == 0) throw std::invalid_argument("a simulation needs at least one particle");
   if (initial.size() >= kNull) throw std::invalid_argument("too many particles");
   engine_ = std::make_unique<Engine>(initial, rule, std::move(options));
+  // Freed before the initial prediction, which is where a dense start's memory peaks: with
+  // the state beside it, an N = 10^6, nu = 0.78 run peaked 32 MB higher.
+  initial = ParticleState{};
+  engine_->predict_all();
 }
 
 Simulation::~Simulation() = default;
@@ -907,6 +962,7 @@ void Simulation::release_predictions() {
   e.queue = EventQueue{};
   e.grid.release();
   e.slots = {};
+  e.found_contacts = {};
   e.candidates = {};
   e.boxes = {};
   e.stack = {};
@@ -915,7 +971,8 @@ void Simulation::release_predictions() {
 namespace {
 // 2: TimeSample gained weight_average_cluster_size. 3: cluster-tree nodes are 40 bytes (no
 // padding; a format-2 file read as 3 would be garbage).
-constexpr std::uint32_t kStateFormat = 3;
+// 4: the broad phase's free entries are a list through the entries (a head and a count).
+constexpr std::uint32_t kStateFormat = 4;
 }
 
 std::string Simulation::save() const {

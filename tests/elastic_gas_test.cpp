@@ -176,6 +176,25 @@ TEST(ElasticGas, SaveAndLoadContinueBitForBit) {
   }
 }
 
+// take_state() gives state() and frees the rest: on either engine the gas is then spent.
+TEST(ElasticGas, TakeStateIsTheStateAndSpendsTheGas) {
+  for (const ParticleState& start : {random_scene(800, 0.3, 4), random_scene(12, 0.5, 2)}) {
+    ElasticGas gas(start);
+    ASSERT_EQ(gas.thermalize(3), StopReason::done);
+    const ParticleState before = gas.state();
+    const ParticleState taken = gas.take_state();
+    ASSERT_EQ(taken.size(), before.size());
+    EXPECT_EQ(taken.box_size, before.box_size);
+    for (std::size_t p = 0; p < taken.size(); ++p) {
+      ASSERT_EQ(taken.position[p], before.position[p]) << p;
+      ASSERT_EQ(taken.velocity[p], before.velocity[p]) << p;
+    }
+    EXPECT_THROW(gas.thermalize(4), std::logic_error);
+    EXPECT_THROW(gas.save(), std::logic_error);
+    EXPECT_THROW(gas.take_state(), std::logic_error);
+  }
+}
+
 TEST(ElasticGas, DamagedStatesAreErrors) {
   ElasticGas gas(random_scene(200, 0.1, 3));
   const std::string saved = gas.save();

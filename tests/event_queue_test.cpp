@@ -40,5 +40,45 @@ TEST(EventQueue, SimultaneousEventsFollowTheTotalOrder) {
   EXPECT_EQ(e.kind, EventKind::refresh);  // contacts before refreshes at the same time
 }
 
+// Dropping stale events (here: odd version_a) leaves the others to pop in the same order.
+TEST(EventQueue, DropStaleKeepsTheOrderOfTheRest) {
+  EventQueue q, kept;
+  q.reserve(4096);
+  std::mt19937_64 rng(3);
+  std::size_t stale = 0;
+  for (int i = 0; i < 3000; ++i) {
+    Event e = contact(static_cast<double>(rng() % 500), rng() % 7, 7 + rng() % 7, rng() % 5, rng() % 5);
+    e.version_a = static_cast<std::uint32_t>(rng() % 2);
+    q.push(e);
+    if (e.version_a == 1) {
+      ++stale;
+    } else {
+      kept.push(e);
+    }
+    if (i == 1000) {  // pops before the drop as well
+      for (int k = 0; k < 100; ++k) {
+        const Event x = q.pop();
+        if (x.version_a == 1) {
+          --stale;
+        } else {
+          const Event y = kept.pop();
+          ASSERT_EQ(x.time, y.time);
+        }
+      }
+    }
+  }
+  EXPECT_EQ(q.drop_stale([](const Event& e) { return e.version_a == 1; }), stale);
+  ASSERT_EQ(q.size(), kept.size());
+  while (!q.empty()) {
+    const Event x = q.pop(), y = kept.pop();
+    ASSERT_EQ(x.time, y.time);
+    ASSERT_EQ(x.cluster_a, y.cluster_a);
+    ASSERT_EQ(x.cluster_b, y.cluster_b);
+    ASSERT_EQ(x.particle_a, y.particle_a);
+    ASSERT_EQ(x.particle_b, y.particle_b);
+    ASSERT_EQ(x.version_a, 0u);
+  }
+}
+
 }  // namespace
 }  // namespace fractal

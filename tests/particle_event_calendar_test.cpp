@@ -95,6 +95,39 @@ TEST(ParticleEventCalendar, TopIsTheEarliestLiveEventThroughTheEventLoopsUpdates
   }
 }
 
+// Far events replaced again and again (as in a dense gas) leave stale entries in the far
+// heap; it drops them once it holds more than 1024 (for n <= 2048), and the order holds.
+TEST(ParticleEventCalendar, ReplacedFarEventsAreDroppedAndTheOrderHolds) {
+  const std::uint32_t n = 40;
+  std::mt19937_64 rng(11);
+  std::vector<Entry> current(n);
+  for (std::uint32_t p = 0; p < n; ++p) current[p] = {static_cast<double>(p % 4), p, Entry::kNoPartner};
+  ParticleEventCalendar calendar;
+  calendar.assign(current);
+  std::size_t most_far = 0;
+  double now = 0.0;
+  for (int step = 0; step < 20000; ++step) {
+    expect_top(calendar, current, "far", step);
+    if (step % 997 == 0) calendar.validate();
+    // Particles 0 to 9 always hold near events, so the top never jumps to the far ones.
+    const auto p = static_cast<std::uint32_t>(10 + rng() % (n - 10));
+    if (rng() % 8 == 0) {
+      // Now and then the top comes due and its owner gets a near event.
+      const Entry top = calendar.top();
+      now = top.time;
+      current[top.owner] = {now + static_cast<double>(rng() % 4), top.owner, Entry::kNoPartner};
+      calendar.update(current[top.owner]);
+    } else {
+      current[p] = {now + 1e6 + static_cast<double>(rng() % 1000), p, Entry::kNoPartner};
+      calendar.update(current[p]);
+    }
+    most_far = std::max(most_far, calendar.far_entries());
+  }
+  calendar.validate();
+  EXPECT_LE(most_far, 1025u);  // about 17 500 far updates went in
+  EXPECT_GT(most_far, 500u);
+}
+
 TEST(ParticleEventCalendar, RunnerUpIsAnotherEntryOfTheCurrentBucket) {
   const std::uint32_t n = 200;
   std::vector<Entry> current(n);

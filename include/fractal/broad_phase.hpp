@@ -45,7 +45,7 @@ class BroadPhase {
   // cells: skipping it keeps the list to sort short, 11 % of a re-prediction at S = 10^4.)
   void query(std::span<const Box> boxes, std::vector<std::uint32_t>& out, std::uint32_t except = kNull) const;
 
-  std::size_t entry_count() const { return entries_.size() - free_entries_.size(); }
+  std::size_t entry_count() const { return entries_.size() - free_count_; }
 
   // Frees all memory; the grid is unusable afterwards (for an engine that has finished).
   void release();
@@ -57,7 +57,9 @@ class BroadPhase {
  private:
   // 16 bytes. The cell lists are singly linked: a removal walks its cell's list (the few
   // clusters a query of that cell returns anyway) instead of every entry carrying a back
-  // link (4 bytes of 20, about 15 MB at N = 10^6).
+  // link (4 bytes of 20, about 15 MB at N = 10^6). A free entry is linked into the free
+  // list through next_of_cluster (a separate list of free ids was 4 bytes per entry more:
+  // 25 bytes a particle in a dense start).
   struct Entry {
     std::uint32_t cluster;
     std::uint32_t cell;
@@ -78,7 +80,8 @@ class BroadPhase {
   std::vector<std::uint32_t> cell_head_;
   std::vector<std::uint32_t> cell_stamp_;
   std::vector<Entry> entries_;
-  std::vector<std::uint32_t> free_entries_;
+  std::uint32_t free_head_ = kNull;  // the most recently freed entry
+  std::size_t free_count_ = 0;
   std::vector<std::uint32_t> first_entry_;  // per cluster
   std::uint32_t cell_generation_ = 0;
 };

@@ -37,6 +37,11 @@ class ElasticGas {
   std::size_t particle_count() const;
   // Positions wrapped into [0, L) and velocities at the current time.
   ParticleState state() const;
+  // The same state, made after freeing everything else the gas holds (the event list and
+  // the cells: a dense gas's largest parts), so that state and gas are never both whole.
+  // The gas is spent afterwards: thermalize(), validate(), save() and take_state() then
+  // throw std::logic_error.
+  ParticleState take_state();
   const SimulationCounters& counters() const;  // refreshes count cell crossings
   double parallel_seconds() const;
   double kinetic_energy() const;
@@ -54,6 +59,8 @@ class ElasticGas {
 
  private:
   ElasticGas() = default;
+  void require_whole(const char* what) const;
+  bool spent_ = false;
   std::unique_ptr<CellGas> cells_;
   std::unique_ptr<Simulation> general_;
 };

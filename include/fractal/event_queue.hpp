@@ -8,6 +8,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "fractal/release_pages.hpp"
+
 namespace fractal {
 
 // Contacts before refreshes at the same time: a refresh never hides a contact at its instant.
@@ -64,9 +66,32 @@ class EventQueue {
     const Event top = heap_.front();
     const Event last = heap_.back();
     heap_.pop_back();
+    if (!heap_.empty()) sift_down(0, last);
+    return top;
+  }
+
+  // Drops every event for which stale(event) holds, in place, and gives the pages beyond
+  // the remaining events back to the system (a vector keeps every page it ever touched; a
+  // copy into a smaller array would hold both at once). Returns how many were dropped. The
+  // order of later pops is unchanged: it is the total order of precedes(), whatever the
+  // layout of the heap.
+  template <class Stale>
+  std::size_t drop_stale(Stale&& stale) {
+    const std::size_t dropped = std::erase_if(heap_, stale);
+    // Floyd's heap construction: sift every parent down, the last first.
+    for (std::size_t i = heap_.size() / kArity + 1; i-- > 0;) {
+      if (i < heap_.size()) sift_down(i, heap_[i]);
+    }
+    release_pages_after(heap_.data() + heap_.size(), heap_.data() + heap_.capacity());
+    return dropped;
+  }
+
+ private:
+  static constexpr std::size_t kArity = 4;
+
+  // Puts e at hole i or below it, moving earlier children up.
+  void sift_down(std::size_t i, const Event e) {
     const std::size_t n = heap_.size();
-    if (n == 0) return top;
-    std::size_t i = 0;
     while (true) {
       const std::size_t first = kArity * i + 1;
       if (first >= n) break;
@@ -75,16 +100,12 @@ class EventQueue {
       for (std::size_t c = first + 1; c < end; ++c) {
         if (precedes(heap_[c], heap_[best])) best = c;
       }
-      if (!precedes(heap_[best], last)) break;
+      if (!precedes(heap_[best], e)) break;
       heap_[i] = heap_[best];
       i = best;
     }
-    heap_[i] = last;
-    return top;
+    heap_[i] = e;
   }
-
- private:
-  static constexpr std::size_t kArity = 4;
   std::vector<Event> heap_;
 };
 

@@ -65,11 +65,14 @@ class ParticleEventCalendar {
   void update(const Entry& e) {
     const std::uint32_t g = ++generation_[e.owner];
     place({e, g});
+    if (far_.size() > far_limit_) drop_stale_far();
     settle();
   }
 
   // Each particle's live event, in particle order (O(size), for checks).
   std::vector<Entry> events() const;
+  // Entries (live or stale) in the far heap, for checks.
+  std::size_t far_entries() const { return far_.size(); }
   void validate() const;
 
  private:
@@ -160,6 +163,7 @@ class ParticleEventCalendar {
   void start_over(std::size_t n, double earliest, std::size_t finite, double horizon);
   bool advance();
   void drain(std::uint64_t bucket);
+  void drop_stale_far();
   void take_far();
 
   double width_ = 1.0;
@@ -181,6 +185,11 @@ class ParticleEventCalendar {
   std::uint32_t free_ = kNoChunk;      // reusable chunks, most recently drained first
   std::vector<Queued> now_;            // heap of the current bucket
   std::vector<Queued> far_;            // heap of events beyond the ring
+  // far_ drops its stale entries when it grows past this: a replaced far event stays until
+  // the ring reaches its time, and in a dense gas (N = 10^6, nu = 0.78) far_ grew by 0.07
+  // entries an event, 34 MB by the end. The limit doubles when most of far_ is live, so
+  // the purges cost O(1) an update.
+  std::size_t far_limit_ = 0;
   std::vector<std::uint32_t> generation_;
   Entry sentinel_{std::numeric_limits<double>::infinity(), kNoPartner, kNoPartner};
 };

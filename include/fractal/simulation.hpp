@@ -42,6 +42,7 @@ struct SimulationCounters {
   std::uint64_t node_pairs = 0;        // narrow-phase node pairs visited
   std::uint64_t grid_rebuilds = 0;
   std::uint64_t parallel_predictions = 0;  // re-predictions run on the task pool
+  std::uint64_t dropped_stale_events = 0;  // stale, dropped from the queue unpopped (grid rebuilds)
 };
 
 struct TimeSample {
@@ -106,7 +107,8 @@ struct SimulationOptions {
 
 class Simulation {
  public:
-  Simulation(const ParticleState& initial, CollisionRule rule, SimulationOptions options = {});
+  // The state is taken by value (move it in): it is freed before the initial prediction.
+  Simulation(ParticleState initial, CollisionRule rule, SimulationOptions options = {});
   ~Simulation();
   Simulation(const Simulation&) = delete;
   Simulation& operator=(const Simulation&) = delete;

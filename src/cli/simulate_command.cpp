@@ -43,7 +43,8 @@ nlohmann::json to_json(const SimulationCounters& c) {
           {"elastic_collisions", c.elastic_collisions}, {"merges", c.merges},
           {"refreshes", c.refreshes},     {"predictions", c.predictions},
           {"candidate_pairs", c.candidate_pairs}, {"node_pairs", c.node_pairs},
-          {"grid_rebuilds", c.grid_rebuilds}, {"parallel_predictions", c.parallel_predictions}};
+          {"grid_rebuilds", c.grid_rebuilds}, {"parallel_predictions", c.parallel_predictions},
+          {"dropped_stale_events", c.dropped_stale_events}};
 }
 
 // Peak memory per particle, measured (bench/RESULTS.md: 300 bytes at N = 10^6, nu = 0.0078;
@@ -150,7 +151,7 @@ void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progr
     std::fprintf(stderr, "fractal-ed: warning: thermalization ended early (%s): not every particle collided %u times\n",
                  to_string(r.thermal_stop), o.thermalize_collisions);
   }
-  ParticleState final_state = r.gas->state();
+  ParticleState final_state = r.gas->take_state();  // its event list and cells freed first
   r.gas.reset();  // before the reordered copy: one state beside the gas at most
   r.initial = restored(final_state, r.order);
   r.order = {};  // freed, not only emptied: 4 bytes a particle at the peak
@@ -195,8 +196,9 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
   const auto t1 = Clock::now();
   SimulationOptions options = aggregation_options(o, r, progress);
   options.progress = report;
-  r.sim = std::make_unique<Simulation>(r.initial, CollisionRule::sticking, options);
-  r.initial = ParticleState{};  // written out already; the engine holds the state now
+  // Written out already: the engine takes the state and frees it before its first prediction.
+  r.sim = std::make_unique<Simulation>(std::move(r.initial), CollisionRule::sticking, options);
+  r.initial = ParticleState{};
   r.stop = r.sim->aggregate();
   progress.finish_phase();
   r.aggregate_seconds = seconds_since(t1);
@@ -413,7 +415,8 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
                                {"elastic_collisions", &tc.elastic_collisions}, {"merges", &tc.merges},
                                {"refreshes", &tc.refreshes}, {"predictions", &tc.predictions},
                                {"candidate_pairs", &tc.candidate_pairs}, {"node_pairs", &tc.node_pairs},
-                               {"grid_rebuilds", &tc.grid_rebuilds}, {"parallel_predictions", &tc.parallel_predictions}}) {
+                               {"grid_rebuilds", &tc.grid_rebuilds}, {"parallel_predictions", &tc.parallel_predictions},
+                               {"dropped_stale_events", &tc.dropped_stale_events}}) {
       *field = t.at(name).get<std::uint64_t>();
     }
   } catch (const nlohmann::json::exception& e) {
