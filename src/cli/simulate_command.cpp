@@ -47,8 +47,8 @@ nlohmann::json to_json(const SimulationCounters& c) {
           {"dropped_stale_events", c.dropped_stale_events}};
 }
 
-// Peak memory per particle, measured (bench/RESULTS.md: 300 bytes at N = 10^6, nu = 0.0078;
-// about 450 at nu = 0.78, where the event queue holds 4.5 contacts per particle) with a margin.
+// Peak memory per particle, measured (bench/RESULTS.md: under 300 bytes at N = 10^6 for
+// nu = 0.0078 and 0.078, about 320 at nu = 0.78) with a margin.
 constexpr double kBytesPerParticle = 700.0;
 
 // Refuses, before allocating anything, a run that cannot fit in this machine's memory.
