@@ -72,11 +72,11 @@ void BM_EventQueuePushPop(benchmark::State& state) {
   EventQueue q;
   q.reserve(n);
   double now = 0.0;
-  for (std::size_t i = 0; i < n; ++i) q.push({u(rng), 1, 2, 0, 0, 0, 0, EventKind::contact});
+  for (std::size_t i = 0; i < n; ++i) q.push({u(rng), 1, 2, 0, 0, 0, 0, 0, 0, EventKind::contact});
   for (auto _ : state) {  // hold model: pop the earliest, push one later event
     const Event e = q.pop();
     now = e.time;
-    q.push({now + u(rng), 1, 2, 0, 0, 0, 0, EventKind::contact});
+    q.push({now + u(rng), 1, 2, 0, 0, 0, 0, 0, 0, EventKind::contact});
   }
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }

@@ -29,7 +29,8 @@ namespace fractal {
 
 namespace {
 constexpr std::uint32_t kNull = UINT32_MAX;
-constexpr std::uint32_t kVersionMask = 0xFFFFFF;  // Event::version_b has 24 bits
+constexpr std::uint32_t kVersionMask = 0xFFFFFF;     // Event::version_b has 24 bits
+constexpr std::uint32_t kVersionMaskA = 0x3FFFFFFF;  // Event::version_a has 30 bits
 // Cell side in units of the mean cluster spacing L / sqrt(M), and the smallest cell side.
 constexpr double kCellsPerSpacing = 1.0;
 constexpr double kMinCellSize = 1.0;
@@ -289,7 +290,6 @@ struct Simulation::Engine {
       predict_candidates(a);
       shorten_window(a, earliest_of(found_contacts));
       push_within_window(a, found_contacts);
-      push_refresh(a);
     }
   }
 
@@ -318,15 +318,60 @@ struct Simulation::Engine {
   // t* is within the opener's shortened window (else it would reopen again before t*), so
   // the contact is pushed there. Leaving them out keeps the queue to the contacts that come
   // soon: a dense start found 4.5 per particle within the full windows.
-  void push_within_window(std::uint32_t a, std::span<const Event> contacts) {
+  //
+  // The earliest of them (first in the queue's order) carries a's refresh (see
+  // carry_refresh()); with none, the refresh is pushed now.
+  void push_within_window(std::uint32_t a, std::span<Event> contacts) {
+    Event* earliest = nullptr;
+    for (Event& e : contacts) {
+      if (e.time <= motion[a].window_end && (earliest == nullptr || precedes(e, *earliest))) earliest = &e;
+    }
+    if (earliest == nullptr) {
+      push_refresh(a);
+    } else {
+      carry_refresh(*earliest, a);
+    }
     for (const Event& e : contacts) {
       if (e.time <= motion[a].window_end) queue.push(e);
     }
   }
 
+  // A cluster's refresh rides on its earliest contact instead of waiting in the queue from
+  // the start (a dense start held one per cluster, 32 MB at N = 10^6, nearly all of them
+  // stale before they came due). When the contact comes due live, the cluster merges (or
+  // collides) and is re-predicted anyway; when it comes due stale and the cluster is
+  // unchanged (same version: same window), refresh_carried() pushes the refresh, whose time
+  // (the window's end) is no earlier than the contact's. Either way the refresh is in the
+  // queue before its time, so the events that come due are the same as with the refresh
+  // pushed at once.
+  void carry_refresh(Event& e, std::uint32_t c) {
+    if (e.cluster_a == c) {
+      e.refresh_a = 1;
+    } else {
+      e.refresh_b = 1;
+    }
+  }
+
+  // The refreshes a stale contact carries for clusters still unchanged since it was
+  // predicted (calls f(cluster) for each).
+  template <class F>
+  void for_each_carried_refresh(const Event& e, F&& f) const {
+    if (e.refresh_a && motion[e.cluster_a].size != 0 && (motion[e.cluster_a].version & kVersionMaskA) == e.version_a) {
+      f(e.cluster_a);
+    }
+    if (e.refresh_b && motion[e.cluster_b].size != 0 && (motion[e.cluster_b].version & kVersionMask) == e.version_b) {
+      f(e.cluster_b);
+    }
+  }
+  bool carries_live_refresh(const Event& e) const {
+    bool any = false;
+    for_each_carried_refresh(e, [&](std::uint32_t) { any = true; });
+    return any;
+  }
+
   void push_refresh(std::uint32_t a) {
     if (std::isfinite(motion[a].window_end)) {
-      queue.push({motion[a].window_end, a, kNull, kNull, kNull, motion[a].version, 0, EventKind::refresh});
+      queue.push({motion[a].window_end, a, kNull, kNull, kNull, motion[a].version & kVersionMaskA, 0, 0, 0, EventKind::refresh});
     }
   }
 
@@ -385,8 +430,8 @@ struct Simulation::Engine {
     const bool a_first = a < b;
     const std::uint32_t lo = a_first ? a : b, hi = a_first ? b : a;
     out = {now + contact.time, lo, hi, a_first ? contact.particle_a : contact.particle_b,
-           a_first ? contact.particle_b : contact.particle_a, motion[lo].version,
-           motion[hi].version & kVersionMask, EventKind::contact};
+           a_first ? contact.particle_b : contact.particle_a, motion[lo].version & kVersionMaskA,
+           0, 0, motion[hi].version & kVersionMask, EventKind::contact};
     return true;
   }
 
@@ -458,13 +503,34 @@ struct Simulation::Engine {
         for (const Event& e : events[chunk - wave]) queue.push(e);
       }
     }
-    for (std::uint32_t c = 0; c < n; ++c) push_refresh(c);
+    attach_initial_refreshes();
     counters.predictions += n;
     parallel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
 
+  // After the initial pushes: each cluster's earliest contact in the queue carries its
+  // refresh (the flags are not part of the order, so the heap stays a heap); a cluster with
+  // none gets its refresh pushed.
+  void attach_initial_refreshes() {
+    std::vector<std::uint32_t> earliest(n, kNull);  // index into the heap
+    const std::vector<Event>& heap = queue.heap();
+    for (std::uint32_t i = 0; i < heap.size(); ++i) {
+      const Event& e = heap[i];
+      if (e.kind != EventKind::contact) continue;
+      for (const std::uint32_t c : {e.cluster_a, e.cluster_b}) {
+        if (earliest[c] == kNull || precedes(e, heap[earliest[c]])) earliest[c] = i;
+      }
+    }
+    for (std::uint32_t c = 0; c < n; ++c) {
+      if (earliest[c] != kNull) queue.modify_unordered(earliest[c], [&](Event& e) { carry_refresh(e, c); });
+    }
+    for (std::uint32_t c = 0; c < n; ++c) {
+      if (earliest[c] == kNull) push_refresh(c);
+    }
+  }
+
   bool stale(const Event& e) const {
-    if (motion[e.cluster_a].size == 0 || motion[e.cluster_a].version != e.version_a) return true;
+    if (motion[e.cluster_a].size == 0 || (motion[e.cluster_a].version & kVersionMaskA) != e.version_a) return true;
     if (e.kind == EventKind::refresh) return false;
     return motion[e.cluster_b].size == 0 || (motion[e.cluster_b].version & kVersionMask) != e.version_b;
   }
@@ -540,7 +606,8 @@ struct Simulation::Engine {
   // it gets, and its pages would otherwise stay resident to the end.
   void rebuild_grid() {
     clusters_at_grid = live;
-    counters.dropped_stale_events += queue.drop_stale([this](const Event& e) { return stale(e); });
+    counters.dropped_stale_events +=
+        queue.drop_stale([this](const Event& e) { return stale(e) && !carries_live_refresh(e); });
     const double cell = target_cell_size(live);
     if (cell <= grid.cell_size()) return;
     ++counters.grid_rebuilds;
@@ -675,6 +742,7 @@ struct Simulation::Engine {
       }
       if (stale(e)) {
         ++counters.stale_events;
+        if (e.kind == EventKind::contact) for_each_carried_refresh(e, [this](std::uint32_t c) { push_refresh(c); });
         continue;
       }
       if (rule == CollisionRule::sticking) sample_until(e.time);
@@ -972,7 +1040,8 @@ namespace {
 // 2: TimeSample gained weight_average_cluster_size. 3: cluster-tree nodes are 40 bytes (no
 // padding; a format-2 file read as 3 would be garbage).
 // 4: the broad phase's free entries are a list through the entries (a head and a count).
-constexpr std::uint32_t kStateFormat = 4;
+// 5: events carry their clusters' refreshes (Event::refresh_a/b; version_a has 30 bits).
+constexpr std::uint32_t kStateFormat = 5;
 }
 
 std::string Simulation::save() const {

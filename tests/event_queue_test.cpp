@@ -10,7 +10,7 @@ namespace fractal {
 namespace {
 
 Event contact(double t, std::uint32_t a, std::uint32_t b, std::uint32_t pa = 0, std::uint32_t pb = 0) {
-  return {t, a, b, pa, pb, 0, 0, EventKind::contact};
+  return {t, a, b, pa, pb, 0, 0, 0, 0, EventKind::contact};
 }
 
 TEST(EventQueue, PopsInTimeOrder) {
@@ -27,7 +27,7 @@ TEST(EventQueue, PopsInTimeOrder) {
 
 TEST(EventQueue, SimultaneousEventsFollowTheTotalOrder) {
   EventQueue q;
-  q.push({1.0, 0, UINT32_MAX, 0, 0, 0, 0, EventKind::refresh});
+  q.push({1.0, 0, UINT32_MAX, 0, 0, 0, 0, 0, 0, EventKind::refresh});
   q.push(contact(1.0, 3, 9, 5, 6));
   q.push(contact(1.0, 3, 4, 8, 1));
   q.push(contact(1.0, 3, 4, 2, 7));

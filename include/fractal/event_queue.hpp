@@ -21,7 +21,12 @@ struct Event {  // 32 bytes
   std::uint32_t cluster_b;
   std::uint32_t particle_a;
   std::uint32_t particle_b;
-  std::uint32_t version_a;
+  std::uint32_t version_a : 30;  // the clusters' versions, modulo 2^30 and 2^24
+  // A contact that is its cluster's earliest carries that cluster's refresh: should the
+  // contact come due stale while the cluster is unchanged, the refresh is pushed then
+  // (Simulation). Not part of the order.
+  std::uint32_t refresh_a : 1;
+  std::uint32_t refresh_b : 1;
   std::uint32_t version_b : 24;
   EventKind kind;
 };
@@ -56,6 +61,13 @@ class EventQueue {
       i = parent;
     }
     heap_[i] = e;
+  }
+
+  // Lets f change the event stored at heap()[index] in fields that precedes() does not
+  // read (the heap stays a heap).
+  template <class F>
+  void modify_unordered(std::size_t index, F&& f) {
+    f(heap_[index]);
   }
 
   // The heap as stored; restore() takes back exactly what heap() gave.
