@@ -1,6 +1,7 @@
 // Periodic cell grid with intrusive singly linked lists per cell; entries live in one pool
 // and are recycled, so insertion and removal allocate nothing once the pool has grown.
 #include "fractal/broad_phase.hpp"
+#include "fractal/release_pages.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -33,7 +34,7 @@ void BroadPhase::reset(double cell_size) {
   cell_head_ = std::vector<std::uint32_t>(cells, kNull);
   cell_stamp_ = std::vector<std::uint32_t>(cells, 0);
   cell_generation_ = 0;
-  entries_ = {};
+  free_storage(entries_);
   entries_.reserve(kReservedEntriesPerCluster * first_entry_.size());
   free_head_ = kNull;
   free_count_ = 0;
@@ -41,12 +42,12 @@ void BroadPhase::reset(double cell_size) {
 }
 
 void BroadPhase::release() {
-  cell_head_ = {};
-  cell_stamp_ = {};
-  entries_ = {};
+  free_storage(cell_head_);
+  free_storage(cell_stamp_);
+  free_storage(entries_);
   free_head_ = kNull;
   free_count_ = 0;
-  first_entry_ = {};
+  free_storage(first_entry_);
   cells_per_side_ = 0;
 }
 

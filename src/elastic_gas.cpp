@@ -17,6 +17,7 @@
 #include "fractal/archive.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/particle_event_calendar.hpp"
+#include "fractal/release_pages.hpp"
 #include "fractal/vec.hpp"
 
 namespace fractal {
@@ -646,8 +647,8 @@ ParticleState ElasticGas::take_state() {
   }
   // Only the disks and the input ids make the state.
   cells_->queue = ParticleEventCalendar{};
-  cells_->cells = {};
-  cells_->best = {};
+  free_storage(cells_->cells);
+  free_storage(cells_->best);
   spent_ = true;
   return cells_->state();
 }

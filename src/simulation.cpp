@@ -24,6 +24,7 @@
 #include "fractal/event_queue.hpp"
 #include "fractal/narrow_phase.hpp"
 #include "fractal/overlap.hpp"
+#include "fractal/release_pages.hpp"
 
 namespace fractal {
 
@@ -1029,11 +1030,11 @@ void Simulation::release_predictions() {
   e.predictions_released = true;
   e.queue = EventQueue{};
   e.grid.release();
-  e.slots = {};
-  e.found_contacts = {};
-  e.candidates = {};
-  e.boxes = {};
-  e.stack = {};
+  free_storage(e.slots);
+  free_storage(e.found_contacts);
+  free_storage(e.candidates);
+  free_storage(e.boxes);
+  free_storage(e.stack);
 }
 
 namespace {

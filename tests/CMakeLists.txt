@@ -18,6 +18,7 @@ set(FRACTAL_UNIT_TESTS
   narrow_phase_test
   output_files_test
   particle_event_calendar_test
+  release_pages_test
   simulation_test
   simulation_reference_test
 )

@@ -1,17 +1,25 @@
-// Gives the whole pages of an unused part of an array back to the system, so that a
-// vector's capacity that is no longer needed stops counting in the resident memory (its
-// contents there become zero pages when touched again). For trivially copyable elements
-// beyond a vector's size only.
+// Giving memory back: a vector's whole storage (free_storage), or the pages of an unused
+// part of an array (release_pages_after), so that they stop counting in the resident memory.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 
 #include <sys/mman.h>
 #include <unistd.h>
 
 namespace fractal {
 
+// Frees v's storage. Not `v = {}`: that assigns an empty initializer list, which empties
+// the vector and keeps its capacity (and every page it touched).
+template <class T, class Allocator>
+void free_storage(std::vector<T, Allocator>& v) {
+  std::vector<T, Allocator>().swap(v);
+}
+
+// The pages of [from, to) become zero pages when touched again. For trivially copyable
+// elements beyond a vector's size only.
 inline void release_pages_after(const void* from, const void* to) {
   const auto page = static_cast<std::uintptr_t>(sysconf(_SC_PAGESIZE));
   const std::uintptr_t begin = (reinterpret_cast<std::uintptr_t>(from) + page - 1) / page * page;

@@ -14,6 +14,7 @@
 #include "fractal/archive.hpp"
 #include "fractal/checkpoint.hpp"
 #include "fractal/output_files.hpp"
+#include "fractal/release_pages.hpp"
 #include "fractal/simulation.hpp"
 #include "fractal/spatial_order.hpp"
 #include "observables.hpp"
@@ -154,7 +155,7 @@ void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progr
   ParticleState final_state = r.gas->take_state();  // its event list and cells freed first
   r.gas.reset();  // before the reordered copy: one state beside the gas at most
   r.initial = restored(final_state, r.order);
-  r.order = {};  // freed, not only emptied: 4 bytes a particle at the peak
+  free_storage(r.order);  // freed, not only emptied: 4 bytes a particle at the peak
 }
 
 }  // namespace
