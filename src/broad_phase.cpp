@@ -170,6 +170,7 @@ void BroadPhase::load(ArchiveReader& in) {
   for (const std::uint32_t e : cell_head_) if (bad(e)) throw ArchiveError("broad phase: bad cell entry");
   for (const std::uint32_t e : first_entry_) if (bad(e)) throw ArchiveError("broad phase: bad cluster entry");
   // The free list must hold exactly free_count_ entries and end: a loop would hang insert().
+  if (free_count_ > entries_.size()) throw ArchiveError("broad phase: bad free list");
   std::size_t free_seen = 0;
   for (std::uint32_t e = free_head_; e != kNull; e = entries_[e].next_of_cluster) {
     if (bad(e) || ++free_seen > free_count_) throw ArchiveError("broad phase: bad free list");

@@ -41,7 +41,8 @@ constexpr std::uint64_t kProgressEvery = 4096;
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerParticle = 1000;
-constexpr std::uint32_t kFormat = 0x47415331;  // "GAS1"
+// "GAS2": SimulationCounters (saved whole) gained dropped_stale_events.
+constexpr std::uint32_t kFormat = 0x47415332;
 constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 
 // One particle, 64 bytes (one cache line): its straight path since its last collision and

@@ -57,8 +57,9 @@ constexpr std::uint32_t kRebuildTreeSize = 64;
 constexpr std::size_t kInitialChunk = 1024;
 constexpr std::size_t kInitialWave = 64;
 // Events reserved per particle up front: reserved pages cost nothing until written, but a
-// growing queue holds its old and new copies at once. A dense square start pushes 4.5 per
-// particle (every neighbour pair touches soon), a hexagonal one up to about 7.
+// growing queue holds its old and new copies at once. A dense square start found 4.5
+// contacts per particle within the full windows, and pushes about 0.9 within the shortened
+// ones (push_within_window).
 constexpr std::size_t kReservedEventsPerParticle = 8;
 // After this many refreshes without a contact, look (O(M)) for a state with no relative motion.
 constexpr std::uint64_t kMotionCheckEvery = 65536;
@@ -208,7 +209,10 @@ struct Simulation::Engine {
         throw ArchiveError("bad cluster record");
     }
     for (const Event& e : queue.heap()) {
-      if (e.cluster_a >= n || (e.kind == EventKind::contact && (e.cluster_b >= n || e.particle_a >= n || e.particle_b >= n)))
+      const bool contact = e.kind == EventKind::contact;
+      if ((!contact && e.kind != EventKind::refresh) || e.cluster_a >= n ||
+          (contact && (e.cluster_b >= n || e.particle_a >= n || e.particle_b >= n)) ||
+          (!contact && (e.refresh_a || e.refresh_b)))
         throw ArchiveError("bad event");
     }
     size_squared_sum = 0;  // derived, not saved: the sum of the squared cluster sizes
@@ -341,7 +345,7 @@ struct Simulation::Engine {
   // the start (a dense start held one per cluster, 32 MB at N = 10^6, nearly all of them
   // stale before they came due). When the contact comes due live, the cluster merges (or
   // collides) and is re-predicted anyway; when it comes due stale and the cluster is
-  // unchanged (same version: same window), refresh_carried() pushes the refresh, whose time
+  // unchanged (same version: same window), for_each_carried_refresh() finds it and the refresh is pushed, whose time
   // (the window's end) is no earlier than the contact's. Either way the refresh is in the
   // queue before its time, so the events that come due are the same as with the refresh
   // pushed at once.
@@ -484,7 +488,7 @@ struct Simulation::Engine {
     }
     // The grid again, from the shortened windows' boxes, in fresh arrays: a dense start's
     // full windows held 6.2 entries a cluster (99 MB at N = 10^6), the shortened ones fewer.
-    grid.reset(grid.cell_size());
+    grid.reset(target_cell_size(n));  // the same cells (not the cell size, which rounds)
     for (std::uint32_t c = 0; c < n; ++c) {
       footprint(c, now, motion[c].window_end);
       grid.insert(c, boxes);
@@ -602,9 +606,11 @@ struct Simulation::Engine {
     repredict(changed);
   }
 
-  // Re-grids for the current number of clusters; windows stay as they are. The queue
-  // drops its stale events and the pages they held: the dense start's queue is the largest
-  // it gets, and its pages would otherwise stay resident to the end.
+  // At each halving of the number of clusters: the queue drops its stale events that carry
+  // no refresh still needed, and the pages they held (the dense start's queue is the
+  // largest it gets, and its pages would otherwise stay resident to the end); then the grid
+  // is rebuilt for the current number of clusters if that makes its cells larger. Windows
+  // stay as they are.
   void rebuild_grid() {
     clusters_at_grid = live;
     counters.dropped_stale_events +=

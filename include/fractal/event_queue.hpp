@@ -1,7 +1,7 @@
-// The future event list: a binary heap under the total order (time, kind, lower cluster,
+// The future event list: a 4-ary heap under the total order (time, kind, lower cluster,
 // higher cluster, particles), so that simultaneous events pop in a reproducible order.
-// Events are never removed early: each carries the versions of its clusters and a popped
-// event whose versions are stale is dropped (lazy invalidation).
+// Each event carries the versions of its clusters; a popped event whose versions are stale
+// is dropped (lazy invalidation), and drop_stale() removes stale ones early.
 #pragma once
 
 #include <algorithm>
@@ -22,9 +22,9 @@ struct Event {  // 32 bytes
   std::uint32_t particle_a;
   std::uint32_t particle_b;
   std::uint32_t version_a : 30;  // the clusters' versions, modulo 2^30 and 2^24
-  // A contact that is its cluster's earliest carries that cluster's refresh: should the
-  // contact come due stale while the cluster is unchanged, the refresh is pushed then
-  // (Simulation). Not part of the order.
+  // The earliest contact that a cluster's prediction pushed carries that cluster's refresh:
+  // should the contact come due stale while the cluster is unchanged, the refresh is pushed
+  // then (Simulation). Not part of the order.
   std::uint32_t refresh_a : 1;
   std::uint32_t refresh_b : 1;
   std::uint32_t version_b : 24;
@@ -84,9 +84,9 @@ class EventQueue {
 
   // Drops every event for which stale(event) holds, in place, and gives the pages beyond
   // the remaining events back to the system (a vector keeps every page it ever touched; a
-  // copy into a smaller array would hold both at once). Returns how many were dropped. The
-  // order of later pops is unchanged: it is the total order of precedes(), whatever the
-  // layout of the heap.
+  // copy into a smaller array would hold both at once). Returns how many were dropped. Later
+  // pops follow precedes() as before; only events equal under it (copies of one contact
+  // with other versions, of which at most one is live) may come out in another order.
   template <class Stale>
   std::size_t drop_stale(Stale&& stale) {
     const std::size_t dropped = std::erase_if(heap_, stale);

@@ -5,7 +5,7 @@
 // are chained chunks in a ring; the current bucket is a small binary heap; events beyond
 // the ring (and never-events) wait in a far heap and move into the ring as it advances.
 // Replacing a particle's event bumps its generation, which makes the old entry stale; stale
-// entries are dropped when they surface. Only the current bucket is ever ordered, so a new
+// entries are dropped when they surface (and the far heap's, when it grows past n / 2). Only the current bucket is ever ordered, so a new
 // event costs an append (no sift through DRAM-resident levels as in a heap of 10^6), and the
 // top is always the earliest live event under ParticleEvent::before: the order of a run
 // does not depend on the width or the ring size, which assign() derives from the events.

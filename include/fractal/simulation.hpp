@@ -42,7 +42,7 @@ struct SimulationCounters {
   std::uint64_t node_pairs = 0;        // narrow-phase node pairs visited
   std::uint64_t grid_rebuilds = 0;
   std::uint64_t parallel_predictions = 0;  // re-predictions run on the task pool
-  std::uint64_t dropped_stale_events = 0;  // stale, dropped from the queue unpopped (grid rebuilds)
+  std::uint64_t dropped_stale_events = 0;  // stale, dropped unpopped (at halvings of the clusters)
 };
 
 struct TimeSample {
