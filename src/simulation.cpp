@@ -293,7 +293,7 @@ struct Simulation::Engine {
       });
       found_contacts.clear();
       predict_candidates(a);
-      shorten_window(a, earliest_of(found_contacts));
+      motion[a].window_end = shortened_window_end(a, earliest_of(found_contacts));
       push_within_window(a, found_contacts);
     }
   }
@@ -309,10 +309,9 @@ struct Simulation::Engine {
   // do not pile up in dense gases (at nu = 0.78 they were 90 % of the memory). Shrinking is
   // safe: the swept boxes already in the grid cover the shorter window, and pairs predicted
   // over the longer one found real contacts.
-  void shorten_window(std::uint32_t a, double earliest) {
-    if (earliest == kNever) return;
-    const double end = now + kWindowPerContactDelay * (earliest - now);
-    if (end < motion[a].window_end) motion[a].window_end = end;
+  double shortened_window_end(std::uint32_t a, double earliest) const {
+    if (earliest == kNever) return motion[a].window_end;
+    return std::min(motion[a].window_end, now + kWindowPerContactDelay * (earliest - now));
   }
 
   // Pushes the contacts of `a` that come no later than its (shortened) window's end. Those
@@ -481,8 +480,7 @@ struct Simulation::Engine {
         for (const std::uint32_t b : found) {
           if (predict_pair(a, b, local, e)) earliest = std::min(earliest, e.time);
         }
-        window_end[a] = earliest == kNever ? motion[a].window_end
-                                           : std::min(motion[a].window_end, now + kWindowPerContactDelay * (earliest - now));
+        window_end[a] = shortened_window_end(a, earliest);
       });
       for (std::uint32_t c = 0; c < n; ++c) motion[c].window_end = window_end[c];
     }
