@@ -60,13 +60,15 @@ struct Disk {
 };
 static_assert(sizeof(Disk) == 64);
 
-// A particle's path as its cell holds it: what the predictions of its neighbours read.
+// A particle's path as its cell holds it: what the predictions of its neighbours read, its
+// collision count included (what a best contact records of its partner), so that a
+// prediction reads no candidate's disk.
 struct Path {
   Vec2 anchor;
   Vec2 velocity;
   double anchor_time;
   std::uint32_t particle;
-  std::uint32_t unused;
+  std::uint32_t collisions;
 };
 static_assert(sizeof(Path) == 48);
 
@@ -163,7 +165,7 @@ struct ElasticGas::CellGas {
   }
   Path path_of(std::uint32_t p) const {
     const Disk& d = disks[p];
-    return {d.anchor, d.velocity, d.anchor_time, p, 0};
+    return {d.anchor, d.velocity, d.anchor_time, p, d.collisions};
   }
   void link(std::uint32_t p) {
     Disk& d = disks[p];
@@ -259,28 +261,17 @@ struct ElasticGas::CellGas {
   // lines that hold the count and the first three slots) are fetched together before any is
   // read: at N = 10^6 each is a DRAM access.
   template <std::size_t kCells>
-  void offer_cells(std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], Entry& found) {
-    for (std::size_t k = 0; k < kCells; ++k) {
-      const char* block = reinterpret_cast<const char*>(&cells[near[k]]);
-      __builtin_prefetch(block);
-      __builtin_prefetch(block + 64);
-      __builtin_prefetch(block + 128);
-    }
+  void offer_cells(std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
+    for (std::size_t k = 0; k < kCells; ++k) prefetch_cell(near[k]);
     for (std::size_t k = 0; k < kCells; ++k) {
       for_each_in_cell(cells[near[k]], [&](const Path& b) {
         if (b.particle == i) return;
         ++counters.candidate_pairs;
         const double t = contact(i, x, b);
         if (t == kNever) return;
-        const Entry e{t, i, b.particle};
-        if (e.before(found)) found = e;
+        if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
       });
     }
-  }
-
-  void keep(std::uint32_t i, const Entry& found) {
-    best[i] = found.partner == kNone ? BestContact{kNever, kNone, 0}
-                                     : BestContact{found.time, found.partner, disks[found.partner].collisions};
   }
 
   // i against its whole 3x3 neighbourhood.
@@ -288,13 +279,13 @@ struct ElasticGas::CellGas {
     ++counters.predictions;
     const Disk& d = disks[i];
     const Vec2 x = position_at(d, now);
-    Entry found{kNever, i, kNone};
+    BestContact found{kNever, kNone, 0};
     std::uint32_t near[9];
     for (std::int64_t dy = -1, k = 0; dy <= 1; ++dy) {
       for (std::int64_t dx = -1; dx <= 1; ++dx) near[k++] = cell_index(d.ix + dx, d.iy + dy);
     }
     offer_cells(i, x, near, found);
-    keep(i, found);
+    best[i] = found;
   }
 
   // After i stepped one cell along x (axis 0) or y (axis 1) in direction step: the three
@@ -307,13 +298,13 @@ struct ElasticGas::CellGas {
     ++counters.predictions;
     const Disk& d = disks[i];
     const Vec2 x = position_at(d, now);
-    Entry found{best[i].time, i, best[i].partner};
+    BestContact found = best[i];
     std::uint32_t near[3];
     for (std::int64_t k = -1; k <= 1; ++k) {
       near[k + 1] = axis == 0 ? cell_index(d.ix + step, d.iy + k) : cell_index(d.ix + k, d.iy + step);
     }
     offer_cells(i, x, near, found);
-    keep(i, found);
+    best[i] = found;
   }
 
   // i's event: its best contact or its next crossing, whichever comes first.
@@ -409,6 +400,14 @@ struct ElasticGas::CellGas {
     return true;
   }
 
+  // A cell's count and first slots (the lines a prediction reads first).
+  void prefetch_cell(std::uint32_t c) const {
+    const char* block = reinterpret_cast<const char*>(&cells[c]);
+    __builtin_prefetch(block);
+    __builtin_prefetch(block + 64);
+    __builtin_prefetch(block + 128);
+  }
+
   StopReason run() {
     std::uint64_t since_contact = 0;
     std::uint64_t validated_at = counters.events;
@@ -428,7 +427,7 @@ struct ElasticGas::CellGas {
       // what the next event most likely reads, fetched while this one is processed.
       __builtin_prefetch(&best[e.owner]);
       if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
-      if (const Entry* next = queue.runner_up()) {
+      if (const Entry* next = queue.upcoming(1)) {
         __builtin_prefetch(&disks[next->owner]);
         __builtin_prefetch(&best[next->owner]);
       }
@@ -480,7 +479,8 @@ struct ElasticGas::CellGas {
         if (b.particle >= n) throw std::logic_error("an unknown particle in a cell");
         const Path own = path_of(b.particle);
         if (disks[b.particle].cell != c) throw std::logic_error("particle listed in the wrong cell");
-        if (b.anchor != own.anchor || b.velocity != own.velocity || b.anchor_time != own.anchor_time) {
+        if (b.anchor != own.anchor || b.velocity != own.velocity || b.anchor_time != own.anchor_time ||
+            b.collisions != own.collisions) {
           throw std::logic_error("a cell's copy of a path is out of date");
         }
         if (++listed > n) throw std::logic_error("cells list a particle twice");
