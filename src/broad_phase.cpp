@@ -1,11 +1,13 @@
-// Periodic cell grid with intrusive singly linked lists per cell; entries live in one pool
-// and are recycled, so insertion and removal allocate nothing once the pool has grown.
+// Periodic cell grid whose cells list their first clusters inline; a cluster's cells and a
+// full cell's further clusters are lists of entries in one pool, recycled, so insertion and
+// removal allocate nothing once the pool has grown.
 #include "fractal/broad_phase.hpp"
 #include "fractal/release_pages.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
 namespace fractal {
 
@@ -31,22 +33,24 @@ void BroadPhase::reset(double cell_size) {
   const std::size_t cells = static_cast<std::size_t>(cells_per_side_) * cells_per_side_;
   // Fresh arrays, not cleared ones: a cleared vector keeps every page it ever touched, and
   // the first grid of a dense start (6.2 entries a cluster) would stay resident to the end.
-  cell_head_ = std::vector<std::uint32_t>(cells, kNull);
+  cells_ = std::vector<Cell>(cells);
   cell_stamp_ = std::vector<std::uint32_t>(cells, 0);
   cell_generation_ = 0;
   free_storage(entries_);
   entries_.reserve(kReservedEntriesPerCluster * first_entry_.size());
   free_head_ = kNull;
   free_count_ = 0;
+  pairs_ = 0;
   std::fill(first_entry_.begin(), first_entry_.end(), kNull);
 }
 
 void BroadPhase::release() {
-  free_storage(cell_head_);
+  free_storage(cells_);
   free_storage(cell_stamp_);
   free_storage(entries_);
   free_head_ = kNull;
   free_count_ = 0;
+  pairs_ = 0;
   free_storage(first_entry_);
   cells_per_side_ = 0;
 }
@@ -59,12 +63,94 @@ std::uint32_t BroadPhase::new_cell_stamp() {
   return cell_generation_;
 }
 
+std::uint32_t BroadPhase::new_entry(std::uint32_t value, std::uint32_t next) {
+  std::uint32_t e;
+  if (free_head_ != kNull) {
+    e = free_head_;
+    free_head_ = entries_[e].next;
+    --free_count_;
+  } else {
+    e = static_cast<std::uint32_t>(entries_.size());
+    entries_.emplace_back();
+  }
+  entries_[e] = {{value, kNull, kNull}, next};
+  return e;
+}
+
+void BroadPhase::free_entry(std::uint32_t e) {
+  entries_[e].next = free_head_;
+  free_head_ = e;
+  ++free_count_;
+}
+
+template <class Visit>
+void BroadPhase::for_each_in_cell(std::uint32_t cell, Visit&& visit) const {
+  const Cell& k = cells_[cell];
+  const std::uint32_t inline_count = std::min(k.count, kSlots);
+  for (std::uint32_t s = 0; s < inline_count; ++s) visit(k.slot[s]);
+  if (k.overflow == kNull) return;
+  std::uint32_t values = values_in_first_overflow(k);
+  for (std::uint32_t e = k.overflow; e != kNull; e = entries_[e].next, values = kValuesPerEntry) {
+    for (std::uint32_t v = 0; v < values; ++v) visit(entries_[e].value[v]);
+  }
+}
+
+std::uint32_t BroadPhase::pop_overflow(Cell& k) {
+  const std::uint32_t e = k.overflow;
+  const std::uint32_t last = values_in_first_overflow(k) - 1;
+  const std::uint32_t value = entries_[e].value[last];
+  if (last == 0) {
+    k.overflow = entries_[e].next;
+    free_entry(e);
+  }
+  --k.count;
+  return value;
+}
+
+void BroadPhase::add_to_cell(std::uint32_t cell, std::uint32_t c) {
+  Cell& k = cells_[cell];
+  if (k.count < kSlots) {
+    k.slot[k.count] = c;
+  } else if (k.overflow != kNull && values_in_first_overflow(k) < kValuesPerEntry) {
+    entries_[k.overflow].value[values_in_first_overflow(k)] = c;
+  } else {
+    k.overflow = new_entry(c, k.overflow);
+  }
+  ++k.count;
+}
+
+void BroadPhase::remove_from_cell(std::uint32_t cell, std::uint32_t c) {
+  Cell& k = cells_[cell];
+  // c's place is taken by the last cluster listed (the overflow's, or the last slot's).
+  const std::uint32_t inline_count = std::min(k.count, kSlots);
+  for (std::uint32_t s = 0; s < inline_count; ++s) {
+    if (k.slot[s] != c) continue;
+    if (k.overflow != kNull) {
+      k.slot[s] = pop_overflow(k);
+    } else {
+      k.slot[s] = k.slot[inline_count - 1];
+      --k.count;
+    }
+    return;
+  }
+  std::uint32_t values = k.overflow != kNull ? values_in_first_overflow(k) : 0;
+  for (std::uint32_t e = k.overflow; e != kNull; e = entries_[e].next, values = kValuesPerEntry) {
+    for (std::uint32_t v = 0; v < values; ++v) {
+      if (entries_[e].value[v] != c) continue;
+      const std::uint32_t last = pop_overflow(k);
+      if (last != c) entries_[e].value[v] = last;  // (e may just have been freed only if it held c alone)
+      return;
+    }
+  }
+  throw std::logic_error("broad phase: a cluster is missing from its cell");
+}
+
 void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& out, std::uint32_t except) const {
   const std::size_t first = out.size();
   const auto list_cell = [&](std::uint32_t cell) {
-    for (std::uint32_t e = cell_head_[cell]; e != kNull; e = entries_[e].next_in_cell) {
-      if (entries_[e].cluster != except) out.push_back(entries_[e].cluster);
-    }
+    for_each_in_cell(cell, [&](std::uint32_t c) {
+      if (c != except) out.push_back(c);
+    });
   };
   const auto for_each_cell = [&](auto&& visit) {
     for (const Box& box : boxes) {
@@ -75,46 +161,48 @@ void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& o
       }
     }
   };
-  if (boxes.size() == 1) {
-    for_each_cell(list_cell);
-  } else {
+  // The cells are listed first and fetched together, then read.
+  thread_local std::vector<std::uint32_t> cells;
+  cells.clear();
+  for_each_cell([&](std::uint32_t cell) {
+    __builtin_prefetch(&cells_[cell]);
+    cells.push_back(cell);
+  });
+  if (boxes.size() > 1) {
     // A large cluster's swept boxes (one per tree node about a cell wide) overlap: each cell
     // is listed once, so the sort below sees each entry once, not once per covering box.
-    thread_local std::vector<std::uint32_t> cells;
-    cells.clear();
-    for_each_cell([&](std::uint32_t cell) { cells.push_back(cell); });
     std::sort(cells.begin(), cells.end());
     cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
-    for (const std::uint32_t cell : cells) list_cell(cell);
   }
+  for (const std::uint32_t cell : cells) list_cell(cell);
   // A cluster in several of the cells is listed once.
   std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());
   out.erase(std::unique(out.begin() + static_cast<std::ptrdiff_t>(first), out.end()), out.end());
 }
 
 void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {
-  const std::uint32_t stamp = new_cell_stamp();
+  // One box covers distinct cells (cells_of clamps a range to the grid); several may overlap.
+  const bool dedupe = boxes.size() > 1;
+  const std::uint32_t stamp = dedupe ? new_cell_stamp() : 0;
   for (const Box& box : boxes) {
     const CellRange r = cells_of(box);
     for (long iy = r.y0; iy <= r.y1; ++iy) {
       const std::uint32_t row = wrap_cell(iy) * cells_per_side_;
       for (long ix = r.x0; ix <= r.x1; ++ix) {
         const std::uint32_t cell = row + wrap_cell(ix);
-        if (cell_stamp_[cell] == stamp) continue;
-        cell_stamp_[cell] = stamp;
-        std::uint32_t e;
-        if (free_head_ != kNull) {
-          e = free_head_;
-          free_head_ = entries_[e].next_of_cluster;
-          --free_count_;
-        } else {
-          e = static_cast<std::uint32_t>(entries_.size());
-          entries_.emplace_back();
+        if (dedupe) {
+          if (cell_stamp_[cell] == stamp) continue;
+          cell_stamp_[cell] = stamp;
         }
-        const std::uint32_t head = cell_head_[cell];
-        entries_[e] = {c, cell, head, first_entry_[c]};
-        cell_head_[cell] = e;
-        first_entry_[c] = e;
+        add_to_cell(cell, c);
+        const std::uint32_t head = first_entry_[c];
+        if (head != kNull && entries_[head].value[kValuesPerEntry - 1] == kNull) {
+          Entry& h = entries_[head];
+          h.value[h.value[1] == kNull ? 1 : 2] = cell;
+        } else {
+          first_entry_[c] = new_entry(cell, head);
+        }
+        ++pairs_;
       }
     }
   }
@@ -123,18 +211,17 @@ void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {
 void BroadPhase::remove(std::uint32_t c) {
   std::uint32_t e = first_entry_[c];
   while (e != kNull) {
-    Entry& entry = entries_[e];
-    std::uint32_t* link = &cell_head_[entry.cell];
-    while (*link != e) {
-      if (*link == kNull) throw std::logic_error("broad phase: an entry is missing from its cell's list");
-      link = &entries_[*link].next_in_cell;
+    const Entry entry = entries_[e];
+    for (const std::uint32_t cell : entry.value) {
+      if (cell != kNull) __builtin_prefetch(&cells_[cell]);  // fetched together, then changed
     }
-    *link = entry.next_in_cell;
-    const std::uint32_t next = entry.next_of_cluster;
-    entry.next_of_cluster = free_head_;
-    free_head_ = e;
-    ++free_count_;
-    e = next;
+    for (const std::uint32_t cell : entry.value) {
+      if (cell == kNull) continue;
+      remove_from_cell(cell, c);
+      --pairs_;
+    }
+    free_entry(e);
+    e = entry.next;
   }
   first_entry_[c] = kNull;
 }
@@ -143,11 +230,12 @@ void BroadPhase::save(ArchiveWriter& out) const {
   out.value(cell_size_);
   out.value(cells_per_side_);
   out.value(cell_generation_);
-  out.vector(cell_head_);
+  out.vector(cells_);
   out.vector(cell_stamp_);
   out.vector(entries_);
   out.value(free_head_);
   out.value<std::uint64_t>(free_count_);
+  out.value<std::uint64_t>(pairs_);
   out.vector(first_entry_);
 }
 
@@ -156,29 +244,68 @@ void BroadPhase::load(ArchiveReader& in) {
   in.value(cell_size_);
   in.value(cells_per_side_);
   in.value(cell_generation_);
-  in.vector(cell_head_);
+  in.vector(cells_);
   in.vector(cell_stamp_);
   in.vector(entries_);
   in.value(free_head_);
   free_count_ = static_cast<std::size_t>(in.value<std::uint64_t>());
+  pairs_ = static_cast<std::size_t>(in.value<std::uint64_t>());
   in.vector(first_entry_);
   const std::size_t cells = static_cast<std::size_t>(cells_per_side_) * cells_per_side_;
-  if (cells_per_side_ == 0 || cell_head_.size() != cells || cell_stamp_.size() != cells ||
-      first_entry_.size() != clusters || !(cell_size_ > 0.0))
+  if (cells_per_side_ == 0 || cells_.size() != cells || cell_stamp_.size() != cells ||
+      first_entry_.size() != clusters || !(cell_size_ > 0.0) || entries_.size() >= kNull)
     throw ArchiveError("broad phase: inconsistent grid");
-  auto bad = [&](std::uint32_t e) { return e != kNull && e >= entries_.size(); };
-  for (const std::uint32_t e : cell_head_) if (bad(e)) throw ArchiveError("broad phase: bad cell entry");
-  for (const std::uint32_t e : first_entry_) if (bad(e)) throw ArchiveError("broad phase: bad cluster entry");
-  // The free list must hold exactly free_count_ entries and end: a loop would hang insert().
-  if (free_count_ > entries_.size()) throw ArchiveError("broad phase: bad free list");
+  // Every entry on exactly one list (the free list, a cluster's cells or a cell's overflow),
+  // each list ending: a loop would hang insert() or a query. And the clusters' cells and the
+  // cells' clusters must be the same pairs.
+  std::vector<std::uint8_t> used(entries_.size(), 0);
+  const auto take = [&](std::uint32_t e) {
+    if (e >= entries_.size() || used[e]) throw ArchiveError("broad phase: bad entry list");
+    used[e] = 1;
+  };
   std::size_t free_seen = 0;
-  for (std::uint32_t e = free_head_; e != kNull; e = entries_[e].next_of_cluster) {
-    if (bad(e) || ++free_seen > free_count_) throw ArchiveError("broad phase: bad free list");
+  for (std::uint32_t e = free_head_; e != kNull; e = entries_[e].next) {
+    take(e);
+    ++free_seen;
   }
   if (free_seen != free_count_) throw ArchiveError("broad phase: bad free list");
-  for (const Entry& e : entries_) {
-    if (bad(e.next_in_cell) || bad(e.next_of_cluster) || e.cell >= cells || e.cluster >= clusters)
-      throw ArchiveError("broad phase: bad entry");
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> of_clusters, of_cells;  // (cell, cluster)
+  for (std::uint32_t c = 0; c < clusters; ++c) {
+    for (std::uint32_t e = first_entry_[c]; e != kNull; e = entries_[e].next) {
+      take(e);
+      const Entry& entry = entries_[e];
+      // Filled from the front; only the first entry of the list may be partly filled.
+      const bool full = entry.value[kValuesPerEntry - 1] != kNull;
+      if (entry.value[0] == kNull || (entry.value[1] == kNull && entry.value[2] != kNull) ||
+          (!full && e != first_entry_[c])) {
+        throw ArchiveError("broad phase: bad cell list of a cluster");
+      }
+      for (const std::uint32_t cell : entry.value) {
+        if (cell == kNull) continue;
+        if (cell >= cells) throw ArchiveError("broad phase: bad cell of a cluster");
+        of_clusters.emplace_back(cell, c);
+      }
+    }
+  }
+  for (std::uint32_t k = 0; k < cells; ++k) {
+    const Cell& cell = cells_[k];
+    if ((cell.count <= kSlots) != (cell.overflow == kNull)) throw ArchiveError("broad phase: bad cell");
+    for (std::uint32_t s = 0; s < std::min(cell.count, kSlots); ++s) of_cells.emplace_back(k, cell.slot[s]);
+    if (cell.overflow == kNull) continue;
+    std::uint32_t listed = kSlots, values = values_in_first_overflow(cell);
+    for (std::uint32_t e = cell.overflow; e != kNull; e = entries_[e].next, values = kValuesPerEntry) {
+      take(e);
+      for (std::uint32_t v = 0; v < values; ++v) of_cells.emplace_back(k, entries_[e].value[v]);
+      listed += values;
+    }
+    if (listed != cell.count) throw ArchiveError("broad phase: bad cell count");
+  }
+  if (std::find(used.begin(), used.end(), 0) != used.end()) throw ArchiveError("broad phase: an entry on no list");
+  std::sort(of_clusters.begin(), of_clusters.end());
+  std::sort(of_cells.begin(), of_cells.end());
+  if (of_clusters != of_cells || of_clusters.size() != pairs_ ||
+      std::adjacent_find(of_cells.begin(), of_cells.end()) != of_cells.end()) {
+    throw ArchiveError("broad phase: cells and clusters disagree");
   }
 }
 

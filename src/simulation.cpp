@@ -740,6 +740,7 @@ struct Simulation::Engine {
         return StopReason::max_time;
       }
       const Event e = queue.pop();
+      prefetch_ahead(e);
       ++counters.events;
       if (options.progress && counters.events % kProgressEvery == 0) {
         options.progress({phase, e.time, live, counters.events,
@@ -775,6 +776,23 @@ struct Simulation::Engine {
     }
     if (options.validate_every != 0) validate_now();
     return StopReason::done;
+  }
+
+  // Hints only: at N = 10^6 an event's first reads (its clusters' motion, for the version
+  // check; their lists of grid cells, for the re-insertion) are DRAM accesses one after
+  // another. The next event's are fetched while this one is processed, and this one's grid
+  // lists, whose heads were fetched an event ago.
+  void prefetch_ahead(const Event& e) const {
+    grid.prefetch_list(e.cluster_a);
+    if (e.cluster_b != kNull) grid.prefetch_list(e.cluster_b);
+    if (queue.empty()) return;
+    const Event& next = queue.top();
+    __builtin_prefetch(&motion[next.cluster_a]);
+    grid.prefetch_head(next.cluster_a);
+    if (next.cluster_b != kNull) {
+      __builtin_prefetch(&motion[next.cluster_b]);
+      grid.prefetch_head(next.cluster_b);
+    }
   }
 
   bool all_velocities_equal() const {
@@ -1046,7 +1064,8 @@ namespace {
 // padding; a format-2 file read as 3 would be garbage).
 // 4: the broad phase's free entries are a list through the entries (a head and a count).
 // 5: events carry their clusters' refreshes (Event::refresh_a/b; version_a has 30 bits).
-constexpr std::uint32_t kStateFormat = 5;
+// 6: broad-phase cells list their first clusters inline (BroadPhase::Cell, 8-byte entries).
+constexpr std::uint32_t kStateFormat = 6;
 }
 
 std::string Simulation::save() const {

@@ -5,7 +5,13 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <random>
+#include <set>
+#include <string>
 #include <vector>
+
+#include "fractal/archive.hpp"
 
 namespace fractal {
 namespace {
@@ -71,6 +77,107 @@ TEST(BroadPhase, RemoveForgetsTheCluster) {
   grid.reset(20.0);
   EXPECT_EQ(grid.entry_count(), 0u);
   EXPECT_TRUE(found(grid, {{0, 0}, {99, 99}}).empty());
+}
+
+// The cells (wrapped) that a box covers in a grid of `per_side` cells of side `cell`.
+std::set<long> cells_covered(const Box& b, double cell, long per_side) {
+  std::set<long> out;
+  const long x0 = static_cast<long>(std::floor(b.lo.x() / cell)), x1 = static_cast<long>(std::floor(b.hi.x() / cell));
+  const long y0 = static_cast<long>(std::floor(b.lo.y() / cell)), y1 = static_cast<long>(std::floor(b.hi.y() / cell));
+  for (long y = y0; y <= y1; ++y) {
+    for (long x = x0; x <= x1; ++x) out.insert(((y % per_side + per_side) % per_side) * per_side + (x % per_side + per_side) % per_side);
+  }
+  return out;
+}
+
+// Many clusters crowd into few cells (more than a cell lists inline), and are inserted and
+// removed in random order: every query returns exactly the clusters whose cells it shares,
+// as a brute-force model of the grid says, and a saved grid loads back the same.
+TEST(BroadPhase, CrowdedCellsAgreeWithAModelThroughInsertsRemovesAndALoad) {
+  const double box = 60.0, cell = 10.0;
+  const long per_side = 6;
+  const std::uint32_t clusters = 80;
+  BroadPhase grid(box, cell, clusters);
+  std::vector<std::vector<Box>> boxes_of(clusters);
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> where(-5.0, 65.0), size(0.0, 14.0);
+  const auto random_box = [&] {
+    const Vec2 lo(where(rng), where(rng));
+    return Box{lo, lo + Vec2(size(rng), size(rng))};
+  };
+  const auto check = [&](const BroadPhase& g) {
+    for (int q = 0; q < 20; ++q) {
+      const Box probe = random_box();
+      const std::set<long> probed = cells_covered(probe, cell, per_side);
+      std::vector<std::uint32_t> expected;
+      for (std::uint32_t c = 0; c < clusters; ++c) {
+        bool shares = false;
+        for (const Box& b : boxes_of[c]) {
+          for (const long k : cells_covered(b, cell, per_side)) shares = shares || probed.count(k) != 0;
+        }
+        if (shares) expected.push_back(c);
+      }
+      std::vector<std::uint32_t> out;
+      const Box probes[1] = {probe};
+      g.query(probes, out);
+      ASSERT_EQ(out, expected);
+    }
+  };
+  std::size_t most_in_a_cell = 0;
+  for (int step = 0; step < 600; ++step) {
+    const auto c = static_cast<std::uint32_t>(rng() % clusters);
+    if (grid.contains(c)) {
+      grid.remove(c);
+      boxes_of[c].clear();
+    } else {
+      boxes_of[c] = {random_box()};
+      if (rng() % 3 == 0) boxes_of[c].push_back(random_box());  // two boxes, maybe overlapping
+      grid.insert(c, boxes_of[c]);
+    }
+    std::size_t pairs = 0;
+    std::vector<std::size_t> per_cell(static_cast<std::size_t>(per_side * per_side), 0);
+    for (std::uint32_t k = 0; k < clusters; ++k) {
+      std::set<long> covered;
+      for (const Box& b : boxes_of[k]) {
+        for (const long cc : cells_covered(b, cell, per_side)) covered.insert(cc);
+      }
+      pairs += covered.size();
+      for (const long cc : covered) most_in_a_cell = std::max(most_in_a_cell, ++per_cell[static_cast<std::size_t>(cc)]);
+    }
+    ASSERT_EQ(grid.entry_count(), pairs);
+    if (step % 50 == 0) check(grid);
+  }
+  EXPECT_GT(most_in_a_cell, 10u);  // cells overflowed their inline slots
+  check(grid);
+
+  ArchiveWriter out;
+  grid.save(out);
+  BroadPhase loaded(box, cell, clusters);
+  ArchiveReader in(out.bytes());
+  loaded.load(in);
+  EXPECT_EQ(loaded.entry_count(), grid.entry_count());
+  check(loaded);
+  for (std::uint32_t c = 0; c < clusters; ++c) {
+    if (loaded.contains(c)) loaded.remove(c);
+  }
+  EXPECT_EQ(loaded.entry_count(), 0u);
+
+  // A damaged copy (one byte of the cells changed at a time) loads as an error or as a grid
+  // that still holds together; it never hangs or reads out of bounds.
+  std::string bytes = out.bytes();
+  int refused = 0;
+  for (std::size_t at = 24; at < 24 + 36 * 16 && at < bytes.size(); at += 7) {
+    std::string damaged = bytes;
+    damaged[at] = static_cast<char>(damaged[at] ^ 0x5A);
+    BroadPhase g(box, cell, clusters);
+    ArchiveReader r(damaged);
+    try {
+      g.load(r);
+    } catch (const ArchiveError&) {
+      ++refused;
+    }
+  }
+  EXPECT_GT(refused, 0);
 }
 
 }  // namespace
