@@ -427,7 +427,7 @@ struct ElasticGas::CellGas {
       // what the next event most likely reads, fetched while this one is processed.
       __builtin_prefetch(&best[e.owner]);
       if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
-      if (const Entry* next = queue.upcoming(1)) {
+      if (const Entry* next = queue.runner_up()) {
         __builtin_prefetch(&disks[next->owner]);
         __builtin_prefetch(&best[next->owner]);
       }

@@ -8,7 +8,7 @@ namespace {
 
 // Events that the current bucket holds on average, and the ring's reach in mean horizons
 // (the time from the earliest event to a particle's own, averaged at assign()). Wider
-// buckets make the current bucket's sorted array longer, a shorter ring sends more events through the far
+// buckets make the current heap deeper, a shorter ring sends more events through the far
 // heap; neither changes the order of events.
 constexpr double kEventsPerBucket = 16.0;
 constexpr double kRingHorizons = 4.0;
@@ -104,7 +104,7 @@ void ParticleEventCalendar::drain(std::uint64_t bucket) {
     c = next;
     count = kChunkEntries;
   }
-  std::sort(now_.begin(), now_.end(), later);
+  std::make_heap(now_.begin(), now_.end(), later);
   // The next bucket's newest chunk, ready when this bucket is done.
   const Bucket& after = ring_[(bucket + 1) & mask_];
   if (after.head != kNoChunk) __builtin_prefetch(&chunk(after.head));
@@ -129,8 +129,8 @@ void ParticleEventCalendar::validate() const {
     if (q.generation > generation_[q.event.owner]) fail("entry from a future generation");
     if (live(q)) ++seen[q.event.owner];
   };
-  if (!std::is_sorted(now_.begin(), now_.end(), later) || !std::is_heap(far_.begin(), far_.end(), later)) {
-    fail("bucket or heap order broken");
+  if (!std::is_heap(now_.begin(), now_.end(), later) || !std::is_heap(far_.begin(), far_.end(), later)) {
+    fail("heap order broken");
   }
   for (const Queued& q : now_) {
     count(q);
@@ -154,7 +154,7 @@ void ParticleEventCalendar::validate() const {
   for (std::size_t p = 0; p < seen.size(); ++p) {
     if (seen[p] != 1) fail("particle " + std::to_string(p) + " has " + std::to_string(seen[p]) + " live events");
   }
-  if (!now_.empty() && !live(now_.back())) fail("stale top");
+  if (!now_.empty() && !live(now_.front())) fail("stale top");
   for (const Entry& e : events()) {
     if (now_.empty() ? std::isfinite(e.time) : e.before(top())) fail("an event earlier than the top");
   }

@@ -128,36 +128,30 @@ TEST(ParticleEventCalendar, ReplacedFarEventsAreDroppedAndTheOrderHolds) {
   EXPECT_GT(most_far, 500u);
 }
 
-// upcoming(1) and upcoming(2) name the events that come due next and the one after, as
-// long as only the tops are replaced (by later events): what the gas prefetches.
-TEST(ParticleEventCalendar, UpcomingEntriesComeDueInTheirOrder) {
+// runner_up() names the event that comes due next, as long as only the tops are replaced
+// (by later events): what the gas prefetches.
+TEST(ParticleEventCalendar, RunnerUpComesDueNext) {
   const std::uint32_t n = 200;
   std::vector<Entry> current(n);
   for (std::uint32_t p = 0; p < n; ++p) current[p] = {static_cast<double>(p % 7) + 0.25 * (p % 3), p, Entry::kNoPartner};
   ParticleEventCalendar calendar;
   calendar.assign(current);
-  std::vector<Entry> tops, first, second;
+  std::vector<Entry> tops, next;
   std::size_t known = 0;
   for (std::uint32_t step = 0; step < 150; ++step) {
     tops.push_back(calendar.top());
-    const Entry* one = calendar.upcoming(1);
-    const Entry* two = calendar.upcoming(2);
-    first.push_back(one != nullptr ? *one : Entry{-1.0, Entry::kNoPartner, Entry::kNoPartner});
-    second.push_back(two != nullptr ? *two : Entry{-1.0, Entry::kNoPartner, Entry::kNoPartner});
+    const Entry* one = calendar.runner_up();
+    next.push_back(one != nullptr ? *one : Entry{-1.0, Entry::kNoPartner, Entry::kNoPartner});
     known += one != nullptr ? 1 : 0;
     calendar.update({1e6 + step, calendar.top().owner, Entry::kNoPartner});
   }
   calendar.validate();
   EXPECT_GT(known, 100u);
-  for (std::size_t k = 0; k + 2 < tops.size(); ++k) {
-    if (first[k].owner != Entry::kNoPartner) {
-      EXPECT_EQ(first[k].owner, tops[k + 1].owner) << k;
-      EXPECT_EQ(first[k].time, tops[k + 1].time) << k;
-      EXPECT_NE(first[k].owner, tops[k].owner) << k;
-    }
-    if (second[k].owner != Entry::kNoPartner) {
-      EXPECT_EQ(second[k].owner, tops[k + 2].owner) << k;
-    }
+  for (std::size_t k = 0; k + 1 < tops.size(); ++k) {
+    if (next[k].owner == Entry::kNoPartner) continue;
+    EXPECT_EQ(next[k].owner, tops[k + 1].owner) << k;
+    EXPECT_EQ(next[k].time, tops[k + 1].time) << k;
+    EXPECT_NE(next[k].owner, tops[k].owner) << k;
   }
 }
 
@@ -165,7 +159,7 @@ TEST(ParticleEventCalendar, NeverEventsOnlyGiveANeverTop) {
   ParticleEventCalendar calendar;
   calendar.assign({{kInfinity, 0, Entry::kNoPartner}, {kInfinity, 1, Entry::kNoPartner}});
   EXPECT_FALSE(std::isfinite(calendar.top().time));
-  EXPECT_EQ(calendar.upcoming(1), nullptr);
+  EXPECT_EQ(calendar.runner_up(), nullptr);
   calendar.update({3.0, 1, 0});
   EXPECT_EQ(calendar.top().time, 3.0);
   EXPECT_EQ(calendar.top().owner, 1u);

@@ -2,15 +2,13 @@
 // event list for event-driven MD and Smallenburg's EDMD): the elastic phase's event list.
 //
 // An event goes into the bucket of floor(time / width). Buckets ahead of the current one
-// are chained chunks in a ring; the current bucket is a small sorted array; events beyond
+// are chained chunks in a ring; the current bucket is a small binary heap; events beyond
 // the ring (and never-events) wait in a far heap and move into the ring as it advances.
 // Replacing a particle's event bumps its generation, which makes the old entry stale; stale
-// entries are dropped when they surface (and the far heap's, when it grows past n / 2).
-// Only the current bucket is ever ordered, so a new event costs an append (no sift through
-// DRAM-resident levels as in a heap of 10^6), the next few events are known in advance (for
-// prefetching), and the top is always the earliest live event under ParticleEvent::before:
-// the order of a run does not depend on the width or the ring size, which assign() derives
-// from the events.
+// entries are dropped when they surface (and the far heap's, when it grows past n / 2). Only the current bucket is ever ordered, so a new
+// event costs an append (no sift through DRAM-resident levels as in a heap of 10^6), and the
+// top is always the earliest live event under ParticleEvent::before: the order of a run
+// does not depend on the width or the ring size, which assign() derives from the events.
 #pragma once
 
 #include <algorithm>
@@ -55,11 +53,12 @@ class ParticleEventCalendar {
   }
 
   // The earliest event (time kNever-like infinity with owner kNoPartner when none is finite).
-  const Entry& top() const { return now_.empty() ? sentinel_ : now_.back().event; }
-  // The k-th entry after the top in the current bucket (k >= 1; it may be stale), what comes
-  // due k events from now unless updates intervene: for prefetching (nullptr: not known).
-  const Entry* upcoming(std::size_t k) const {
-    return now_.size() > k ? &now_[now_.size() - 1 - k].event : nullptr;
+  const Entry& top() const { return now_.empty() ? sentinel_ : now_.front().event; }
+  // The most likely next top after this one, for prefetching (nullptr when none is known).
+  const Entry* runner_up() const {
+    if (now_.size() < 2) return nullptr;
+    if (now_.size() == 2 || later(now_[2], now_[1])) return &now_[1].event;
+    return &now_[2].event;
   }
 
   // Replaces the event of e.owner (its old entry, wherever it is, becomes stale).
@@ -95,8 +94,7 @@ class ParticleEventCalendar {
     std::uint32_t fill = 0;
   };
 
-  // The comparator of the far heap (a max-heap under "later" is a min-heap of events) and of
-  // the current bucket (sorted latest first, so that the top is its last entry).
+  // The comparator of the binary heaps: a max-heap under "later" is a min-heap of events.
   static bool later(const Queued& a, const Queued& b) { return b.event.before(a.event); }
   bool live(const Queued& q) const { return generation_[q.event.owner] == q.generation; }
 
@@ -106,7 +104,8 @@ class ParticleEventCalendar {
   void place(const Queued& q) {
     const double b = bucket_of(q.event.time);
     if (b <= static_cast<double>(current_)) {
-      now_.insert(std::upper_bound(now_.begin(), now_.end(), q, later), q);
+      now_.push_back(q);
+      std::push_heap(now_.begin(), now_.end(), later);
     } else if (b < static_cast<double>(current_) + static_cast<double>(ring_.size())) {
       append(static_cast<std::uint64_t>(b), q);
     } else {
@@ -136,9 +135,12 @@ class ParticleEventCalendar {
   // entries (taking in the far events that the ring now reaches).
   void settle() {
     for (;;) {
-      while (!now_.empty() && !live(now_.back())) now_.pop_back();
+      while (!now_.empty() && !live(now_.front())) {
+        std::pop_heap(now_.begin(), now_.end(), later);
+        now_.pop_back();
+      }
       if (!now_.empty()) {
-        if (const Entry* next = upcoming(1)) __builtin_prefetch(&generation_[next->owner]);
+        if (now_.size() > 1) __builtin_prefetch(&generation_[runner_up()->owner]);
         return;
       }
       if (!advance()) return;
@@ -181,7 +183,7 @@ class ParticleEventCalendar {
   std::vector<std::unique_ptr<Chunk[]>> blocks_;
   std::uint32_t chunk_count_ = 0;      // chunks handed out so far (the free list reuses them)
   std::uint32_t free_ = kNoChunk;      // reusable chunks, most recently drained first
-  std::vector<Queued> now_;            // the current bucket, sorted latest first
+  std::vector<Queued> now_;            // heap of the current bucket
   std::vector<Queued> far_;            // heap of events beyond the ring
   // far_ drops its stale entries when it grows past this: a replaced far event stays until
   // the ring reaches its time, and in a dense gas (N = 10^6, nu = 0.78) far_ grew by 0.07
