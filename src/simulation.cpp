@@ -1064,7 +1064,8 @@ namespace {
 // padding; a format-2 file read as 3 would be garbage).
 // 4: the broad phase's free entries are a list through the entries (a head and a count).
 // 5: events carry their clusters' refreshes (Event::refresh_a/b; version_a has 30 bits).
-// 6: broad-phase cells list their first clusters inline (BroadPhase::Cell, 8-byte entries).
+// 6: broad-phase cells list their first clusters inline (BroadPhase::Cell; entries hold
+// three values).
 constexpr std::uint32_t kStateFormat = 6;
 }
 
