@@ -111,12 +111,26 @@ void BroadPhase::add_to_cell(std::uint32_t cell, std::uint32_t c) {
   Cell& k = cells_[cell];
   if (k.count < kSlots) {
     k.slot[k.count] = c;
-  } else if (k.overflow != kNull && values_in_first_overflow(k) < kValuesPerEntry) {
-    entries_[k.overflow].value[values_in_first_overflow(k)] = c;
+  } else if (const std::uint32_t filled = k.overflow != kNull ? values_in_first_overflow(k) : kValuesPerEntry;
+             filled < kValuesPerEntry) {
+    entries_[k.overflow].value[filled] = c;
   } else {
     k.overflow = new_entry(c, k.overflow);
   }
   ++k.count;
+}
+
+void BroadPhase::append_to_cluster(std::uint32_t c, std::uint32_t cell) {
+  const std::uint32_t head = first_entry_[c];
+  if (head != kNull) {
+    for (std::uint32_t& v : entries_[head].value) {  // the first entry fills from the front
+      if (v == kNull) {
+        v = cell;
+        return;
+      }
+    }
+  }
+  first_entry_[c] = new_entry(cell, head);
 }
 
 void BroadPhase::remove_from_cell(std::uint32_t cell, std::uint32_t c) {
@@ -138,7 +152,9 @@ void BroadPhase::remove_from_cell(std::uint32_t cell, std::uint32_t c) {
     for (std::uint32_t v = 0; v < values; ++v) {
       if (entries_[e].value[v] != c) continue;
       const std::uint32_t last = pop_overflow(k);
-      if (last != c) entries_[e].value[v] = last;  // (e may just have been freed only if it held c alone)
+      // last == c: c was the last value (its entry, if that emptied, is freed); else last
+      // takes c's place.
+      if (last != c) entries_[e].value[v] = last;
       return;
     }
   }
@@ -195,13 +211,7 @@ void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {
           cell_stamp_[cell] = stamp;
         }
         add_to_cell(cell, c);
-        const std::uint32_t head = first_entry_[c];
-        if (head != kNull && entries_[head].value[kValuesPerEntry - 1] == kNull) {
-          Entry& h = entries_[head];
-          h.value[h.value[1] == kNull ? 1 : 2] = cell;
-        } else {
-          first_entry_[c] = new_entry(cell, head);
-        }
+        append_to_cluster(c, cell);
         ++pairs_;
       }
     }

@@ -95,6 +95,7 @@ class BroadPhase {
   std::uint32_t pop_overflow(Cell& k);
   void free_entry(std::uint32_t e);
   void add_to_cell(std::uint32_t cell, std::uint32_t c);
+  void append_to_cluster(std::uint32_t c, std::uint32_t cell);  // to c's list of cells
   void remove_from_cell(std::uint32_t cell, std::uint32_t c);
   template <class Visit>
   void for_each_in_cell(std::uint32_t cell, Visit&& visit) const;
