@@ -156,6 +156,18 @@ struct ElasticGas::CellGas {
   std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const {
     return wrapped(cy) * static_cast<std::uint32_t>(m) + wrapped(cx);
   }
+  // The 3x3 cells around a particle's cell, row by row (three columns and three rows
+  // wrapped, not nine cells).
+  void neighbourhood_of(const Disk& d, std::uint32_t (&near)[9]) const {
+    std::uint32_t column[3], row[3];
+    for (std::int64_t k = 0; k < 3; ++k) {
+      column[k] = wrapped(d.ix + k - 1);
+      row[k] = wrapped(d.iy + k - 1) * static_cast<std::uint32_t>(m);
+    }
+    for (std::size_t r = 0, k = 0; r < 3; ++r) {
+      for (std::size_t c = 0; c < 3; ++c) near[k++] = row[r] + column[c];
+    }
+  }
   // Cell coordinates from the (wrapped) anchor.
   void place_in_cell(std::uint32_t p) {
     Disk& d = disks[p];
@@ -230,6 +242,7 @@ struct ElasticGas::CellGas {
   // a box away, and a path runs at most a few boxes from its anchor, so a step or two of
   // L does it (cheaper than std::nearbyint, a library call on baseline x86-64).
   double nearest(double d) const {
+    if (std::abs(d) <= half_box) return d;  // nearly always: the loops' two tests in one
     while (d > half_box) d -= box;
     while (d < -half_box) d += box;
     return d;
@@ -259,19 +272,22 @@ struct ElasticGas::CellGas {
 
   // Offers every particle of the given cells to i's best contact. The cells' blocks (the
   // lines that hold the count and the first three slots) are fetched together before any is
-  // read: at N = 10^6 each is a DRAM access.
-  template <std::size_t kCells>
+  // read: at N = 10^6 each is a DRAM access. kListsSelf: the cells include i's own, so that
+  // i itself is listed and skipped (the row beyond a crossing never does).
+  template <bool kListsSelf, std::size_t kCells>
   void offer_cells(std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
     for (std::size_t k = 0; k < kCells; ++k) prefetch_cell(near[k]);
+    std::uint64_t candidates = 0;
     for (std::size_t k = 0; k < kCells; ++k) {
       for_each_in_cell(cells[near[k]], [&](const Path& b) {
-        if (b.particle == i) return;
-        ++counters.candidate_pairs;
+        if (kListsSelf && b.particle == i) return;
+        ++candidates;
         const double t = contact(i, x, b);
         if (t == kNever) return;
         if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
       });
     }
+    counters.candidate_pairs += candidates;
   }
 
   // i against its whole 3x3 neighbourhood.
@@ -281,29 +297,22 @@ struct ElasticGas::CellGas {
     const Vec2 x = position_at(d, now);
     BestContact found{kNever, kNone, 0};
     std::uint32_t near[9];
-    for (std::int64_t dy = -1, k = 0; dy <= 1; ++dy) {
-      for (std::int64_t dx = -1; dx <= 1; ++dx) near[k++] = cell_index(d.ix + dx, d.iy + dy);
-    }
-    offer_cells(i, x, near, found);
+    neighbourhood_of(d, near);
+    offer_cells<true>(i, x, near, found);
     best[i] = found;
   }
 
-  // After i stepped one cell along x (axis 0) or y (axis 1) in direction step: the three
-  // cells it newly neighbours, on top of a still valid best contact.
-  void predict_entered(std::uint32_t i, int axis, int step) {
+  // After i stepped into a new cell: the three cells it newly neighbours (beyond), on top
+  // of a still valid best contact.
+  void predict_entered(std::uint32_t i, const std::uint32_t (&beyond)[3]) {
     if (!valid(best[i])) {
       predict_neighbourhood(i);
       return;
     }
     ++counters.predictions;
-    const Disk& d = disks[i];
-    const Vec2 x = position_at(d, now);
+    const Vec2 x = position_at(disks[i], now);
     BestContact found = best[i];
-    std::uint32_t near[3];
-    for (std::int64_t k = -1; k <= 1; ++k) {
-      near[k + 1] = axis == 0 ? cell_index(d.ix + step, d.iy + k) : cell_index(d.ix + k, d.iy + step);
-    }
-    offer_cells(i, x, near, found);
+    offer_cells<false>(i, x, beyond, found);
     best[i] = found;
   }
 
@@ -340,16 +349,24 @@ struct ElasticGas::CellGas {
     Disk& d = disks[i];
     const bool along_x = crossing_x(d) <= crossing_y(d);
     const int step = (along_x ? d.velocity.x() : d.velocity.y()) > 0.0 ? 1 : -1;
-    unlink(i);
-    if (along_x) {
-      d.ix += step;
-    } else {
-      d.iy += step;
+    const std::int32_t ix = along_x ? d.ix + step : d.ix, iy = along_x ? d.iy : d.iy + step;
+    const std::uint32_t entered = cell_index(ix, iy);
+    std::uint32_t beyond[3];  // the row of cells past the one it enters
+    for (std::int64_t k = -1; k <= 1; ++k) {
+      beyond[k + 1] = along_x ? cell_index(ix + step, iy + k) : cell_index(ix + k, iy + step);
     }
-    d.cell = cell_index(d.ix, d.iy);
+    // The five cells this crossing reads, fetched together: read one after another (the one
+    // it leaves, the one it enters, the row beyond) they were three DRAM round trips.
+    prefetch_cell(d.cell);
+    prefetch_cell(entered);
+    for (const std::uint32_t c : beyond) prefetch_cell(c);
+    unlink(i);
+    d.ix = ix;
+    d.iy = iy;
+    d.cell = entered;
     link(i);
-    predict_entered(i, along_x ? 0 : 1, step);
-    queue.update(event_of(i));
+    predict_entered(i, beyond);
+    queue.update(event_of(i), d.cell);
   }
 
   // Moves a particle's anchor to now (wrapped); its cell is recomputed from the new anchor.
@@ -369,6 +386,10 @@ struct ElasticGas::CellGas {
   }
 
   void collide(std::uint32_t i, std::uint32_t j) {
+    // Both neighbourhoods, fetched together before the first is read (the cells' copies of
+    // the paths are rewritten below, then both particles are predicted over them).
+    prefetch_neighbourhood(i);
+    prefetch_neighbourhood(j);
     anchor(i);
     anchor(j);
     Disk& a = disks[i];
@@ -389,8 +410,8 @@ struct ElasticGas::CellGas {
     if (options.log_merges) log.push_back({now, std::min(id_of[i], id_of[j]), std::max(id_of[i], id_of[j]), 2});
     predict_neighbourhood(i);
     predict_neighbourhood(j);
-    queue.update(event_of(i));
-    queue.update(event_of(j));
+    queue.update(event_of(i), a.cell);
+    queue.update(event_of(j), b.cell);
   }
 
   bool all_velocities_equal() const {
@@ -406,6 +427,16 @@ struct ElasticGas::CellGas {
     __builtin_prefetch(block);
     __builtin_prefetch(block + 64);
     __builtin_prefetch(block + 128);
+  }
+  // The cell an event's hint names: the cell its owner was in when the event was made,
+  // which a crossing leaves (any value is safe: a prefetch reads nothing).
+  void prefetch_hinted_cell(std::uint32_t hint) const {
+    if (hint < cells.size()) __builtin_prefetch(&cells[hint]);
+  }
+  void prefetch_neighbourhood(std::uint32_t p) const {
+    std::uint32_t near[9];
+    neighbourhood_of(disks[p], near);
+    for (const std::uint32_t c : near) prefetch_cell(c);
   }
 
   StopReason run() {
@@ -426,10 +457,12 @@ struct ElasticGas::CellGas {
       // What this event reads first, fetched together (each a DRAM access at N = 10^6), and
       // what the next event most likely reads, fetched while this one is processed.
       __builtin_prefetch(&best[e.owner]);
+      prefetch_hinted_cell(queue.top_hint());  // when the runner-up guess before was wrong
       if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
       if (const Entry* next = queue.runner_up()) {
         __builtin_prefetch(&disks[next->owner]);
         __builtin_prefetch(&best[next->owner]);
+        prefetch_hinted_cell(queue.runner_up_hint());
       }
       ++counters.events;
       if (options.progress && counters.events % kProgressEvery == 0) {
@@ -445,7 +478,7 @@ struct ElasticGas::CellGas {
       if (disks[e.partner].collisions != best[e.owner].partner_collisions) {
         ++counters.stale_events;
         predict_neighbourhood(e.owner);
-        queue.update(event_of(e.owner));
+        queue.update(event_of(e.owner), disks[e.owner].cell);
         continue;
       }
       since_contact = 0;

@@ -155,6 +155,40 @@ TEST(ParticleEventCalendar, RunnerUpComesDueNext) {
   }
 }
 
+// A hint travels with its event through the ring, the far heap and the current bucket:
+// top_hint() and runner_up_hint() are the hints given with those events, whatever else was
+// updated in between (what the gas prefetches with them). The runner-up may be a replaced
+// event not yet dropped; its hint is still its own (0 for those of assign()).
+TEST(ParticleEventCalendar, HintsStayWithTheirEvents) {
+  const std::uint32_t n = 300;
+  std::vector<Entry> current(n);
+  for (std::uint32_t p = 0; p < n; ++p) current[p] = {0.5 * (p % 11), p, Entry::kNoPartner};
+  const std::vector<Entry> assigned = current;
+  const auto hint_of = [&](const Entry& e) {
+    return e.time == assigned[e.owner].time ? 0u : 7u * e.owner + static_cast<std::uint32_t>(e.time) % 5u;
+  };
+  ParticleEventCalendar calendar;
+  calendar.assign(current);
+  for (std::uint32_t p = 0; p < n; ++p) {  // every event replaced once, with its hint
+    current[p].time += 1.0 + (p % 4) * 40.0;  // some beyond the ring
+    calendar.update(current[p], hint_of(current[p]));
+  }
+  std::size_t runner_ups = 0;
+  for (std::uint32_t step = 0; step < 600; ++step) {
+    const Entry top = calendar.top();
+    ASSERT_TRUE(std::isfinite(top.time));
+    EXPECT_EQ(calendar.top_hint(), hint_of(top)) << step;
+    if (const Entry* next = calendar.runner_up()) {
+      EXPECT_EQ(calendar.runner_up_hint(), hint_of(*next)) << step;
+      ++runner_ups;
+    }
+    current[top.owner].time += 3.0 + (step % 13);
+    calendar.update(current[top.owner], hint_of(current[top.owner]));
+  }
+  calendar.validate();
+  EXPECT_GT(runner_ups, 400u);
+}
+
 TEST(ParticleEventCalendar, NeverEventsOnlyGiveANeverTop) {
   ParticleEventCalendar calendar;
   calendar.assign({{kInfinity, 0, Entry::kNoPartner}, {kInfinity, 1, Entry::kNoPartner}});

@@ -45,7 +45,7 @@ class ParticleEventCalendar {
       }
     }
     start_over(n, earliest, finite, finite > 0 ? sum / static_cast<double>(finite) - earliest : 0.0);
-    for (std::uint32_t p = 0; p < n; ++p) place({event_of(p), 0});
+    for (std::uint32_t p = 0; p < n; ++p) place({event_of(p), 0, 0});
     settle();
   }
   void assign(const std::vector<Entry>& entries) {
@@ -56,15 +56,22 @@ class ParticleEventCalendar {
   const Entry& top() const { return now_.empty() ? sentinel_ : now_.front().event; }
   // The most likely next top after this one, for prefetching (nullptr when none is known).
   const Entry* runner_up() const {
-    if (now_.size() < 2) return nullptr;
-    if (now_.size() == 2 || later(now_[2], now_[1])) return &now_[1].event;
-    return &now_[2].event;
+    const Queued* q = runner_up_entry();
+    return q == nullptr ? nullptr : &q->event;
+  }
+  // The hints given with the top and the runner-up (0 when none is known).
+  std::uint32_t top_hint() const { return now_.empty() ? 0 : now_.front().hint; }
+  std::uint32_t runner_up_hint() const {
+    const Queued* q = runner_up_entry();
+    return q == nullptr ? 0 : q->hint;
   }
 
-  // Replaces the event of e.owner (its old entry, wherever it is, becomes stale).
-  void update(const Entry& e) {
+  // Replaces the event of e.owner (its old entry, wherever it is, becomes stale). The hint
+  // is kept with the event and never read by the calendar: the caller's note of where the
+  // event's data lie (the gas: the owner's cell), to prefetch while it waits its turn.
+  void update(const Entry& e, std::uint32_t hint = 0) {
     const std::uint32_t g = ++generation_[e.owner];
-    place({e, g});
+    place({e, g, hint});
     if (far_.size() > far_limit_) drop_stale_far();
     settle();
   }
@@ -79,7 +86,14 @@ class ParticleEventCalendar {
   struct Queued {
     Entry event;
     std::uint32_t generation;
+    std::uint32_t hint;  // in what would be padding
   };
+  static_assert(sizeof(Queued) == 24);
+  const Queued* runner_up_entry() const {
+    if (now_.size() < 2) return nullptr;
+    if (now_.size() == 2 || later(now_[2], now_[1])) return &now_[1];
+    return &now_[2];
+  }
   // Ring buckets are lists of chunks of this many entries (two 64-byte lines a chunk).
   static constexpr std::uint32_t kChunkEntries = 5;
   struct alignas(64) Chunk {
@@ -95,7 +109,12 @@ class ParticleEventCalendar {
   };
 
   // The comparator of the binary heaps: a max-heap under "later" is a min-heap of events.
-  static bool later(const Queued& a, const Queued& b) { return b.event.before(a.event); }
+  // A function object, not a function: passed as a pointer, the heap algorithms called it
+  // instead of inlining it.
+  struct Later {
+    bool operator()(const Queued& a, const Queued& b) const { return b.event.before(a.event); }
+  };
+  static constexpr Later later{};
   bool live(const Queued& q) const { return generation_[q.event.owner] == q.generation; }
 
   // The bucket of a time as a double (exact for the integers that fit the ring).
