@@ -5,3 +5,7 @@ target_link_libraries(engine_bench PRIVATE fractal::engine benchmark::benchmark_
 # Contact-time solver: naive against stable formula, accuracy and cost (tools/speed_accuracy.py).
 add_executable(contact_time_accuracy contact_time_accuracy.cpp)
 target_link_libraries(contact_time_accuracy PRIVATE fractal::engine)
+
+# A timed segment of the elastic gas, for A/B runs of the event loop (bench/RESULTS.md).
+add_executable(gas_segment gas_segment.cpp)
+target_link_libraries(gas_segment PRIVATE fractal::engine)

@@ -12,13 +12,16 @@ import matplotlib.pyplot as plt
 def rows_of(path):
     nu = None
     rows = []
+    whole = 3  # the column plotted as the run's time: "process s" (the whole process) when present
     for line in open(path):
         m = re.search(r"--packing-fraction ([0-9.]+)", line)
         if m and nu is None:
             nu = float(m.group(1))
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) >= 4 and cells[0].isdigit():
-            rows.append((int(cells[0]), float(cells[1]), float(cells[2]), float(cells[3])))
+        if "process s" in cells:
+            whole = cells.index("process s")
+        if len(cells) > whole and cells[0].isdigit():
+            rows.append((int(cells[0]), float(cells[1]), float(cells[2]), float(cells[whole])))
     return nu, rows
 
 
@@ -33,7 +36,7 @@ def main():
         if not rows:
             continue
         n = [r[0] for r in rows]
-        ax.loglog(n, [r[3] for r in rows], "o-", label=f"total, ν = {nu}")
+        ax.loglog(n, [r[3] for r in rows], "o-", label=f"whole run, ν = {nu}")
         if len(rows) > 1:
             ax.loglog(n, [r[1] for r in rows], "s--", alpha=0.6, label=f"thermalize, ν = {nu}")
             ax.loglog(n, [r[2] for r in rows], "^--", alpha=0.6, label=f"aggregate, ν = {nu}")

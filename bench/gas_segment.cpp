@@ -1,0 +1,75 @@
+// Wall time of a segment of the elastic gas, for A/B comparisons of the event loop: builds
+// the gas from a state (the square lattice of `simulate`, or a CSV with header x,y,vx,vy such
+// as a run's initial.csv, which is thermalized), runs SKIP events untimed, then times EVENTS
+// more. One line on stdout: seconds, ns per event, collisions in the timed segment.
+//
+//   gas_segment N NU SKIP EVENTS                 lattice of N disks at packing fraction NU, seed 1
+//   gas_segment --initial FILE BOX SKIP EVENTS   a state from a CSV in a box of side BOX
+//
+// A benchmark, not a test: on a shared VM repeat each side several times, alternating.
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <exception>
+#include <string>
+
+#include "fractal/elastic_gas.hpp"
+#include "fractal/initial_state.hpp"
+
+int main(int argc, char** argv) {
+  using namespace fractal;
+  try {
+    if (argc != 5 && argc != 6) {
+      std::fprintf(stderr, "usage: gas_segment N NU SKIP EVENTS | gas_segment --initial FILE BOX SKIP EVENTS\n");
+      return 2;
+    }
+    const bool from_file = std::string(argv[1]) == "--initial";
+    if (from_file != (argc == 6)) {
+      std::fprintf(stderr, "gas_segment: --initial takes FILE BOX SKIP EVENTS\n");
+      return 2;
+    }
+    const int k = from_file ? 3 : 2;
+    const std::uint64_t skip = std::stoull(argv[k + 1]), events = std::stoull(argv[k + 2]);
+    if (skip % 4096 != 0) {  // the hook that starts the clock runs every 4096 events
+      std::fprintf(stderr, "gas_segment: SKIP must be a multiple of 4096\n");
+      return 2;
+    }
+    ParticleState start;
+    if (from_file) {
+      start = read_initial_csv(argv[2], std::stod(argv[3]));
+    } else {
+      const std::size_t n = std::stoull(argv[1]);
+      start = make_lattice(n, box_size_for(n, std::stod(argv[2])), Lattice::square);
+      assign_random_velocities(start, 1);
+    }
+    SimulationOptions options;
+    options.max_events = skip + events;
+    std::chrono::steady_clock::time_point started;
+    std::uint64_t collisions_before = 0;
+    const ElasticGas* running = nullptr;
+    options.between_events = [&] {  // called before every 4096th event: once at SKIP
+      if (running != nullptr && running->counters().events == skip) {
+        started = std::chrono::steady_clock::now();
+        collisions_before = running->counters().elastic_collisions;
+      }
+    };
+    ElasticGas gas(std::move(start), options);
+    running = &gas;
+    if (skip == 0) started = std::chrono::steady_clock::now();
+    gas.thermalize(UINT32_MAX);
+    if (gas.counters().events <= skip) {
+      std::fprintf(stderr, "gas_segment: the gas stopped after %llu events, before the timed segment\n",
+                   static_cast<unsigned long long>(gas.counters().events));
+      return 2;
+    }
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const std::uint64_t timed = gas.counters().events - skip;
+    std::printf("%.3f s for %llu events, %.1f ns/event, %llu collisions\n", seconds,
+                static_cast<unsigned long long>(timed), 1e9 * seconds / static_cast<double>(timed),
+                static_cast<unsigned long long>(gas.counters().elastic_collisions - collisions_before));
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "gas_segment: %s\n", e.what());
+    return 2;
+  }
+}
