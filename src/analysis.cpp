@@ -339,11 +339,18 @@ std::vector<std::vector<std::uint32_t>> count_within_radii(std::span<const Vec2>
 
 FractalDimensionResult fractal_dimension(std::span<const Vec2> wrapped, double box_size,
                                          const FractalDimensionOptions& options) {
+  if (wrapped.empty()) throw std::invalid_argument("fractal_dimension: empty cluster");
+  if (options.radii < 2) throw std::invalid_argument("fractal_dimension: need at least two radii");  // before the unwrap
+  return fractal_dimension(wrapped, unwrap_cluster(wrapped, box_size), box_size, options);
+}
+
+FractalDimensionResult fractal_dimension(std::span<const Vec2> wrapped, const UnwrappedCluster& un,
+                                         double box_size, const FractalDimensionOptions& options) {
   FractalDimensionResult res;
   res.particles = wrapped.size();
   if (wrapped.empty()) throw std::invalid_argument("fractal_dimension: empty cluster");
   if (options.radii < 2) throw std::invalid_argument("fractal_dimension: need at least two radii");
-  UnwrappedCluster un = unwrap_cluster(wrapped, box_size);
+  if (un.position.size() != wrapped.size()) throw std::invalid_argument("fractal_dimension: unwrapped cluster of another size");
   res.components = un.components;
   res.wraps_around = un.wraps_around;
   res.periodic_distances = box_size > 0.0 && (un.wraps_around || options.distances == DistanceMode::periodic);

@@ -257,6 +257,30 @@ TEST(FractalDimension, PeriodicModeAgreesForAClusterSmallerThanHalfTheBox) {
   EXPECT_EQ(a.outer_third.counts, b.outer_third.counts);
 }
 
+// One unwrap can serve both distance modes (what simulate and analyze do): the results are
+// those of fractal_dimension() unwrapping for itself; an unwrap of another cluster is refused.
+TEST(FractalDimension, AGivenUnwrapGivesTheSameResults) {
+  const auto set = vicsek(4);
+  const double box = 300.0;
+  const auto wrapped = shifted_and_wrapped(set, Vec2(-40.0, 280.0), box);
+  const UnwrappedCluster un = unwrap_cluster(wrapped, box);
+  for (const DistanceMode mode : {DistanceMode::unwrapped, DistanceMode::periodic}) {
+    FractalDimensionOptions options;
+    options.distances = mode;
+    const auto own = fractal_dimension(wrapped, box, options);
+    const auto given = fractal_dimension(wrapped, un, box, options);
+    EXPECT_EQ(own.periodic_distances, given.periodic_distances);
+    EXPECT_EQ(own.radius_of_gyration, given.radius_of_gyration);
+    EXPECT_EQ(own.radius, given.radius);
+    EXPECT_EQ(own.all.counts, given.all.counts);
+    EXPECT_EQ(own.inner_third.counts, given.inner_third.counts);
+    EXPECT_EQ(own.outer_third.centres, given.outer_third.centres);
+    EXPECT_EQ(own.all.dimension, given.all.dimension);
+  }
+  const std::vector<Vec2> fewer(wrapped.begin(), wrapped.end() - 1);
+  EXPECT_THROW(fractal_dimension(fewer, un, box), std::invalid_argument);
+}
+
 TEST(FractalDimension, ChainLongerThanTheBoxIsStillOne) {
   // 2000 disks along a direction of slope 0.1 in a box of 500: the chain winds four times
   // around in x without touching its images (they are >= 199 apart).

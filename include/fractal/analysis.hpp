@@ -132,6 +132,11 @@ std::vector<std::vector<std::uint32_t>> count_within_radii(std::span<const Vec2>
 // (all, then inner, then outer), index = floor(u * n / 2^64) for a 64-bit draw u.
 FractalDimensionResult fractal_dimension(std::span<const Vec2> wrapped, double box_size,
                                          const FractalDimensionOptions& options = {});
+// The same from the cluster already unwrapped (unwrap_cluster(wrapped, box_size)), for
+// callers that measure it more than once (both distance modes): at N = 10^6 an unwrap takes
+// most of a second.
+FractalDimensionResult fractal_dimension(std::span<const Vec2> wrapped, const UnwrappedCluster& unwrapped,
+                                         double box_size, const FractalDimensionOptions& options = {});
 
 // The particles of the largest cluster (lowest id among equals), in particle-id order.
 std::vector<std::uint32_t> largest_cluster_members(std::span<const std::uint32_t> cluster_of);

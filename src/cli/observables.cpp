@@ -88,9 +88,10 @@ Observables measure_observables(const Configuration& c, const SeriesColumns& ser
   FractalDimensionOptions options;
   options.centres = centres;
   options.seed = seed;
-  o.fractal = fractal_dimension(cluster_position, c.box_size, options);
+  const UnwrappedCluster unwrapped = unwrap_cluster(cluster_position, c.box_size);  // once, for both
+  o.fractal = fractal_dimension(cluster_position, unwrapped, c.box_size, options);
   options.distances = DistanceMode::periodic;
-  o.fractal_periodic = fractal_dimension(cluster_position, c.box_size, options);
+  o.fractal_periodic = fractal_dimension(cluster_position, unwrapped, c.box_size, options);
 
   MassRadius m = mass_radius(c);
   o.mass_radius = m.fit;
