@@ -9,3 +9,6 @@ target_link_libraries(contact_time_accuracy PRIVATE fractal::engine)
 # A timed segment of the elastic gas, for A/B runs of the event loop (bench/RESULTS.md).
 add_executable(gas_segment gas_segment.cpp)
 target_link_libraries(gas_segment PRIVATE fractal::engine)
+
+# Dependent-load latency against the working set: what a random access costs on this machine.
+add_executable(load_latency load_latency.cpp)
