@@ -11,10 +11,35 @@
 #include <cstdint>
 #include <cstdio>
 #include <exception>
+#include <stdexcept>
 #include <string>
 
 #include "fractal/elastic_gas.hpp"
 #include "fractal/initial_state.hpp"
+
+namespace {
+
+// An argument as a number, or an exception that names it (std::stoull / std::stod say only
+// their own name).
+template <class Parse>
+auto number(const char* what, const char* text, Parse parse) {
+  try {
+    std::size_t used = 0;
+    const auto value = parse(std::string(text), &used);
+    if (text[used] == '\0') return value;
+  } catch (const std::logic_error&) {  // invalid_argument, out_of_range
+  }
+  throw std::invalid_argument(std::string(what) + " '" + text + "' is not a number of the right kind");
+}
+std::uint64_t whole(const char* what, const char* text) {
+  if (text[0] == '-') throw std::invalid_argument(std::string(what) + " '" + text + "' is negative");
+  return number(what, text, [](const std::string& t, std::size_t* used) { return std::stoull(t, used); });
+}
+double real(const char* what, const char* text) {
+  return number(what, text, [](const std::string& t, std::size_t* used) { return std::stod(t, used); });
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   using namespace fractal;
@@ -29,17 +54,17 @@ int main(int argc, char** argv) {
       return 2;
     }
     const int k = from_file ? 3 : 2;
-    const std::uint64_t skip = std::stoull(argv[k + 1]), events = std::stoull(argv[k + 2]);
+    const std::uint64_t skip = whole("SKIP", argv[k + 1]), events = whole("EVENTS", argv[k + 2]);
     if (skip % 4096 != 0) {  // the hook that starts the clock runs every 4096 events
       std::fprintf(stderr, "gas_segment: SKIP must be a multiple of 4096\n");
       return 2;
     }
     ParticleState start;
     if (from_file) {
-      start = read_initial_csv(argv[2], std::stod(argv[3]));
+      start = read_initial_csv(argv[2], real("BOX", argv[3]));
     } else {
-      const std::size_t n = std::stoull(argv[1]);
-      start = make_lattice(n, box_size_for(n, std::stod(argv[2])), Lattice::square);
+      const std::size_t n = whole("N", argv[1]);
+      start = make_lattice(n, box_size_for(n, real("NU", argv[2])), Lattice::square);
       assign_random_velocities(start, 1);
     }
     SimulationOptions options;

@@ -337,10 +337,17 @@ std::vector<std::vector<std::uint32_t>> count_within_radii(std::span<const Vec2>
   return counts;
 }
 
+namespace {
+// What both fractal_dimension overloads refuse (the one that unwraps, before it unwraps).
+void check_fractal_dimension_arguments(std::span<const Vec2> wrapped, const FractalDimensionOptions& options) {
+  if (wrapped.empty()) throw std::invalid_argument("fractal_dimension: empty cluster");
+  if (options.radii < 2) throw std::invalid_argument("fractal_dimension: need at least two radii");
+}
+}  // namespace
+
 FractalDimensionResult fractal_dimension(std::span<const Vec2> wrapped, double box_size,
                                          const FractalDimensionOptions& options) {
-  if (wrapped.empty()) throw std::invalid_argument("fractal_dimension: empty cluster");
-  if (options.radii < 2) throw std::invalid_argument("fractal_dimension: need at least two radii");  // before the unwrap
+  check_fractal_dimension_arguments(wrapped, options);
   return fractal_dimension(wrapped, unwrap_cluster(wrapped, box_size), box_size, options);
 }
 
@@ -348,8 +355,7 @@ FractalDimensionResult fractal_dimension(std::span<const Vec2> wrapped, const Un
                                          double box_size, const FractalDimensionOptions& options) {
   FractalDimensionResult res;
   res.particles = wrapped.size();
-  if (wrapped.empty()) throw std::invalid_argument("fractal_dimension: empty cluster");
-  if (options.radii < 2) throw std::invalid_argument("fractal_dimension: need at least two radii");
+  check_fractal_dimension_arguments(wrapped, options);
   if (un.position.size() != wrapped.size()) throw std::invalid_argument("fractal_dimension: unwrapped cluster of another size");
   res.components = un.components;
   res.wraps_around = un.wraps_around;
