@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <numbers>
 #include <stdexcept>
 
 #include "fractal/archive.hpp"
@@ -36,13 +37,21 @@ constexpr double kMinCellSide = 1.0 + 1e-6;
 // Cell side in mean particle spacings L/sqrt(N). Larger cells mean fewer crossings and more
 // candidates per query; measured at N = 10^5 (bench/RESULTS.md, "elastic gas cell size").
 constexpr double kCellSpacings = 1.5;
+// From this packing fraction on, cells of one spacing that hold two paths inline: where
+// collisions make a large share of the events, a prediction's candidates cost more than the
+// crossings that smaller cells add (per collision at N = 2*10^5: -17 % at nu = 0.15 and 0.3,
+// -45 % at 0.78, no change at 0.078; bench/RESULTS.md, "Crowded gases in cells of one spacing").
+constexpr double kDenseFraction = 0.15;
+constexpr double kDenseCellSpacings = 1.0;
 
 constexpr std::uint64_t kProgressEvery = 4096;
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerParticle = 1000;
 // "GAS2": SimulationCounters (saved whole) gained dropped_stale_events.
-constexpr std::uint32_t kFormat = 0x47415332;
+// "GAS3": the cells depend on the packing fraction (two-slot cells of one spacing from
+// kDenseFraction on); a "GAS2" state's disks name cells of the old layout.
+constexpr std::uint32_t kFormat = 0x47415333;
 constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 
 // One particle, 64 bytes (one cache line): its straight path since its last collision and
@@ -64,27 +73,30 @@ static_assert(sizeof(Disk) == 64);
 // collision count included (what a best contact records of its partner), so that a
 // prediction reads no candidate's disk.
 struct Path {
-  Vec2 anchor;
-  Vec2 velocity;
-  double anchor_time;
-  std::uint32_t particle;
-  std::uint32_t collisions;
+  Vec2 anchor = Vec2::Zero();
+  Vec2 velocity = Vec2::Zero();
+  double anchor_time = 0.0;
+  std::uint32_t particle = 0;
+  std::uint32_t collisions = 0;
 };
 static_assert(sizeof(Path) == 48);
 
-// A cell holds the paths of its first kSlots particles in one 256-byte block, so that a
-// prediction reads a neighbour cell and its candidates in one DRAM access instead of a cell
-// head and then each candidate (at N = 10^6 a dependent access costs about 300 ns). A cell
-// holds 2.25 particles on average; further ones (a few % of cells in a dilute gas, none in a
-// dense one: a cell of side 1.5 fits five disks at most) are listed through Disk::next and
-// read from the disks. Slot copies are rewritten whenever a path changes (collide).
-constexpr std::uint32_t kSlots = 5;
-struct alignas(64) Cell {
+// A cell holds the paths of its first Slots particles in one block, so that a prediction
+// reads a neighbour cell and its candidates in one DRAM access instead of a cell head and
+// then each candidate (at N = 10^6 a dependent access costs about 300 ns). Cells of 1.5
+// spacings hold 2.25 particles on average in five slots (256 bytes); further ones (a few %
+// of cells in a dilute gas) are listed through Disk::next and read from the disks. From
+// kDenseFraction on, cells of one spacing hold about one, in two slots (128 bytes; 0.1 % of
+// the particles of an N = 10^6, nu = 0.78 gas lie beyond them). Slot copies are rewritten whenever a
+// path changes (collide).
+template <std::uint32_t Slots>
+struct alignas(64) CellOf {
   std::uint32_t count = 0;     // slots in use
   std::uint32_t overflow = kNone;  // first particle beyond the slots
-  Path slot[kSlots];
+  Path slot[Slots];
 };
-static_assert(sizeof(Cell) == 256);
+static_assert(sizeof(CellOf<5>) == 256);
+static_assert(sizeof(CellOf<2>) == 128);
 
 // The first contact a particle has found since its last collision (partner kNone: none).
 struct BestContact {
@@ -93,10 +105,14 @@ struct BestContact {
   std::uint32_t partner_collisions;  // the partner's collision count when it was found
 };
 
+bool is_dense(double box, std::size_t particles) {
+  return static_cast<double>(particles) * std::numbers::pi / 4.0 >= kDenseFraction * box * box;
+}
+
 std::int64_t cells_per_axis_for(double box, std::size_t particles) {
   if (particles < 2 || !(box > 0.0)) return 0;
   const double spacing = box / std::sqrt(static_cast<double>(particles));
-  const double side = std::max(kMinCellSide, kCellSpacings * spacing);
+  const double side = std::max(kMinCellSide, (is_dense(box, particles) ? kDenseCellSpacings : kCellSpacings) * spacing);
   // Few particles in a big box: still five cells, when they are wide enough.
   const double cells = std::max(std::floor(box / side), std::min(5.0, std::floor(box / kMinCellSide)));
   return cells >= static_cast<double>(kMinCellsPerAxis) ? static_cast<std::int64_t>(cells) : 0;
@@ -104,8 +120,30 @@ std::int64_t cells_per_axis_for(double box, std::size_t particles) {
 
 }  // namespace
 
+// The cell-list gas as the public face uses it; CellGasOf<Slots> is the gas.
 struct ElasticGas::CellGas {
-  CellGas(const ParticleState& initial, SimulationOptions opts, std::int64_t cells_per_axis)
+  virtual ~CellGas() = default;
+  virtual void predict_all() = 0;
+  virtual StopReason thermalize(std::uint32_t collisions) = 0;
+  virtual double time() const = 0;
+  virtual std::uint32_t particle_count() const = 0;
+  virtual ParticleState state() const = 0;
+  // Frees the event list, the cells and the best contacts; only state() is left.
+  virtual void release_predictions() = 0;
+  virtual const SimulationCounters& counters_so_far() const = 0;
+  virtual double kinetic_energy() const = 0;
+  virtual const std::vector<MergeRecord>& collision_log() const = 0;
+  virtual void validate() const = 0;
+  virtual void save(ArchiveWriter& out) const = 0;
+};
+
+namespace {
+
+template <std::uint32_t kSlots>
+struct CellGasOf final : ElasticGas::CellGas {
+  using Cell = CellOf<kSlots>;
+
+  CellGasOf(const ParticleState& initial, SimulationOptions opts, std::int64_t cells_per_axis)
       : options(std::move(opts)),
         box(initial.box_size),
         half_box(0.5 * initial.box_size),
@@ -324,7 +362,7 @@ struct ElasticGas::CellGas {
     return best[i].partner != kNone && contact_event.before(crossing) ? contact_event : crossing;
   }
 
-  void predict_all() {
+  void predict_all() override {
     for (std::uint32_t p = 0; p < n; ++p) predict_neighbourhood(p);
     rebuild_queue();
   }
@@ -421,12 +459,13 @@ struct ElasticGas::CellGas {
     return true;
   }
 
-  // A cell's count and first slots (the lines a prediction reads first).
+  // A cell's count and first slots (the lines a prediction reads first: the count and three
+  // slots of a five-slot cell, the whole of a two-slot one).
   void prefetch_cell(std::uint32_t c) const {
     const char* block = reinterpret_cast<const char*>(&cells[c]);
-    __builtin_prefetch(block);
-    __builtin_prefetch(block + 64);
-    __builtin_prefetch(block + 128);
+    for (std::size_t line = 0; line < std::min<std::size_t>(sizeof(Cell), 192); line += 64) {
+      __builtin_prefetch(block + line);
+    }
   }
   // The cell an event's hint names: the cell its owner was in when the event was made,
   // which a crossing leaves (any value is safe: a prefetch reads nothing).
@@ -494,14 +533,14 @@ struct ElasticGas::CellGas {
     for (const Disk& d : disks) below_target += d.collisions < collisions ? 1 : 0;
   }
 
-  StopReason thermalize(std::uint32_t collisions) {
+  StopReason thermalize(std::uint32_t collisions) override {
     set_target(collisions);
     return run();
   }
 
   // --- checks --------------------------------------------------------------------------
 
-  void validate() const {
+  void validate() const override {
     queue.validate();
     std::size_t listed = 0;
     for (std::uint32_t c = 0; c < cells.size(); ++c) {
@@ -560,7 +599,7 @@ struct ElasticGas::CellGas {
 
   // --- state ---------------------------------------------------------------------------
 
-  ParticleState state() const {
+  ParticleState state() const override {
     ParticleState s;
     s.box_size = box;
     s.position.resize(n);
@@ -572,7 +611,7 @@ struct ElasticGas::CellGas {
     return s;
   }
 
-  void save(ArchiveWriter& out) const {
+  void save(ArchiveWriter& out) const override {
     out.value(box);
     out.value<std::uint64_t>(n);
     out.value(now);
@@ -585,19 +624,18 @@ struct ElasticGas::CellGas {
     out.vector(id_of);
   }
 
-  static std::unique_ptr<CellGas> load(ArchiveReader& in, SimulationOptions options) {
+  // The rest of a saved gas, after its box and particle count (which chose the cells).
+  static std::unique_ptr<ElasticGas::CellGas> load(ArchiveReader& in, SimulationOptions options, double box,
+                                                   std::uint64_t particles, std::int64_t cells) {
     ParticleState shape;
-    shape.box_size = in.value<double>();
-    const auto particles = in.value<std::uint64_t>();
-    const std::int64_t cells = cells_per_axis_for(shape.box_size, particles);
-    if (cells == 0 || particles > UINT32_MAX - 1) throw ArchiveError("elastic gas: box and particle count do not fit a cell list");
+    shape.box_size = box;
     shape.position.assign(particles, Vec2::Zero());
     shape.velocity.assign(particles, Vec2::Zero());
     const double now = in.value<double>();
     const auto target = in.value<std::uint32_t>();
     const auto counters = in.value<SimulationCounters>();
     options.log_merges = in.value<std::uint8_t>() != 0;
-    auto gas = std::make_unique<CellGas>(shape, std::move(options), cells);
+    auto gas = std::make_unique<CellGasOf>(shape, std::move(options), cells);
     gas->now = now;
     gas->counters = counters;
     std::vector<Disk> disks;
@@ -645,7 +683,40 @@ struct ElasticGas::CellGas {
   std::vector<MergeRecord> log;
   std::uint32_t target = 0;
   std::size_t below_target = 0;
+
+  double time() const override { return now; }
+  std::uint32_t particle_count() const override { return n; }
+  void release_predictions() override {
+    queue = ParticleEventCalendar{};
+    free_storage(cells);
+    free_storage(best);
+  }
+  const SimulationCounters& counters_so_far() const override { return counters; }
+  double kinetic_energy() const override {
+    double sum = 0.0;
+    for (const Disk& d : disks) sum += 0.5 * d.velocity.squaredNorm();
+    return sum;
+  }
+  const std::vector<MergeRecord>& collision_log() const override { return log; }
 };
+
+// The gas for a box and particle count: from kDenseFraction on, in two-slot cells.
+std::unique_ptr<ElasticGas::CellGas> make_cell_gas(const ParticleState& initial, SimulationOptions options,
+                                                   std::int64_t cells) {
+  if (is_dense(initial.box_size, initial.size())) return std::make_unique<CellGasOf<2>>(initial, std::move(options), cells);
+  return std::make_unique<CellGasOf<5>>(initial, std::move(options), cells);
+}
+
+std::unique_ptr<ElasticGas::CellGas> load_cell_gas(ArchiveReader& in, SimulationOptions options) {
+  const auto box = in.value<double>();
+  const auto particles = in.value<std::uint64_t>();
+  const std::int64_t cells = cells_per_axis_for(box, particles);
+  if (cells == 0 || particles > UINT32_MAX - 1) throw ArchiveError("elastic gas: box and particle count do not fit a cell list");
+  if (is_dense(box, particles)) return CellGasOf<2>::load(in, std::move(options), box, particles, cells);
+  return CellGasOf<5>::load(in, std::move(options), box, particles, cells);
+}
+
+}  // namespace
 
 // --- the public face ---------------------------------------------------------------------
 
@@ -656,7 +727,7 @@ ElasticGas::ElasticGas(ParticleState initial, SimulationOptions options) {
     general_ = std::make_unique<Simulation>(std::move(initial), CollisionRule::elastic, std::move(options));
     return;
   }
-  cells_ = std::make_unique<CellGas>(initial, std::move(options), cells);
+  cells_ = make_cell_gas(initial, std::move(options), cells);
   initial = ParticleState{};  // the disks hold it now
   cells_->predict_all();
 }
@@ -668,8 +739,8 @@ StopReason ElasticGas::thermalize(std::uint32_t collisions) {
   return cells_ ? cells_->thermalize(collisions) : general_->thermalize(collisions);
 }
 
-double ElasticGas::time() const { return cells_ ? cells_->now : general_->time(); }
-std::size_t ElasticGas::particle_count() const { return cells_ ? cells_->n : general_->particle_count(); }
+double ElasticGas::time() const { return cells_ ? cells_->time() : general_->time(); }
+std::size_t ElasticGas::particle_count() const { return cells_ ? cells_->particle_count() : general_->particle_count(); }
 ParticleState ElasticGas::state() const { return cells_ ? cells_->state() : general_->state(); }
 
 ParticleState ElasticGas::take_state() {
@@ -680,9 +751,7 @@ ParticleState ElasticGas::take_state() {
     return general_->state();
   }
   // Only the disks and the input ids make the state.
-  cells_->queue = ParticleEventCalendar{};
-  free_storage(cells_->cells);
-  free_storage(cells_->best);
+  cells_->release_predictions();
   spent_ = true;
   return cells_->state();
 }
@@ -690,20 +759,17 @@ ParticleState ElasticGas::take_state() {
 void ElasticGas::require_whole(const char* what) const {
   if (spent_) throw std::logic_error(std::string("ElasticGas::") + what + " after take_state()");
 }
-const SimulationCounters& ElasticGas::counters() const { return cells_ ? cells_->counters : general_->counters(); }
+const SimulationCounters& ElasticGas::counters() const { return cells_ ? cells_->counters_so_far() : general_->counters(); }
 double ElasticGas::parallel_seconds() const { return cells_ ? 0.0 : general_->parallel_seconds(); }
 bool ElasticGas::uses_cell_list() const { return cells_ != nullptr; }
 
 double ElasticGas::kinetic_energy() const {
-  if (!cells_) return general_->kinetic_energy();
-  double sum = 0.0;
-  for (const auto& d : cells_->disks) sum += 0.5 * d.velocity.squaredNorm();
-  return sum;
+  return cells_ ? cells_->kinetic_energy() : general_->kinetic_energy();
 }
 
 const std::vector<MergeRecord>& ElasticGas::collisions() const {
   static const std::vector<MergeRecord> none;
-  return cells_ ? cells_->log : none;
+  return cells_ ? cells_->collision_log() : none;
 }
 
 void ElasticGas::validate() const {
@@ -731,11 +797,15 @@ std::string ElasticGas::save() const {
 
 std::unique_ptr<ElasticGas> ElasticGas::load(std::string_view bytes, SimulationOptions options) {
   ArchiveReader in(bytes);
-  if (in.value<std::uint32_t>() != kFormat) throw ArchiveError("not an elastic-gas state (wrong format tag)");
+  const auto format = in.value<std::uint32_t>();
+  if (format == 0x47415332) {
+    throw ArchiveError("elastic-gas state of an earlier format (GAS2, other cells); this build reads GAS3");
+  }
+  if (format != kFormat) throw ArchiveError("not an elastic-gas state (wrong format tag)");
   const auto tag = in.value<std::uint8_t>();
   std::unique_ptr<ElasticGas> gas(new ElasticGas());
   if (tag == kCellListTag) {
-    gas->cells_ = CellGas::load(in, std::move(options));
+    gas->cells_ = load_cell_gas(in, std::move(options));
   } else if (tag == kGeneralTag) {
     const std::string general = in.string();
     gas->general_ = Simulation::load(general, std::move(options));

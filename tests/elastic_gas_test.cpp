@@ -80,6 +80,19 @@ void expect_every_collision_is_the_first(const ParticleState& start, std::uint32
   }
 }
 
+// A scene whose cells overflow: the gas checked after every event (the cells' copies of
+// the paths included), and every collision checked against the all-pairs search.
+void expect_valid_and_exact(const ParticleState& s) {
+  {
+    SimulationOptions check;
+    check.validate_every = 1;
+    ElasticGas gas(s, check);
+    ASSERT_TRUE(gas.uses_cell_list());
+    EXPECT_EQ(gas.thermalize(3), StopReason::done);
+  }
+  expect_every_collision_is_the_first(s, 2);
+}
+
 TEST(ElasticGas, EveryCollisionIsTheFirstOfAnAllPairsSearch) {
   for (const double nu : {0.01, 0.05, 0.2, 0.45, 0.75}) {
     for (std::uint64_t seed = 1; seed <= 3; ++seed) {
@@ -102,14 +115,33 @@ TEST(ElasticGas, CrowdedCellsOverflowTheirSlotsExactly) {
     s.velocity.push_back(Vec2::Zero());
   }
   assign_random_velocities(s, 7);
-  {
-    SimulationOptions check;
-    check.validate_every = 1;
-    ElasticGas gas(s, check);
-    ASSERT_TRUE(gas.uses_cell_list());
-    EXPECT_EQ(gas.thermalize(3), StopReason::done);
+  expect_valid_and_exact(s);
+}
+
+// Gases from nu = 0.15 on keep two paths in a cell of one spacing: four disks in the corners
+// of one cell (side 12/9) of an otherwise square lattice at nu = 0.52 make two of them
+// overflow, and every collision must still be the first of an all-pairs search.
+TEST(ElasticGas, CrowdedDenseCellsOverflowTheirTwoSlotsExactly) {
+  ParticleState s;
+  s.box_size = 12.0;
+  for (int i = 0; i < 10; ++i) {
+    for (int j = 0; j < 10; ++j) {
+      const bool next_to_crowd = (i <= 1 || i == 9) && (j <= 1 || j == 9);
+      if (!next_to_crowd) s.position.push_back(Vec2(0.6 + 1.2 * i, 0.6 + 1.2 * j));
+    }
   }
-  expect_every_collision_is_the_first(s, 2);
+  for (const Vec2& corner : {Vec2(0.05, 0.05), Vec2(1.2, 0.05), Vec2(0.05, 1.2), Vec2(1.2, 1.2)}) {
+    s.position.push_back(corner);
+  }
+  s.velocity.assign(s.position.size(), Vec2::Zero());
+  ASSERT_GE(static_cast<double>(s.size()) * 3.14159265358979 / 4.0, 0.5 * s.box_size * s.box_size);  // dense
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    for (std::size_t q = p + 1; q < s.size(); ++q) {
+      ASSERT_GE(minimum_image(Vec2(s.position[q] - s.position[p]), s.box_size).norm(), 1.0) << p << " " << q;
+    }
+  }
+  assign_random_velocities(s, 11);
+  expect_valid_and_exact(s);
 }
 
 // One disk a thousand times faster than the rest crosses many cells between two events and
@@ -201,6 +233,15 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
   EXPECT_THROW(ElasticGas::load(saved.substr(0, saved.size() / 2), {}), ArchiveError);
   EXPECT_THROW(ElasticGas::load(saved + "x", {}), ArchiveError);
   EXPECT_THROW(ElasticGas::load("nonsense", {}), ArchiveError);
+  // A state of the format before the cells depended on the packing fraction ("GAS2").
+  std::string earlier = saved;
+  earlier[0] = '2';  // the tag's low byte: 0x47415333 -> 0x47415332
+  try {
+    ElasticGas::load(earlier, {});
+    ADD_FAILURE() << "a GAS2 state was loaded";
+  } catch (const ArchiveError& e) {
+    EXPECT_NE(std::string(e.what()).find("earlier format"), std::string::npos) << e.what();
+  }
 }
 
 TEST(ElasticGas, TinyBoxRunsOnTheGeneralEngine) {
