@@ -50,7 +50,8 @@ constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerParticle = 1000;
 // "GAS2": SimulationCounters (saved whole) gained dropped_stale_events.
 // "GAS3": the cells depend on the packing fraction (two-slot cells of one spacing from
-// kDenseFraction on); a "GAS2" state's disks name cells of the old layout.
+// kDenseFraction on), a "GAS2" state's disks name cells of the old layout; and
+// SimulationCounters gained near_lists_built and near_list_pairs.
 constexpr std::uint32_t kFormat = 0x47415333;
 constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 

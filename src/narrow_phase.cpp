@@ -111,7 +111,50 @@ Contact search(const ClusterForest& forest, const Vec2& u, double horizon, Narro
   return found ? best : Contact{};
 }
 
+// Below this many particles of slack, distances are taken as equal (round-off of
+// coordinates up to 1e4 is about 1e-12).
+constexpr double kNearSlack = 1e-9;
+
 }  // namespace
+
+void near_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b, const Vec2& offset,
+                double gap, double box_size, std::vector<std::pair<std::uint32_t, std::uint32_t>>& out,
+                std::vector<NodePair>& stack) {
+  const ClusterForest::Node& ra = forest.node(root_a);
+  const ClusterForest::Node& rb = forest.node(root_b);
+  const double reach = ra.radius + rb.radius + gap + kNearSlack;
+  const Vec2 start = offset + rb.centre - ra.centre;
+  long kx0, kx1, ky0, ky1;
+  image_range(-start.x() - reach, -start.x() + reach, box_size, kx0, kx1);
+  image_range(-start.y() - reach, -start.y() + reach, box_size, ky0, ky1);
+  stack.clear();
+  for (long kx = kx0; kx <= kx1; ++kx) {
+    for (long ky = ky0; ky <= ky1; ++ky) {
+      stack.push_back({0.0, root_a, root_b,
+                       Vec2(offset + Vec2(static_cast<double>(kx) * box_size, static_cast<double>(ky) * box_size))});
+    }
+  }
+  const double leaf_reach = 1.0 + gap + kNearSlack;
+  while (!stack.empty()) {
+    const NodePair pair = stack.back();
+    stack.pop_back();
+    const ClusterForest::Node& na = forest.node(pair.a);
+    const ClusterForest::Node& nb = forest.node(pair.b);
+    const Vec2 r = pair.shift + nb.centre - na.centre;
+    const bool leaf_a = forest.is_leaf(pair.a), leaf_b = forest.is_leaf(pair.b);
+    if (leaf_a && leaf_b) {
+      if (r.squaredNorm() <= leaf_reach * leaf_reach) out.emplace_back(pair.a, pair.b);
+      continue;
+    }
+    const double within = na.radius + nb.radius + gap + kNearSlack;
+    if (r.squaredNorm() > within * within) continue;
+    const bool open_a = !leaf_a && (leaf_b || na.radius >= nb.radius);
+    const ClusterForest::Node& opened = open_a ? na : nb;
+    for (const std::uint32_t child : {opened.child1, opened.child2}) {
+      stack.push_back({0.0, open_a ? child : pair.a, open_a ? pair.b : child, pair.shift});
+    }
+  }
+}
 
 Contact first_contact(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b,
                       const Vec2& offset, const Vec2& relative_velocity, double horizon,

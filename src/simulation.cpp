@@ -17,6 +17,8 @@
 #include <cstdio>
 #include <stdexcept>
 #include <string>
+#include <unordered_map>
+#include <utility>
 
 #include "fractal/archive.hpp"
 #include "fractal/broad_phase.hpp"
@@ -61,6 +63,19 @@ constexpr std::size_t kInitialWave = 64;
 // contacts per particle within the full windows, and pushes about 0.9 within the shortened
 // ones (push_within_window).
 constexpr std::size_t kReservedEventsPerParticle = 8;
+// Near lists (see predict_by_near_list): pairs of clusters both at least
+// SimulationOptions::near_list_size large that move little against each other over a window
+// keep the particle pairs within SimulationOptions::near_list_skin of each other; a merge extends its
+// keeper's lists by the absorbed cluster's particles when it has at most kNearExtendSize of
+// them (else the keeper's lists are dropped). All lists together hold at most
+// kNearListEntries pairs (8 bytes each).
+// A list is used for windows whose relative travel is at most this share of its skin.
+constexpr double kNearTravelPerSkin = 0.25;
+constexpr std::size_t kNearExtendSize = 256;
+constexpr std::size_t kNearListEntries = std::size_t{4} << 20;
+// A list is used only while its skin left exceeds the window's travel by this much: far
+// above the round-off of coordinates up to 1e4.
+constexpr double kNearMargin = 1e-7;
 // After this many refreshes without a contact, look (O(M)) for a state with no relative motion.
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 }  // namespace
@@ -392,9 +407,15 @@ struct Simulation::Engine {
     if (parallel && k >= 2 && work >= kParallelWork) {
       const auto t0 = std::chrono::steady_clock::now();
       slots.resize(k);
+      // Near lists are found or built on this thread (they are kept here), then read in parallel.
+      for (std::size_t i = 0; i < k; ++i) slots[i].list = near_list_for(a, candidates[i]);
       tbb::parallel_for(tbb::blocked_range<std::size_t>(0, k, 1), [&](const tbb::blocked_range<std::size_t>& r) {
         NarrowPhaseScratch& local = thread_scratch.local();
-        for (std::size_t i = r.begin(); i != r.end(); ++i) slots[i].found = predict_pair(a, candidates[i], local, slots[i].event);
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+          const std::uint32_t b = candidates[i];
+          slots[i].found = slots[i].list != nullptr ? scan_near_list(a, b, *slots[i].list, local, slots[i].event)
+                                                    : predict_pair(a, b, local, slots[i].event);
+        }
       });
       for (std::size_t i = 0; i < k; ++i) {
         if (slots[i].found) found_contacts.push_back(slots[i].event);
@@ -405,18 +426,184 @@ struct Simulation::Engine {
     }
     Event e;
     for (const std::uint32_t b : candidates) {
-      if (predict_pair(a, b, scratch, e)) found_contacts.push_back(e);
+      const NearList* list = near_list_for(a, b);
+      if (list != nullptr ? scan_near_list(a, b, *list, scratch, e) : predict_pair(a, b, scratch, e)) {
+        found_contacts.push_back(e);
+      }
     }
+  }
+
+  // --- near lists ------------------------------------------------------------------------
+  // Two large clusters that nearly rest against each other (interpenetrating, in a dense
+  // scene) are searched again whenever either merges, and every such tree search goes down
+  // to the leaves, since the circles of all their levels overlap. A near list holds the
+  // particle pairs (one of each) within a skin of each other, and while their relative
+  // displacement since then stays within that skin, no other pair can touch: the first
+  // contact is the earliest over the list, computed as the tree search computes it (same
+  // image, same arithmetic, same order of ties), so the events are the same bit for bit.
+  // Invariant: every pair of particles of lo and hi not listed is farther apart than
+  // 1 + budget - |d(t) - reference|, d(t) being hi's body origin minus lo's (nearest image).
+  struct NearList {
+    Vec2 reference;
+    double budget;
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs;  // (particle of lo, of hi)
+  };
+
+  static std::uint64_t near_key(std::uint32_t a, std::uint32_t b) {
+    return (std::uint64_t{std::min(a, b)} << 32) | std::max(a, b);
+  }
+  Vec2 origin_now(std::uint32_t c) const { return motion[c].anchor + motion[c].velocity * (now - motion[c].anchor_time); }
+  Vec2 origin_offset(std::uint32_t lo, std::uint32_t hi) const {
+    return minimum_image(Vec2(origin_now(hi) - origin_now(lo)), box);
+  }
+
+  void drop_near_list(std::uint32_t a, std::uint32_t b) {
+    const auto it = near_lists.find(near_key(a, b));
+    if (it == near_lists.end()) return;
+    near_entries -= it->second.pairs.size();
+    near_lists.erase(it);
+    for (const auto& [c, other] : {std::pair{a, b}, std::pair{b, a}}) {
+      auto partners = near_partners.find(c);
+      std::erase(partners->second, other);
+      if (partners->second.empty()) near_partners.erase(partners);
+    }
+  }
+  void drop_near_lists_of(std::uint32_t c) {
+    const auto it = near_partners.find(c);
+    if (it == near_partners.end()) return;
+    const std::vector<std::uint32_t> partners = it->second;
+    for (const std::uint32_t h : partners) drop_near_list(c, h);
+  }
+
+  // The near list that gives a and b's first contact from now (built when missing or used
+  // up), or nullptr for a pair that keeps none. Counts the pairs the scan will test.
+  const NearList* near_list_for(std::uint32_t a, std::uint32_t b) {
+    const Motion& ma = motion[a];
+    const Motion& mb = motion[b];
+    if (options.near_list_size == 0 || std::min(ma.size, mb.size) < options.near_list_size) return nullptr;
+    const double horizon = std::max(0.0, std::min(ma.window_end, mb.window_end) - now);
+    const double travel = Vec2(mb.velocity - ma.velocity).norm() * horizon;
+    const double skin = options.near_list_skin;
+    if (!(travel <= kNearTravelPerSkin * skin)) return nullptr;
+    const std::uint32_t lo = std::min(a, b), hi = std::max(a, b);
+    const Vec2 d = origin_offset(lo, hi);
+    auto it = near_lists.find(near_key(lo, hi));
+    if (it != near_lists.end() &&
+        it->second.budget - minimum_image(Vec2(d - it->second.reference), box).norm() - travel < kNearMargin) {
+      drop_near_list(lo, hi);
+      it = near_lists.end();
+    }
+    if (it == near_lists.end()) {
+      if (near_entries >= kNearListEntries) return nullptr;
+      NearList list{d, skin, {}};
+      near_pairs(forest, motion[lo].root, motion[hi].root, d, skin, box, list.pairs, near_stack);
+      near_entries += list.pairs.size();
+      ++counters.near_lists_built;
+      it = near_lists.emplace(near_key(lo, hi), std::move(list)).first;
+      near_partners[lo].push_back(hi);
+      near_partners[hi].push_back(lo);
+    }
+    counters.near_list_pairs += it->second.pairs.size();
+    return &it->second;
+  }
+
+  // The first contact of a and b from now over their near list, as predict_pair() finds it:
+  // B's origin relative to A's, each pair in the image the root pairs give it (its nearest),
+  // r = (shift + centre_b) - centre_a, ties in the order of the tree search. Reads only.
+  bool scan_near_list(std::uint32_t a, std::uint32_t b, const NearList& list, NarrowPhaseScratch& work,
+                      Event& out) const {
+    const auto [horizon, u, offset] = pair_frame(a, b);
+    Contact best;
+    best.time = horizon;
+    bool found = false;
+    const bool a_is_lo = a < b;
+    for (const auto& [p_lo, p_hi] : list.pairs) {
+      const std::uint32_t pa = a_is_lo ? p_lo : p_hi, pb = a_is_lo ? p_hi : p_lo;
+      const Vec2 ca = forest.offset(pa), cb = forest.offset(pb);
+      const Vec2 v = offset + cb - ca;
+      const Vec2 shift = offset + Vec2(-std::nearbyint(v.x() / box) * box, -std::nearbyint(v.y() / box) * box);
+      const Contact c{contact_time(Vec2(shift + cb - ca), u), pa, pb};
+      if (c.time <= best.time && (!found || c.time < best.time ||
+                                  (c.time == best.time && (c.particle_a != best.particle_a ? c.particle_a < best.particle_a
+                                                                                          : c.particle_b < best.particle_b)))) {
+        best = c;
+        found = true;
+      }
+    }
+    if (found) out = contact_event(a, b, best);
+    if (options.validate_every != 0) {  // validation mode: the tree search it replaces
+      Event tree;
+      const bool tree_found = predict_pair(a, b, work, tree);
+      if (tree_found != found || (found && (tree.time != out.time || tree.particle_a != out.particle_a ||
+                                            tree.particle_b != out.particle_b))) {
+        throw std::logic_error("near list of clusters " + std::to_string(a) + " and " + std::to_string(b) +
+                               " disagrees with the tree search at time " + std::to_string(now));
+      }
+    }
+    return found;
+  }
+
+  // After `other` merged into `keeper` (its particles `moved`, now in keeper's frame): other's
+  // lists go; keeper's take the moved particles' near pairs within the skin left, from a
+  // new reference, or go when the absorbed cluster is large.
+  void merge_near_lists(std::uint32_t keeper, std::uint32_t other, std::span<const std::uint32_t> moved) {
+    if (near_lists.empty()) return;
+    drop_near_lists_of(other);
+    const auto it = near_partners.find(keeper);
+    if (it == near_partners.end()) return;
+    if (moved.size() > kNearExtendSize) {
+      drop_near_lists_of(keeper);
+      return;
+    }
+    const std::vector<std::uint32_t> partners = it->second;
+    for (const std::uint32_t h : partners) {
+      const std::uint32_t lo = std::min(keeper, h), hi = std::max(keeper, h);
+      NearList& list = near_lists.at(near_key(lo, hi));
+      const Vec2 d = origin_offset(lo, hi);
+      const double budget = list.budget - minimum_image(Vec2(d - list.reference), box).norm();
+      if (budget < kNearTravelPerSkin * options.near_list_skin) {
+        drop_near_list(lo, hi);
+        continue;
+      }
+      list.reference = d;
+      list.budget = budget;
+      const Vec2 offset = keeper == lo ? d : Vec2(-d);  // h's origin relative to keeper's
+      const std::size_t before = list.pairs.size();
+      for (const std::uint32_t p : moved) {
+        near_found.clear();
+        near_pairs(forest, p, motion[h].root, offset, budget, box, near_found, near_stack);
+        for (const auto& [x, y] : near_found) list.pairs.push_back(keeper == lo ? std::pair{x, y} : std::pair{y, x});
+      }
+      near_entries += list.pairs.size() - before;
+    }
+  }
+
+  void drop_all_near_lists() {
+    near_lists = {};
+    near_partners = {};
+    near_entries = 0;
+  }
+
+  // A pair's search from now: the time both windows leave, b's velocity relative to a's, and
+  // b's body origin relative to a's (nearest image).
+  struct PairFrame {
+    double horizon;
+    Vec2 u;
+    Vec2 offset;
+  };
+  PairFrame pair_frame(std::uint32_t a, std::uint32_t b) const {
+    const Motion& ma = motion[a];
+    const Motion& mb = motion[b];
+    const Vec2 position_b = mb.anchor + mb.velocity * (now - mb.anchor_time);
+    return {std::max(0.0, std::min(ma.window_end, mb.window_end) - now), Vec2(mb.velocity - ma.velocity),
+            minimum_image(Vec2(position_b - ma.anchor), box)};
   }
 
   // The first contact of a and b from `now` within both windows, as an event. Reads only.
   bool predict_pair(std::uint32_t a, std::uint32_t b, NarrowPhaseScratch& work, Event& out) const {
     const Motion& ma = motion[a];
     const Motion& mb = motion[b];
-    const double horizon = std::max(0.0, std::min(ma.window_end, mb.window_end) - now);
-    const Vec2 u = mb.velocity - ma.velocity;
-    const Vec2 position_b = mb.anchor + mb.velocity * (now - mb.anchor_time);
-    const Vec2 offset = minimum_image(Vec2(position_b - ma.anchor), box);
+    const auto [horizon, u, offset] = pair_frame(a, b);
     Contact contact;
     // Two single particles whose relative path is shorter than half the box can meet only
     // in the nearest image: solve directly, without the tree machinery. (A single
@@ -431,12 +618,17 @@ struct Simulation::Engine {
       contact = first_contact(forest, ma.root, mb.root, offset, u, horizon, box, work);
     }
     if (!contact.found()) return false;
+    out = contact_event(a, b, contact);
+    return true;
+  }
+
+  // The event of a contact found from `now` between a (the contact's particle_a) and b.
+  Event contact_event(std::uint32_t a, std::uint32_t b, const Contact& contact) const {
     const bool a_first = a < b;
     const std::uint32_t lo = a_first ? a : b, hi = a_first ? b : a;
-    out = {now + contact.time, lo, hi, a_first ? contact.particle_a : contact.particle_b,
-           a_first ? contact.particle_b : contact.particle_a, motion[lo].version & kVersionMaskA,
-           0, 0, motion[hi].version & kVersionMask, EventKind::contact};
-    return true;
+    return {now + contact.time, lo, hi, a_first ? contact.particle_a : contact.particle_b,
+            a_first ? contact.particle_b : contact.particle_a, motion[lo].version & kVersionMaskA,
+            0, 0, motion[hi].version & kVersionMask, EventKind::contact};
   }
 
   // Every cluster against every candidate at once (the start of a phase), in two passes.
@@ -569,10 +761,15 @@ struct Simulation::Engine {
     // Place the other body frame so that the touching pair is adjacent in body coordinates.
     const Vec2 d = minimum_image(Vec2(position_of(p_other) - position_of(p_keep)), box);
     const Vec2 shift = forest.offset(p_keep) + d - forest.offset(p_other);
-    for (std::uint32_t p = first_member[other]; p != kNull; p = next_member[p]) cluster_of[p] = keeper;
+    moved.clear();
+    for (std::uint32_t p = first_member[other]; p != kNull; p = next_member[p]) {
+      cluster_of[p] = keeper;
+      if (moved.size() <= kNearExtendSize) moved.push_back(p);
+    }
     next_member[last_member[keeper]] = first_member[other];
     last_member[keeper] = last_member[other];
     motion[keeper].root = forest.merge(motion[keeper].root, motion[other].root, shift);
+    merge_near_lists(keeper, other, moved);
 
     const double mk = motion[keeper].size, mo = motion[other].size;
     // (a + b)^2 = a^2 + b^2 + 2ab: exact in 64 bits, since the sum is at most N^2 < 2^64.
@@ -870,7 +1067,14 @@ struct Simulation::Engine {
   struct Slot {
     Event event;
     bool found;
+    const NearList* list;
   };
+  std::unordered_map<std::uint64_t, NearList> near_lists;
+  std::unordered_map<std::uint32_t, std::vector<std::uint32_t>> near_partners;  // clusters with lists
+  std::size_t near_entries = 0;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> near_found;
+  std::vector<NarrowPhaseScratch::NodePair> near_stack;
+  std::vector<std::uint32_t> moved;  // of a merge, up to kNearExtendSize + 1 particles
   std::vector<Slot> slots;
   mutable tbb::enumerable_thread_specific<NarrowPhaseScratch> thread_scratch;
   bool parallel = tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
@@ -949,6 +1153,33 @@ void Simulation::Engine::validate() const {
     fail("particles " + std::to_string(overlap->i) + " and " + std::to_string(overlap->j) +
          " of different clusters overlap at distance " + std::to_string(overlap->distance) +
          " (time " + std::to_string(now) + ")");
+  }
+
+  // Near lists: between live clusters, listing their own particles, and holding every pair
+  // nearer than their invariant allows (from a fresh walk of the two trees).
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> near;
+  std::vector<NarrowPhaseScratch::NodePair> walk;
+  for (const auto& [key, list] : near_lists) {
+    const auto lo = static_cast<std::uint32_t>(key >> 32), hi = static_cast<std::uint32_t>(key);
+    if (motion[lo].size == 0 || motion[hi].size == 0) fail("a near list of a cluster that merged");
+    for (const auto& [p, q] : list.pairs) {
+      if (cluster_of[p] != lo || cluster_of[q] != hi) fail("a near list holds a particle of another cluster");
+    }
+    const Vec2 d = origin_offset(lo, hi);
+    const double gap = list.budget - minimum_image(Vec2(d - list.reference), box).norm() - 1e-6;
+    if (gap <= 0.0) continue;  // used up: rebuilt before its next use
+    near.clear();
+    near_pairs(forest, motion[lo].root, motion[hi].root, d, gap, box, near, walk);
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> listed = list.pairs;
+    std::sort(listed.begin(), listed.end());
+    for (const auto& pair : near) {
+      const Vec2 r = minimum_image(Vec2(position_of(pair.second) - position_of(pair.first)), box);
+      if (r.norm() > 1.0 + gap) continue;  // listed by near_pairs' slack only
+      if (!std::binary_search(listed.begin(), listed.end(), pair)) {
+        fail("near list of clusters " + std::to_string(lo) + " and " + std::to_string(hi) + " misses particles " +
+             std::to_string(pair.first) + " and " + std::to_string(pair.second));
+      }
+    }
   }
 }
 
@@ -1057,6 +1288,7 @@ void Simulation::release_predictions() {
   free_storage(e.candidates);
   free_storage(e.boxes);
   free_storage(e.stack);
+  e.drop_all_near_lists();
 }
 
 namespace {
@@ -1066,7 +1298,8 @@ namespace {
 // 5: events carry their clusters' refreshes (Event::refresh_a/b; version_a has 30 bits).
 // 6: broad-phase cells list their first clusters inline (BroadPhase::Cell; entries hold
 // three values).
-constexpr std::uint32_t kStateFormat = 6;
+// 7: SimulationCounters gained near_lists_built and near_list_pairs.
+constexpr std::uint32_t kStateFormat = 7;
 }
 
 std::string Simulation::save() const {

@@ -4,6 +4,7 @@
 #include "fractal/simulation.hpp"
 
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 
 #include <algorithm>
 #include <cmath>
@@ -148,6 +149,45 @@ TEST(Simulation, SameInputGivesTheSameHash) {
   Simulation c(random_scene(300, 0.1, 6), CollisionRule::sticking);
   c.aggregate();
   EXPECT_NE(a.state_hash(), c.state_hash());
+}
+
+// Near lists replace the tree searches of nearly resting pairs of large clusters: with them
+// (here for every pair of clusters of 8 particles or more, so that a small dense scene uses
+// many; in validation mode, which checks the lists and every use of one against the tree
+// search) the merges, their times and the final state are those of the run without them,
+// bit for bit, on one thread and on two, with the default skin and with a thin one (used up
+// by the clusters' drift within a few windows).
+TEST(Aggregation, NearListsChangeOnlyTheWork) {
+  for (const double nu : {0.45, 0.7}) {
+    SCOPED_TRACE("nu " + std::to_string(nu));
+    const ParticleState start = random_scene(1500, nu, 3);
+    SimulationOptions without;
+    without.log_merges = true;
+    without.near_list_size = 0;
+    Simulation plain(start, CollisionRule::sticking, without);
+    ASSERT_EQ(plain.aggregate(), StopReason::done);
+    EXPECT_EQ(plain.counters().near_lists_built, 0u);
+    for (const auto& [threads, skin] : {std::pair{1, 0.5}, std::pair{2, 0.5}, std::pair{1, 0.1}}) {
+      SCOPED_TRACE("threads " + std::to_string(threads) + " skin " + std::to_string(skin));
+      const tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+      SimulationOptions with = without;
+      with.near_list_size = 8;
+      with.near_list_skin = skin;
+      with.validate_every = 97;
+      Simulation listed(start, CollisionRule::sticking, with);
+      ASSERT_EQ(listed.aggregate(), StopReason::done);
+      EXPECT_GT(listed.counters().near_lists_built, 10u);
+      EXPECT_GT(listed.counters().near_list_pairs, 0u);
+      ASSERT_EQ(listed.merges().size(), plain.merges().size());
+      for (std::size_t k = 0; k < plain.merges().size(); ++k) {
+        const MergeRecord &x = listed.merges()[k], &y = plain.merges()[k];
+        ASSERT_TRUE(x.time == y.time && x.particle_i == y.particle_i && x.particle_j == y.particle_j &&
+                    x.cluster_size == y.cluster_size)
+            << "merge " << k;
+      }
+      EXPECT_EQ(listed.state_hash(), plain.state_hash());
+    }
+  }
 }
 
 // Freeing the queue and the grid at the end keeps the state and its hash, and stops the run.

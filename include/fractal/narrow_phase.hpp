@@ -7,6 +7,7 @@
 #include <tbb/enumerable_thread_specific.h>
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "fractal/cluster_tree.hpp"
@@ -50,5 +51,14 @@ inline constexpr std::size_t kSplitFrontier = 64;
 Contact first_contact_split(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b,
                             const Vec2& offset, const Vec2& relative_velocity, double horizon, double box_size,
                             tbb::enumerable_thread_specific<NarrowPhaseScratch>& scratches);
+
+// Every pair of particles, one of A and one of B, whose disks are at most `gap` apart (centre
+// distance at most 1 + gap) in their nearest image, appended to `out` as (particle of A,
+// particle of B); pairs a little farther apart (by round-off) may be listed too, none nearer
+// is left out. `offset` is B's body origin minus A's. A tree walk pruned by the circles'
+// distance; `stack` is working memory.
+void near_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t root_b, const Vec2& offset,
+                double gap, double box_size, std::vector<std::pair<std::uint32_t, std::uint32_t>>& out,
+                std::vector<NarrowPhaseScratch::NodePair>& stack);
 
 }  // namespace fractal

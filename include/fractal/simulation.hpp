@@ -43,6 +43,8 @@ struct SimulationCounters {
   std::uint64_t grid_rebuilds = 0;
   std::uint64_t parallel_predictions = 0;  // re-predictions run on the task pool
   std::uint64_t dropped_stale_events = 0;  // stale, dropped unpopped (at halvings of the clusters)
+  std::uint64_t near_lists_built = 0;      // near lists of nearly resting large pairs (SimulationOptions)
+  std::uint64_t near_list_pairs = 0;       // particle pairs tested from near lists instead of tree searches
 };
 
 struct TimeSample {
@@ -103,6 +105,13 @@ struct SimulationOptions {
   std::vector<std::uint32_t> snapshot_clusters;
   std::vector<double> snapshot_times;
   std::function<void(const Snapshot&)> snapshot;
+  // Near lists (the nearly resting pairs of large clusters) for pairs of clusters both at
+  // least this large (0: none), listing the particle pairs within near_list_skin diameters of
+  // each other. The run is the same bit for bit whatever the values (tested); only the work
+  // it takes changes. In validation mode every use of a list is checked against the tree
+  // search it replaces.
+  std::uint32_t near_list_size = 32;
+  double near_list_skin = 0.5;
 };
 
 class Simulation {

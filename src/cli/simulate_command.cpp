@@ -45,7 +45,8 @@ nlohmann::json to_json(const SimulationCounters& c) {
           {"refreshes", c.refreshes},     {"predictions", c.predictions},
           {"candidate_pairs", c.candidate_pairs}, {"node_pairs", c.node_pairs},
           {"grid_rebuilds", c.grid_rebuilds}, {"parallel_predictions", c.parallel_predictions},
-          {"dropped_stale_events", c.dropped_stale_events}};
+          {"dropped_stale_events", c.dropped_stale_events}, {"near_lists_built", c.near_lists_built},
+          {"near_list_pairs", c.near_list_pairs}};
 }
 
 // Peak memory per particle, measured (bench/RESULTS.md: under 300 bytes at N = 10^6 for
@@ -420,6 +421,9 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
                                {"dropped_stale_events", &tc.dropped_stale_events}}) {
       *field = t.at(name).get<std::uint64_t>();
     }
+    // Absent from earlier checkpoints, whose states this build then refuses by their format.
+    tc.near_lists_built = t.value("near_lists_built", std::uint64_t{0});
+    tc.near_list_pairs = t.value("near_list_pairs", std::uint64_t{0});
   } catch (const nlohmann::json::exception& e) {
     throw InputError(path + ": malformed checkpoint context: " + e.what());
   }
