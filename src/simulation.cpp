@@ -63,7 +63,7 @@ constexpr std::size_t kInitialWave = 64;
 // contacts per particle within the full windows, and pushes about 0.9 within the shortened
 // ones (push_within_window).
 constexpr std::size_t kReservedEventsPerParticle = 8;
-// Near lists (see predict_by_near_list): pairs of clusters both at least
+// Near lists (see near_list_for): pairs of clusters both at least
 // SimulationOptions::near_list_size large that move little against each other over a window
 // keep the particle pairs within SimulationOptions::near_list_skin of each other; a merge extends its
 // keeper's lists by the absorbed cluster's particles when it has at most kNearExtendSize of
