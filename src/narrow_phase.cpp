@@ -20,11 +20,6 @@ struct LaterEntry {
   bool operator()(const NodePair& x, const NodePair& y) const { return x.entry > y.entry; }
 };
 
-bool earlier(const Contact& c, const Contact& best) {
-  if (c.time != best.time) return c.time < best.time;
-  return c.particle_a != best.particle_a ? c.particle_a < best.particle_a : c.particle_b < best.particle_b;
-}
-
 // Range of image indices k with k*L in [lo, hi].
 inline void image_range(double lo, double hi, double box_size, long& first, long& last) {
   first = static_cast<long>(std::ceil(lo / box_size));

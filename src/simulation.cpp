@@ -457,6 +457,11 @@ struct Simulation::Engine {
     return minimum_image(Vec2(origin_now(hi) - origin_now(lo)), box);
   }
 
+  // What is left of a list's skin when the pair's origin offset is d.
+  double skin_left(const NearList& list, const Vec2& d) const {
+    return list.budget - minimum_image(Vec2(d - list.reference), box).norm();
+  }
+
   void drop_near_list(std::uint32_t a, std::uint32_t b) {
     const auto it = near_lists.find(near_key(a, b));
     if (it == near_lists.end()) return;
@@ -478,18 +483,15 @@ struct Simulation::Engine {
   // The near list that gives a and b's first contact from now (built when missing or used
   // up), or nullptr for a pair that keeps none. Counts the pairs the scan will test.
   const NearList* near_list_for(std::uint32_t a, std::uint32_t b) {
-    const Motion& ma = motion[a];
-    const Motion& mb = motion[b];
-    if (options.near_list_size == 0 || std::min(ma.size, mb.size) < options.near_list_size) return nullptr;
-    const double horizon = std::max(0.0, std::min(ma.window_end, mb.window_end) - now);
-    const double travel = Vec2(mb.velocity - ma.velocity).norm() * horizon;
+    if (options.near_list_size == 0 || std::min(motion[a].size, motion[b].size) < options.near_list_size) return nullptr;
+    const PairFrame frame = pair_frame(a, b);
+    const double travel = frame.u.norm() * frame.horizon;
     const double skin = options.near_list_skin;
     if (!(travel <= kNearTravelPerSkin * skin)) return nullptr;
     const std::uint32_t lo = std::min(a, b), hi = std::max(a, b);
     const Vec2 d = origin_offset(lo, hi);
     auto it = near_lists.find(near_key(lo, hi));
-    if (it != near_lists.end() &&
-        it->second.budget - minimum_image(Vec2(d - it->second.reference), box).norm() - travel < kNearMargin) {
+    if (it != near_lists.end() && skin_left(it->second, d) - travel < kNearMargin) {
       drop_near_list(lo, hi);
       it = near_lists.end();
     }
@@ -523,9 +525,7 @@ struct Simulation::Engine {
       const Vec2 v = offset + cb - ca;
       const Vec2 shift = offset + Vec2(-std::nearbyint(v.x() / box) * box, -std::nearbyint(v.y() / box) * box);
       const Contact c{contact_time(Vec2(shift + cb - ca), u), pa, pb};
-      if (c.time <= best.time && (!found || c.time < best.time ||
-                                  (c.time == best.time && (c.particle_a != best.particle_a ? c.particle_a < best.particle_a
-                                                                                          : c.particle_b < best.particle_b)))) {
+      if (c.time <= best.time && (!found || earlier(c, best))) {  // as the tree search
         best = c;
         found = true;
       }
@@ -560,7 +560,7 @@ struct Simulation::Engine {
       const std::uint32_t lo = std::min(keeper, h), hi = std::max(keeper, h);
       NearList& list = near_lists.at(near_key(lo, hi));
       const Vec2 d = origin_offset(lo, hi);
-      const double budget = list.budget - minimum_image(Vec2(d - list.reference), box).norm();
+      const double budget = skin_left(list, d);
       if (budget < kNearTravelPerSkin * options.near_list_skin) {
         drop_near_list(lo, hi);
         continue;
@@ -1166,7 +1166,7 @@ void Simulation::Engine::validate() const {
       if (cluster_of[p] != lo || cluster_of[q] != hi) fail("a near list holds a particle of another cluster");
     }
     const Vec2 d = origin_offset(lo, hi);
-    const double gap = list.budget - minimum_image(Vec2(d - list.reference), box).norm() - 1e-6;
+    const double gap = skin_left(list, d) - 1e-6;
     if (gap <= 0.0) continue;  // used up: rebuilt before its next use
     near.clear();
     near_pairs(forest, motion[lo].root, motion[hi].root, d, gap, box, near, walk);

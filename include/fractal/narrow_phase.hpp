@@ -22,6 +22,12 @@ struct Contact {
   bool found() const { return time != kNever; }
 };
 
+// The order of contacts: time, then particle of A, then particle of B.
+inline bool earlier(const Contact& c, const Contact& best) {
+  if (c.time != best.time) return c.time < best.time;
+  return c.particle_a != best.particle_a ? c.particle_a < best.particle_a : c.particle_b < best.particle_b;
+}
+
 // Reusable working memory; one per thread.
 struct NarrowPhaseScratch {
   struct NodePair {
