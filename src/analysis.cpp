@@ -4,6 +4,8 @@
 // evaluations with a binary search over the radii), both fine at M = 10^6.
 #include "fractal/analysis.hpp"
 
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -23,7 +25,10 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // A grid of cells no smaller than the contact distance, kept sparse so that memory is O(M)
 // whatever the box size: particles sorted by cell, and an open-addressing hash table from
 // each occupied cell to its run of particles (lookups only, so the result does not depend
-// on the hash).
+// on the hash). Where the periodic grid has at most kDenseCellsPerParticle cells a
+// particle (a dense scene), each cell's run is found by its index instead: same runs, same
+// visits, without a hash probe into a table of twice the particles for each of them.
+constexpr std::size_t kDenseCellsPerParticle = 4;
 
 class ContactGrid {
  public:
@@ -33,6 +38,22 @@ class ContactGrid {
       width_ = box_ / static_cast<double>(cells_per_side_);
     } else {
       width_ = kContactDistance;
+    }
+    const auto cells = static_cast<std::size_t>(cells_per_side_) * static_cast<std::size_t>(cells_per_side_);
+    if (box_ > 0.0 && cells <= kDenseCellsPerParticle * positions.size()) {
+      // Counting sort by cell index (stable: increasing particle index within a cell).
+      run_start_.assign(cells + 1, 0);
+      std::vector<std::uint32_t> cell(positions.size());
+      for (std::size_t i = 0; i < positions.size(); ++i) {
+        const auto [ix, iy] = cell_of(positions[i]);
+        cell[i] = static_cast<std::uint32_t>(ix * cells_per_side_ + iy);
+        ++run_start_[cell[i] + 1];
+      }
+      for (std::size_t c = 1; c <= cells; ++c) run_start_[c] += run_start_[c - 1];
+      particles_.resize(positions.size());
+      std::vector<std::uint32_t> fill(run_start_.begin(), run_start_.end() - 1);
+      for (std::size_t i = 0; i < positions.size(); ++i) particles_[fill[cell[i]]++] = static_cast<std::uint32_t>(i);
+      return;
     }
     std::vector<std::pair<std::uint64_t, std::uint32_t>> entries(positions.size());
     for (std::size_t i = 0; i < positions.size(); ++i) {
@@ -78,13 +99,20 @@ class ContactGrid {
           x = (x % cells_per_side_ + cells_per_side_) % cells_per_side_;
           y = (y % cells_per_side_ + cells_per_side_) % cells_per_side_;
         }
-        const std::uint64_t k = key(x, y);
+        const std::uint64_t k = run_start_.empty() ? key(x, y) : static_cast<std::uint64_t>(x * cells_per_side_ + y);
         // Fewer than three cells per side: neighbour cells repeat; visit each once.
         if (std::find(cells.begin(), cells.begin() + static_cast<std::ptrdiff_t>(count), k) ==
             cells.begin() + static_cast<std::ptrdiff_t>(count)) {
           cells[count++] = k;
         }
       }
+    }
+    if (!run_start_.empty()) {
+      for (std::size_t c = 0; c < count; ++c) {
+        const std::size_t index = static_cast<std::size_t>(cells[c]);
+        for (std::uint32_t k = run_start_[index]; k < run_start_[index + 1]; ++k) visit(particles_[k]);
+      }
+      return;
     }
     for (std::size_t c = 0; c < count; ++c) {
       for (std::size_t h = hash(cells[c]) & mask_; slots_[h].end != 0; h = (h + 1) & mask_) {
@@ -118,6 +146,7 @@ class ContactGrid {
   std::int64_t cells_per_side_ = 0;
   double width_ = 1.0;
   std::vector<std::uint32_t> particles_;  // sorted by cell, then index
+  std::vector<std::uint32_t> run_start_;  // dense grid: cell c's run is [run_start_[c], run_start_[c + 1])
   std::vector<Slot> slots_;
   std::size_t mask_ = 0;
 };
@@ -317,9 +346,9 @@ std::vector<std::vector<std::uint32_t>> count_within_radii(std::span<const Vec2>
   for (std::size_t j = 0; j < radius.size(); ++j) r2[j] = radius[j] * radius[j];
   if (!std::is_sorted(r2.begin(), r2.end())) throw std::invalid_argument("count_within_radii: radii not ascending");
   std::vector<std::vector<std::uint32_t>> counts(centres.size());
-  std::vector<std::uint32_t> histogram(radius.size() + 1);
-  for (std::size_t c = 0; c < centres.size(); ++c) {
-    std::fill(histogram.begin(), histogram.end(), 0u);
+  // One task a centre, each writing its own row: the same counts on any number of threads.
+  tbb::parallel_for(std::size_t{0}, centres.size(), [&](std::size_t c) {
+    std::vector<std::uint32_t> histogram(radius.size() + 1, 0u);
     const Vec2 centre = positions[centres[c]];
     for (const Vec2& p : positions) {
       const double d2 = displacement(centre, p, box_size).squaredNorm();
@@ -333,7 +362,7 @@ std::vector<std::vector<std::uint32_t>> count_within_radii(std::span<const Vec2>
       cumulative += histogram[j];
       row[j] = cumulative;
     }
-  }
+  });
   return counts;
 }
 
@@ -376,12 +405,15 @@ FractalDimensionResult fractal_dimension(std::span<const Vec2> wrapped, const Un
   for (std::size_t j = 0; j < options.radii; ++j) res.radius[j] = std::exp(log_min + step * static_cast<double>(j));
   res.radius.back() = r_max;
 
-  // Thirds by distance from the centre of mass (ties by index).
+  // Thirds by distance from the centre of mass (ties by index). The keys are sorted with
+  // their indices, not the indices by a lookup of their keys: the lookups miss the cache.
   std::vector<std::uint32_t> order(d2.size());
-  std::iota(order.begin(), order.end(), 0u);
-  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
-    return d2[a] != d2[b] ? d2[a] < d2[b] : a < b;
-  });
+  {
+    std::vector<std::pair<double, std::uint32_t>> ranked(d2.size());
+    for (std::size_t i = 0; i < d2.size(); ++i) ranked[i] = {d2[i], static_cast<std::uint32_t>(i)};
+    std::sort(ranked.begin(), ranked.end());
+    for (std::size_t i = 0; i < ranked.size(); ++i) order[i] = ranked[i].second;
+  }
   const std::size_t third = std::max<std::size_t>(1, order.size() / 3);
 
   std::mt19937_64 rng(options.seed);
@@ -420,6 +452,11 @@ std::vector<std::uint32_t> largest_cluster_members(std::span<const std::uint32_t
 
 std::vector<ClusterShape> cluster_shapes(std::span<const Vec2> wrapped, std::span<const std::uint32_t> cluster_of,
                                          double box_size) {
+  return cluster_shapes(wrapped, cluster_of, box_size, UINT32_MAX, UnwrappedCluster{});
+}
+
+std::vector<ClusterShape> cluster_shapes(std::span<const Vec2> wrapped, std::span<const std::uint32_t> cluster_of,
+                                         double box_size, std::uint32_t known, const UnwrappedCluster& unwrapped) {
   if (wrapped.size() != cluster_of.size()) throw std::invalid_argument("cluster_shapes: length mismatch");
   std::vector<ClusterShape> shapes;
   if (wrapped.empty()) return shapes;
@@ -438,13 +475,17 @@ std::vector<ClusterShape> cluster_shapes(std::span<const Vec2> wrapped, std::spa
   for (std::size_t c = 0; c + 1 < start.size(); ++c) {
     const std::uint32_t b = start[c], e = start[c + 1];
     if (b == e) continue;
+    const bool is_known = c == known && unwrapped.position.size() == e - b;
     group.clear();
-    for (std::uint32_t k = b; k < e; ++k) group.push_back(wrapped[members[k]]);
+    if (!is_known) {
+      for (std::uint32_t k = b; k < e; ++k) group.push_back(wrapped[members[k]]);
+    }
     ClusterShape s;
     s.cluster = static_cast<std::uint32_t>(c);
     s.size = e - b;
     if (s.size > 1) {
-      const UnwrappedCluster un = unwrap_cluster(group, box_size);
+      const UnwrappedCluster computed = is_known ? UnwrappedCluster{} : unwrap_cluster(group, box_size);
+      const UnwrappedCluster& un = is_known ? unwrapped : computed;
       s.radius_of_gyration = gyration_radius(un.position, mean_position(un.position));
       s.wraps_around = un.wraps_around;
     }

@@ -330,6 +330,31 @@ TEST(Unwrap, TinyBoxesVisitEachNeighbourCellOnce) {
   EXPECT_NEAR((un.position[1] - un.position[0]).norm(), 1.0, 1e-12);
 }
 
+// A box of few cells per particle takes the dense grid (cells found by index), a large box
+// the sparse one (cells found by hash): the same touching block of disks, at coordinates
+// whose sums are exact, comes out the same in both, across the boundary of the small box.
+TEST(Unwrap, DenseAndSparseGridsLiftTheSameBlock) {
+  std::vector<Vec2> block;  // 6 x 6 touching disks from (6.5, 3.5)
+  for (int i = 0; i < 6; ++i) {
+    for (int j = 0; j < 6; ++j) block.emplace_back(6.5 + i, 3.5 + j);
+  }
+  const UnwrappedCluster sparse = unwrap_cluster(block, 1000.0);          // 10^6 cells for 36
+  const UnwrappedCluster dense = unwrap_cluster(shifted_and_wrapped(block, Vec2(0, 0), 9.0), 9.0);  // 64 cells
+  for (const UnwrappedCluster* un : {&sparse, &dense}) {
+    EXPECT_EQ(un->components, 1u);
+    EXPECT_FALSE(un->wraps_around);
+    for (std::size_t k = 0; k < block.size(); ++k) ASSERT_EQ(un->position[k], block[k]) << k;
+  }
+  // The whole box filled: the block touches its own images.
+  std::vector<Vec2> filled;
+  for (int i = 0; i < 8; ++i) {
+    for (int j = 0; j < 8; ++j) filled.emplace_back(0.5 + i, 0.5 + j);
+  }
+  const UnwrappedCluster torus = unwrap_cluster(filled, 8.0);
+  EXPECT_EQ(torus.components, 1u);
+  EXPECT_TRUE(torus.wraps_around);
+}
+
 TEST(Unwrap, FinalClusterOfARealRunIsConnected) {
   ParticleState initial = make_lattice(300, box_size_for(300, 0.05), Lattice::square);
   assign_random_velocities(initial, 3);
@@ -372,6 +397,36 @@ TEST(MassRadius, ClusterShapesAndTheFit) {
   // Rg of level l tends to c 3^l only as l grows: the exact log 5 / log 3 within 0.03.
   EXPECT_NEAR(mr.dimension, std::log(5.0) / std::log(3.0), 0.03);
   EXPECT_EQ(mass_radius_dimension(shapes, 100, 1000).clusters, 2u);  // 125 and 625
+}
+
+// A cluster whose unwrapped positions are handed in gets the shape it would have got.
+TEST(MassRadius, AGivenUnwrapGivesTheSameShapes) {
+  std::vector<Vec2> positions;
+  std::vector<std::uint32_t> cluster_of;
+  for (int level = 1; level <= 4; ++level) {
+    for (const Vec2& q : vicsek(level)) {
+      positions.push_back(wrap(Vec2(q + Vec2(300.0 * level, 995.0)), 1000.0));
+      cluster_of.push_back(static_cast<std::uint32_t>(level % 4));  // ids 1, 2, 3, 0
+    }
+  }
+  const auto members = largest_cluster_members(cluster_of);
+  std::vector<Vec2> wrapped;
+  for (auto i : members) wrapped.push_back(positions[i]);
+  const UnwrappedCluster un = unwrap_cluster(wrapped, 1000.0);
+  const auto plain = cluster_shapes(positions, cluster_of, 1000.0);
+  const auto given = cluster_shapes(positions, cluster_of, 1000.0, cluster_of[members.front()], un);
+  ASSERT_EQ(plain.size(), given.size());
+  for (std::size_t k = 0; k < plain.size(); ++k) {
+    EXPECT_EQ(plain[k].cluster, given[k].cluster);
+    EXPECT_EQ(plain[k].size, given[k].size);
+    EXPECT_EQ(plain[k].radius_of_gyration, given[k].radius_of_gyration);
+    EXPECT_EQ(plain[k].wraps_around, given[k].wraps_around);
+  }
+  // And the handed-in positions are what it uses: a different lift changes the result.
+  UnwrappedCluster moved = un;
+  moved.position.front() += Vec2(50.0, 0.0);
+  const auto other = cluster_shapes(positions, cluster_of, 1000.0, cluster_of[members.front()], moved);
+  EXPECT_NE(other[cluster_of[members.front()]].radius_of_gyration, plain[cluster_of[members.front()]].radius_of_gyration);
 }
 
 TEST(MassRadius, DisksOfGrowingRadiusGiveTwo) {

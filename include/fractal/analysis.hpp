@@ -154,6 +154,12 @@ struct ClusterShape {
 // Size and radius of gyration of every cluster (ordered by cluster id). O(N log N).
 std::vector<ClusterShape> cluster_shapes(std::span<const Vec2> wrapped, std::span<const std::uint32_t> cluster_of,
                                          double box_size);
+// The same, with cluster `known` already unwrapped: `unwrapped` is unwrap_cluster of its
+// members' positions in particle-id order (as largest_cluster_members lists them), which is
+// what the function would compute itself. The largest cluster of a late state is most of
+// the work otherwise.
+std::vector<ClusterShape> cluster_shapes(std::span<const Vec2> wrapped, std::span<const std::uint32_t> cluster_of,
+                                         double box_size, std::uint32_t known, const UnwrappedCluster& unwrapped);
 
 struct MassRadiusResult {
   PowerLawFit fit;          // size = prefactor * Rg^d_f over the clusters used

@@ -44,9 +44,12 @@ struct MassRadius {
   ordered_json json;
 };
 
-MassRadius mass_radius(const Configuration& c) {
+// `largest` and `unwrapped`, when given: the largest cluster's id and its unwrapped members
+// (in particle-id order), so that it is not unwrapped twice.
+MassRadius mass_radius(const Configuration& c, std::uint32_t largest = UINT32_MAX,
+                       const UnwrappedCluster& unwrapped = {}) {
   MassRadius m;
-  const std::vector<ClusterShape> shapes = cluster_shapes(c.position, c.cluster_of, c.box_size);
+  const std::vector<ClusterShape> shapes = cluster_shapes(c.position, c.cluster_of, c.box_size, largest, unwrapped);
   for (const ClusterShape& s : shapes) m.largest_size = std::max(m.largest_size, s.size);
   m.fit = mass_radius_dimension(shapes, kMinMassRadiusSize, m.largest_size);
   m.ok = m.fit.clusters >= kMinMassRadiusClusters && m.fit.fit.valid() && m.largest_size >= 4 * kMinMassRadiusSize;
@@ -93,7 +96,7 @@ Observables measure_observables(const Configuration& c, const SeriesColumns& ser
   options.distances = DistanceMode::periodic;
   o.fractal_periodic = fractal_dimension(cluster_position, unwrapped, c.box_size, options);
 
-  MassRadius m = mass_radius(c);
+  MassRadius m = o.largest.empty() ? mass_radius(c) : mass_radius(c, c.cluster_of[o.largest.front()], unwrapped);
   o.mass_radius = m.fit;
   o.largest_size = m.largest_size;
   o.mass_radius_ok = m.ok;
