@@ -63,7 +63,7 @@ constexpr std::size_t kInitialWave = 64;
 // contacts per particle within the full windows, and pushes about 0.9 within the shortened
 // ones (push_within_window).
 constexpr std::size_t kReservedEventsPerParticle = 8;
-// Near lists (see near_list_for): pairs of clusters both at least
+// Near lists (see near_use): pairs of clusters both at least
 // SimulationOptions::near_list_size large that move little against each other over a window
 // keep the particle pairs within SimulationOptions::near_list_skin of each other; a merge extends its
 // keeper's lists by the absorbed cluster's particles when it has at most kNearExtendSize of
@@ -404,20 +404,28 @@ struct Simulation::Engine {
     // miss after another (the serial loop is bound by memory latency).
     for (const std::uint32_t b : candidates) __builtin_prefetch(&motion[b]);
     const double work = static_cast<double>(k) * std::log2(2.0 + motion[a].size);
+    const std::size_t entries_before = near_entries;
     if (parallel && k >= 2 && work >= kParallelWork) {
       const auto t0 = std::chrono::steady_clock::now();
       slots.resize(k);
-      // Near lists are found or built on this thread (they are kept here), then read in parallel.
-      for (std::size_t i = 0; i < k; ++i) slots[i].list = near_list_for(a, candidates[i]);
+      // Near lists are found on this thread, built and read in parallel, and the new ones
+      // kept here, in candidate order.
+      for (std::size_t i = 0; i < k; ++i) slots[i].use = near_use(a, candidates[i], entries_before);
       tbb::parallel_for(tbb::blocked_range<std::size_t>(0, k, 1), [&](const tbb::blocked_range<std::size_t>& r) {
         NarrowPhaseScratch& local = thread_scratch.local();
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
           const std::uint32_t b = candidates[i];
-          slots[i].found = slots[i].list != nullptr ? scan_near_list(a, b, *slots[i].list, local, slots[i].event)
-                                                    : predict_pair(a, b, local, slots[i].event);
+          Slot& slot = slots[i];
+          if (slot.use.build) {
+            slot.built = build_near_list(a, b, slot.use.reference, local.heap);
+            slot.use.list = &slot.built;
+          }
+          slot.found = slot.use.list != nullptr ? scan_near_list(a, b, *slot.use.list, local, slot.event)
+                                                : predict_pair(a, b, local, slot.event);
         }
       });
       for (std::size_t i = 0; i < k; ++i) {
+        if (slots[i].use.build) keep_near_list(a, candidates[i], std::move(slots[i].built));
         if (slots[i].found) found_contacts.push_back(slots[i].event);
       }
       parallel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -426,7 +434,8 @@ struct Simulation::Engine {
     }
     Event e;
     for (const std::uint32_t b : candidates) {
-      const NearList* list = near_list_for(a, b);
+      const NearUse use = near_use(a, b, entries_before);
+      const NearList* list = use.build ? keep_near_list(a, b, build_near_list(a, b, use.reference, near_stack)) : use.list;
       if (list != nullptr ? scan_near_list(a, b, *list, scratch, e) : predict_pair(a, b, scratch, e)) {
         found_contacts.push_back(e);
       }
@@ -480,32 +489,57 @@ struct Simulation::Engine {
     for (const std::uint32_t h : partners) drop_near_list(c, h);
   }
 
-  // The near list that gives a and b's first contact from now (built when missing or used
-  // up), or nullptr for a pair that keeps none. Counts the pairs the scan will test.
-  const NearList* near_list_for(std::uint32_t a, std::uint32_t b) {
-    if (options.near_list_size == 0 || std::min(motion[a].size, motion[b].size) < options.near_list_size) return nullptr;
+  // How a pair's prediction uses near lists: through the list it has, through one to build
+  // from `reference` (its origin offset now), or not at all.
+  struct NearUse {
+    const NearList* list = nullptr;
+    bool build = false;
+    Vec2 reference = Vec2::Zero();
+  };
+
+  // The near list that gives a and b's first contact from now, or the one to build when it
+  // is missing or used up (dropped here), or none for a pair that keeps none. New lists are
+  // refused once the lists held `entries_before` (at the start of this re-prediction, so
+  // that building the lists on one thread or on several decides the same) reach the cap.
+  // Counts the pairs the scan of an existing list will test.
+  NearUse near_use(std::uint32_t a, std::uint32_t b, std::size_t entries_before) {
+    if (options.near_list_size == 0 || std::min(motion[a].size, motion[b].size) < options.near_list_size) return {};
     const PairFrame frame = pair_frame(a, b);
     const double travel = frame.u.norm() * frame.horizon;
-    const double skin = options.near_list_skin;
-    if (!(travel <= kNearTravelPerSkin * skin)) return nullptr;
+    if (!(travel <= kNearTravelPerSkin * options.near_list_skin)) return {};
     const std::uint32_t lo = std::min(a, b), hi = std::max(a, b);
     const Vec2 d = origin_offset(lo, hi);
-    auto it = near_lists.find(near_key(lo, hi));
-    if (it != near_lists.end() && skin_left(it->second, d) - travel < kNearMargin) {
+    const auto it = near_lists.find(near_key(lo, hi));
+    if (it != near_lists.end()) {
+      if (skin_left(it->second, d) - travel >= kNearMargin) {
+        counters.near_list_pairs += it->second.pairs.size();
+        return {&it->second, false, d};
+      }
       drop_near_list(lo, hi);
-      it = near_lists.end();
     }
-    if (it == near_lists.end()) {
-      if (near_entries >= kNearListEntries) return nullptr;
-      NearList list{d, skin, {}};
-      near_pairs(forest, motion[lo].root, motion[hi].root, d, skin, box, list.pairs, near_stack);
-      near_entries += list.pairs.size();
-      ++counters.near_lists_built;
-      it = near_lists.emplace(near_key(lo, hi), std::move(list)).first;
-      near_partners[lo].push_back(hi);
-      near_partners[hi].push_back(lo);
-    }
-    counters.near_list_pairs += it->second.pairs.size();
+    if (entries_before >= kNearListEntries) return {};
+    return {nullptr, true, d};
+  }
+
+  // The particle pairs of a and b within the skin of each other at origin offset
+  // `reference` (hi's minus lo's). Reads only: may run on any thread.
+  NearList build_near_list(std::uint32_t a, std::uint32_t b, const Vec2& reference,
+                           std::vector<NarrowPhaseScratch::NodePair>& stack) const {
+    NearList list{reference, options.near_list_skin, {}};
+    near_pairs(forest, motion[std::min(a, b)].root, motion[std::max(a, b)].root, reference, options.near_list_skin, box,
+               list.pairs, stack);
+    return list;
+  }
+
+  // Keeps a list just built for a and b, and counts the pairs its scan tests.
+  const NearList* keep_near_list(std::uint32_t a, std::uint32_t b, NearList&& list) {
+    const std::uint32_t lo = std::min(a, b), hi = std::max(a, b);
+    near_entries += list.pairs.size();
+    ++counters.near_lists_built;
+    counters.near_list_pairs += list.pairs.size();
+    const auto it = near_lists.emplace(near_key(lo, hi), std::move(list)).first;
+    near_partners[lo].push_back(hi);
+    near_partners[hi].push_back(lo);
     return &it->second;
   }
 
@@ -1067,7 +1101,8 @@ struct Simulation::Engine {
   struct Slot {
     Event event;
     bool found;
-    const NearList* list;
+    NearUse use;
+    NearList built;  // when use.build: the list built for this candidate, kept after the loop
   };
   std::unordered_map<std::uint64_t, NearList> near_lists;
   std::unordered_map<std::uint32_t, std::vector<std::uint32_t>> near_partners;  // clusters with lists
