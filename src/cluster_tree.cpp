@@ -73,6 +73,16 @@ void ClusterForest::collect_leaves(std::uint32_t root, std::vector<std::uint32_t
 }
 
 std::uint32_t ClusterForest::merge(std::uint32_t into, std::uint32_t from, const Vec2& shift) {
+  if (into != kNull && from != kNull && !is_leaf(from) && nodes_[from].height <= nodes_[into].height) {
+    // The whole tree of `from`, translated, goes in as one subtree where its circle costs
+    // least. Translated circles still enclose their disks: the round-off of the shift
+    // (1e-12 at coordinates of 10^4, once each time a cluster is absorbed) is far below
+    // the slack every parent carries.
+    walk(*this, from, stack_, [&](std::uint32_t leaf) { nodes_[leaf].centre += shift; },
+         [&](std::uint32_t node) { nodes_[node].centre += shift; });
+    insert_leaf(into, from);
+    return into;
+  }
   // Recycle the internal nodes of `from`, keep its leaves in order.
   std::vector<std::uint32_t>& leaves = scratch_;
   leaves.clear();
@@ -141,6 +151,7 @@ void ClusterForest::refit(std::uint32_t n) {
   node.height = 1 + std::max(a.height, b.height);
 }
 
+// Inserts `leaf` (a particle, or the root of a whole tree) into the tree of `root`.
 void ClusterForest::insert_leaf(std::uint32_t& root, std::uint32_t leaf) {
   if (root == kNull) {
     root = leaf;

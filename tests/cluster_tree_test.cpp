@@ -12,6 +12,24 @@
 namespace fractal {
 namespace {
 
+// A forest of n particles at uniform random offsets in [-extent, extent]^2.
+ClusterForest random_forest(std::size_t n, std::uint64_t seed, double extent) {
+  ClusterForest forest(n);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-extent, extent);
+  for (std::uint32_t p = 0; p < n; ++p) forest.set_offset(p, {u(rng), u(rng)});
+  return forest;
+}
+
+// The leaves below root are exactly the particles 0 .. n-1.
+void expect_all_leaves(const ClusterForest& forest, std::uint32_t root, std::size_t n) {
+  std::vector<std::uint32_t> leaves;
+  forest.collect_leaves(root, leaves);
+  std::sort(leaves.begin(), leaves.end());
+  ASSERT_EQ(leaves.size(), n);
+  for (std::uint32_t p = 0; p < n; ++p) EXPECT_EQ(leaves[p], p);
+}
+
 TEST(Enclose, ContainsBothCircles) {
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-10, 10), r(0.1, 5);
@@ -27,18 +45,11 @@ TEST(Enclose, ContainsBothCircles) {
 
 TEST(ClusterForest, MergingMonomersOneByOneKeepsTheTreeShallow) {
   const std::size_t n = 4096;
-  ClusterForest forest(n);
-  std::mt19937_64 rng(11);
-  std::uniform_real_distribution<double> u(-50, 50);
-  for (std::uint32_t p = 0; p < n; ++p) forest.set_offset(p, {u(rng), u(rng)});
+  ClusterForest forest = random_forest(n, 11, 50.0);
   std::uint32_t root = 0;
   for (std::uint32_t p = 1; p < n; ++p) root = forest.merge(root, p, Vec2::Zero());
   forest.validate(root);
-  std::vector<std::uint32_t> leaves;
-  forest.collect_leaves(root, leaves);
-  std::sort(leaves.begin(), leaves.end());
-  ASSERT_EQ(leaves.size(), n);
-  for (std::uint32_t p = 0; p < n; ++p) EXPECT_EQ(leaves[p], p);
+  expect_all_leaves(forest, root, n);
   EXPECT_LE(forest.node(root).height, 2 * static_cast<int>(std::log2(n)) + 2);
 }
 
@@ -85,6 +96,45 @@ TEST(ClusterForest, HierarchicalMergesOfEqualHalves) {
   }
   forest.validate(roots[0]);
   EXPECT_LE(forest.node(roots[0]).height, 2 * static_cast<int>(std::log2(n)) + 2);
+}
+
+// A tree no taller than the one it merges into goes in whole: its internal nodes stay as
+// they were (translated), one new parent joins it in, and the merged tree keeps every leaf
+// at its translated offset. Many small trees merged into a large one keep it shallow.
+TEST(ClusterForest, SmallerTreesGoInWhole) {
+  const std::size_t n = 4096;
+  ClusterForest forest = random_forest(n, 7, 40.0);
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> u(-40, 40);
+  std::uint32_t big = 0;
+  for (std::uint32_t p = 1; p < 256; ++p) big = forest.merge(big, p, Vec2::Zero());
+  std::uint32_t next = 256;
+  while (next < n) {
+    const std::uint32_t size = std::min<std::uint32_t>(1 + next % 13, static_cast<std::uint32_t>(n) - next);
+    std::uint32_t small = next;
+    for (std::uint32_t p = next + 1; p < next + size; ++p) small = forest.merge(small, p, Vec2::Zero());
+    const Vec2 shift(u(rng), u(rng));
+    std::vector<Vec2> before;
+    for (std::uint32_t p = next; p < next + size; ++p) before.push_back(forest.offset(p));
+    const bool whole = !forest.is_leaf(small);
+    const ClusterForest::Node inner = forest.node(small);
+    const std::size_t nodes = forest.node_count();
+    big = forest.merge(big, small, shift);
+    for (std::uint32_t p = next; p < next + size; ++p) ASSERT_EQ(forest.offset(p), Vec2(before[p - next] + shift));
+    if (whole) {
+      // Unchanged below, moved by the shift, one parent more.
+      EXPECT_EQ(forest.node(small).child1, inner.child1);
+      EXPECT_EQ(forest.node(small).child2, inner.child2);
+      EXPECT_EQ(forest.node(small).height, inner.height);
+      EXPECT_EQ(forest.node(small).centre, Vec2(Vec2(inner.centre) + shift));
+      EXPECT_NE(forest.node(small).parent, ClusterForest::kNull);
+      EXPECT_LE(forest.node_count(), nodes + 1);
+    }
+    next += size;
+  }
+  forest.validate(big);
+  expect_all_leaves(forest, big, n);
+  EXPECT_LE(forest.node(big).height, 2 * static_cast<int>(std::log2(n)) + 2);
 }
 
 // A rebuild keeps the leaves, encloses them, is balanced, reuses exactly the tree's internal

@@ -1,7 +1,8 @@
 // Bounding-circle trees (BVHs) of every cluster's particles in body coordinates, kept in
 // one pool of nodes. Leaf i is particle i (its centre is the particle's body offset);
 // internal nodes are allocated after the leaves. Invariant: every node's circle encloses
-// the disks (radius 1/2) of all particles below it; rotations keep the height O(log S).
+// the disks (radius 1/2) of all particles below it; rotations keep the tree shallow (and the
+// engine rebuilds a growing cluster's tree at each power of two).
 #pragma once
 
 #include <cstdint>
@@ -39,7 +40,9 @@ class ClusterForest {
 
   // Moves every leaf of tree `from` into tree `into` after translating it by `shift`
   // (the change from the other cluster's body frame into this one's) and returns the root
-  // of the merged tree. The internal nodes of `from` are recycled. Cost O(S_from log S).
+  // of the merged tree. A tree `from` no taller than `into` goes in whole, as one subtree
+  // (cost O(S_from + log S)); otherwise its internal nodes are recycled and its leaves go
+  // in one by one (O(S_from log S)). Leaf offsets are translated the same way either way.
   std::uint32_t merge(std::uint32_t into, std::uint32_t from, const Vec2& shift);
 
   // Rebuilds the tree of `root` top-down (each node splits its leaves at the median along
