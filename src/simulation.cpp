@@ -242,14 +242,14 @@ struct Simulation::Engine {
     return std::max(kMinCellSize, kCellsPerSpacing * spacing);
   }
 
-  Vec2 position_of(std::uint32_t p) const {
-    const Motion& m = motion[cluster_of[p]];
-    return m.anchor + m.velocity * (now - m.anchor_time) + forest.offset(p);
-  }
+  // Cluster c's body origin now (unwrapped).
+  Vec2 origin_now(std::uint32_t c) const { return motion[c].anchor + motion[c].velocity * (now - motion[c].anchor_time); }
+
+  Vec2 position_of(std::uint32_t p) const { return origin_now(cluster_of[p]) + forest.offset(p); }
 
   void anchor(std::uint32_t c) {
     Motion& m = motion[c];
-    m.anchor = wrap(Vec2(m.anchor + m.velocity * (now - m.anchor_time)), box);
+    m.anchor = wrap(origin_now(c), box);
     m.anchor_time = now;
   }
 
@@ -461,7 +461,6 @@ struct Simulation::Engine {
   static std::uint64_t near_key(std::uint32_t a, std::uint32_t b) {
     return (std::uint64_t{std::min(a, b)} << 32) | std::max(a, b);
   }
-  Vec2 origin_now(std::uint32_t c) const { return motion[c].anchor + motion[c].velocity * (now - motion[c].anchor_time); }
   Vec2 origin_offset(std::uint32_t lo, std::uint32_t hi) const {
     return minimum_image(Vec2(origin_now(hi) - origin_now(lo)), box);
   }
@@ -628,9 +627,8 @@ struct Simulation::Engine {
   PairFrame pair_frame(std::uint32_t a, std::uint32_t b) const {
     const Motion& ma = motion[a];
     const Motion& mb = motion[b];
-    const Vec2 position_b = mb.anchor + mb.velocity * (now - mb.anchor_time);
     return {std::max(0.0, std::min(ma.window_end, mb.window_end) - now), Vec2(mb.velocity - ma.velocity),
-            minimum_image(Vec2(position_b - ma.anchor), box)};
+            minimum_image(Vec2(origin_now(b) - ma.anchor), box)};
   }
 
   // The first contact of a and b from `now` within both windows, as an event. Reads only.
