@@ -46,6 +46,12 @@ void root_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t
   }
 }
 
+// Which node of a pair a search opens: the larger circle, never a leaf (a, if not a leaf,
+// when both are equal).
+inline bool opens_a(bool leaf_a, bool leaf_b, const ClusterForest::Node& na, const ClusterForest::Node& nb) {
+  return !leaf_a && (leaf_b || na.radius >= nb.radius);
+}
+
 // Appends the child pairs of `pair` (opening the larger circle) that can overlap by `limit`.
 void open_pair(const ClusterForest& forest, const NodePair& pair, const Vec2& u, double limit,
                std::vector<NodePair>& out) {
@@ -53,7 +59,7 @@ void open_pair(const ClusterForest& forest, const NodePair& pair, const Vec2& u,
   const bool leaf_b = forest.is_leaf(pair.b);
   const ClusterForest::Node& na = forest.node(pair.a);
   const ClusterForest::Node& nb = forest.node(pair.b);
-  const bool open_a = !leaf_a && (leaf_b || na.radius >= nb.radius);
+  const bool open_a = opens_a(leaf_a, leaf_b, na, nb);
   const std::uint32_t children[2] = {open_a ? na.child1 : nb.child1, open_a ? na.child2 : nb.child2};
   for (const std::uint32_t child : children) {
     const std::uint32_t a = open_a ? child : pair.a;
@@ -106,7 +112,7 @@ Contact search(const ClusterForest& forest, const Vec2& u, double horizon, Narro
   return found ? best : Contact{};
 }
 
-// Below this many particles of slack, distances are taken as equal (round-off of
+// Below this many diameters of slack, distances are taken as equal (round-off of
 // coordinates up to 1e4 is about 1e-12).
 constexpr double kNearSlack = 1e-9;
 
@@ -143,7 +149,7 @@ void near_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t
     }
     const double within = na.radius + nb.radius + gap + kNearSlack;
     if (r.squaredNorm() > within * within) continue;
-    const bool open_a = !leaf_a && (leaf_b || na.radius >= nb.radius);
+    const bool open_a = opens_a(leaf_a, leaf_b, na, nb);
     const ClusterForest::Node& opened = open_a ? na : nb;
     for (const std::uint32_t child : {opened.child1, opened.child2}) {
       stack.push_back({0.0, open_a ? child : pair.a, open_a ? pair.b : child, pair.shift});
