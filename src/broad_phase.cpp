@@ -5,7 +5,9 @@
 #include "fractal/release_pages.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <iterator>
 #include <stdexcept>
 #include <utility>
 
@@ -19,6 +21,39 @@ constexpr double kMaxCellsPerSide = 32768.0;
 // 2.9 (nu = 0.0078), 3.7 (0.078) and 6.2 (0.78) entries per cluster, so growing it by
 // doubling added up to 40 MB to the peak of an N = 10^6 run.
 constexpr std::size_t kReservedEntriesPerCluster = 8;
+
+// A query that lists at most this many clusters (duplicates included) is made unique through
+// a table on the stack of twice as many slots, each new cluster inserted in order; longer
+// lists are sorted. In a dense aggregation a query of a small cluster lists 43 clusters,
+// 16 distinct, on average: std::sort and std::unique took 5.6 % of the run (bench/RESULTS.md).
+constexpr std::size_t kShortQuery = 128;
+constexpr std::size_t kShortQuerySlots = 2 * kShortQuery;  // a power of two
+static_assert((kShortQuerySlots & (kShortQuerySlots - 1)) == 0);
+
+// Leaves each of out[first, end) once, in increasing order (out.size() - first <= kShortQuery).
+void keep_distinct_short(std::vector<std::uint32_t>& out, std::size_t first) {
+  constexpr std::uint32_t kEmpty = UINT32_MAX;  // never a cluster id (BroadPhase::kNull)
+  std::uint32_t listed[kShortQuery];
+  std::uint32_t seen[kShortQuerySlots];
+  const std::size_t count = out.size() - first;
+  std::copy(out.begin() + static_cast<std::ptrdiff_t>(first), out.end(), listed);
+  std::fill(std::begin(seen), std::end(seen), kEmpty);
+  out.resize(first);
+  for (std::size_t i = 0; i < count; ++i) {
+    const std::uint32_t c = listed[i];
+    std::uint32_t h = (c * 2654435761u) >> (32 - std::countr_zero(kShortQuerySlots));
+    while (seen[h] != kEmpty && seen[h] != c) h = (h + 1) & (kShortQuerySlots - 1);
+    if (seen[h] == c) continue;
+    seen[h] = c;
+    std::size_t k = out.size();
+    out.push_back(c);
+    while (k > first && out[k - 1] > c) {
+      out[k] = out[k - 1];
+      --k;
+    }
+    out[k] = c;
+  }
+}
 }  // namespace
 
 BroadPhase::BroadPhase(double box_size, double cell_size, std::size_t clusters)
@@ -192,6 +227,10 @@ void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& o
   }
   for (const std::uint32_t cell : cells) list_cell(cell);
   // A cluster in several of the cells is listed once.
+  if (out.size() - first <= kShortQuery) {
+    keep_distinct_short(out, first);
+    return;
+  }
   std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());
   out.erase(std::unique(out.begin() + static_cast<std::ptrdiff_t>(first), out.end()), out.end());
 }

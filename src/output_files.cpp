@@ -1,6 +1,7 @@
 // Buffered CSV writers with exact (round-trip) number formatting and atomic replacement.
 #include "fractal/output_files.hpp"
 
+#include <tbb/parallel_for.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -10,12 +11,19 @@
 #include <fstream>
 #include <string_view>
 #include <system_error>
+#include <vector>
 
 #include "fractal/initial_state.hpp"
 
 namespace fractal {
 
 namespace fs = std::filesystem;
+
+constexpr std::size_t kWriteBuffer = std::size_t{1} << 20;
+// Per-particle files are formatted in blocks of this many rows, a wave of blocks at a time
+// on the task pool, and written in order: the same bytes as one row after another.
+constexpr std::size_t kRowsPerBlock = 4096;
+constexpr std::size_t kBlocksPerWave = 16;  // about 6 MB of text at most
 
 void ensure_output_directory(const std::string& directory) {
   std::error_code ec;
@@ -30,7 +38,12 @@ void ensure_output_directory(const std::string& directory) {
 void write_atomically(const std::string& path, const std::function<void(std::ostream&)>& write) {
   const std::string temporary = path + ".tmp." + std::to_string(::getpid());
   {
-    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
+    // A 1 MiB buffer instead of the stream's 8 KiB: an N = 10^6 initial.csv (80 MB) took
+    // 16 000 write calls, each a trap into this VM's kernel (bench/RESULTS.md).
+    std::vector<char> buffer(kWriteBuffer);
+    std::ofstream out;
+    out.rdbuf()->pubsetbuf(buffer.data(), static_cast<std::streamsize>(buffer.size()));
+    out.open(temporary, std::ios::binary | std::ios::trunc);
     if (!out) throw InputError(path + ": cannot open for writing");
     write(out);
     out.flush();
@@ -79,13 +92,21 @@ class Row {
     return *this;
   }
   void write(std::ostream& out) {
-    if (len_ >= sizeof buf_) len_ = sizeof buf_ - 1;
-    buf_[len_++] = '\n';
+    end_line();
     out.write(buf_, static_cast<std::streamsize>(len_));
+    len_ = 0;
+  }
+  void append_to(std::string& text) {
+    end_line();
+    text.append(buf_, len_);
     len_ = 0;
   }
 
  private:
+  void end_line() {
+    if (len_ >= sizeof buf_) len_ = sizeof buf_ - 1;
+    buf_[len_++] = '\n';
+  }
   void sep() {
     if (len_ > 0 && len_ < sizeof buf_) buf_[len_++] = separator_;
   }
@@ -94,24 +115,44 @@ class Row {
   std::size_t len_ = 0;
 };
 
+// Writes rows 0 .. count-1, row i filled by fill(row, i), formatting blocks of rows in
+// parallel (to_chars of 4·10^6 doubles is most of writing an N = 10^6 file).
+template <class Fill>
+void write_rows(std::ostream& out, std::size_t count, char separator, const Fill& fill) {
+  const std::size_t blocks = (count + kRowsPerBlock - 1) / kRowsPerBlock;
+  std::vector<std::string> text(std::min(blocks, kBlocksPerWave));
+  for (std::size_t wave = 0; wave < blocks; wave += kBlocksPerWave) {
+    const std::size_t in_wave = std::min(kBlocksPerWave, blocks - wave);
+    tbb::parallel_for(std::size_t{0}, in_wave, [&](std::size_t k) {
+      Row row(separator);
+      std::string& t = text[k];
+      t.clear();
+      const std::size_t first = (wave + k) * kRowsPerBlock, last = std::min(count, first + kRowsPerBlock);
+      for (std::size_t i = first; i < last; ++i) {
+        fill(row, i);
+        row.append_to(t);
+      }
+    });
+    for (std::size_t k = 0; k < in_wave; ++k) out.write(text[k].data(), static_cast<std::streamsize>(text[k].size()));
+  }
+}
+
 }  // namespace
 
 void write_particles_csv(std::ostream& out, const ParticleState& s) {
   out << "id,x,y,vx,vy\n";
-  Row row;
-  for (std::size_t i = 0; i < s.size(); ++i) {
+  write_rows(out, s.size(), ',', [&](Row& row, std::size_t i) {
     row.add(std::uint64_t{i}).add(s.position[i].x()).add(s.position[i].y());
-    row.add(s.velocity[i].x()).add(s.velocity[i].y()).write(out);
-  }
+    row.add(s.velocity[i].x()).add(s.velocity[i].y());
+  });
 }
 
 void write_final_csv(std::ostream& out, const ParticleState& s, const std::vector<std::uint32_t>& cluster_of) {
   out << "id,x,y,cluster\n";
-  Row row;
-  for (std::size_t i = 0; i < s.size(); ++i) {
+  write_rows(out, s.size(), ',', [&](Row& row, std::size_t i) {
     row.add(std::uint64_t{i}).add(s.position[i].x()).add(s.position[i].y());
-    row.add(std::uint64_t{cluster_of[i]}).write(out);
-  }
+    row.add(std::uint64_t{cluster_of[i]});
+  });
 }
 
 void write_time_series_csv(std::ostream& out, const std::vector<TimeSample>& series) {
@@ -139,21 +180,19 @@ void write_snapshot_xyz(std::ostream& out, const Snapshot& snapshot) {
       << "Lattice=\"" << l << " 0 0 0 " << l << " 0 0 0 1\" Origin=\"0 0 0\" pbc=\"T T F\" "
       << "Properties=species:S:1:pos:R:3:radius:R:1:cluster:I:1:velo:R:3 Time=" << format_double(snapshot.time)
       << " clusters=" << snapshot.clusters << " particles=" << s.size() << '\n';
-  Row row(' ');
-  for (std::size_t i = 0; i < s.size(); ++i) {
+  write_rows(out, s.size(), ' ', [&](Row& row, std::size_t i) {
     row.add("P").add(s.position[i].x()).add(s.position[i].y()).add(0.0).add(0.5);
-    row.add(std::uint64_t{snapshot.cluster_of[i]}).add(s.velocity[i].x()).add(s.velocity[i].y()).add(0.0).write(out);
-  }
+    row.add(std::uint64_t{snapshot.cluster_of[i]}).add(s.velocity[i].x()).add(s.velocity[i].y()).add(0.0);
+  });
 }
 
 void write_snapshot_csv(std::ostream& out, const Snapshot& snapshot) {
   const ParticleState& s = snapshot.state;
   out << "particle,x,y,vx,vy,cluster\n";
-  Row row;
-  for (std::size_t i = 0; i < s.size(); ++i) {
+  write_rows(out, s.size(), ',', [&](Row& row, std::size_t i) {
     row.add(std::uint64_t{i}).add(s.position[i].x()).add(s.position[i].y());
-    row.add(s.velocity[i].x()).add(s.velocity[i].y()).add(std::uint64_t{snapshot.cluster_of[i]}).write(out);
-  }
+    row.add(s.velocity[i].x()).add(s.velocity[i].y()).add(std::uint64_t{snapshot.cluster_of[i]});
+  });
 }
 
 }  // namespace fractal

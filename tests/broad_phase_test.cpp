@@ -93,6 +93,34 @@ std::set<long> cells_covered(const Box& b, double cell, long per_side) {
 // Many clusters crowd into few cells (more than a cell lists inline), and are inserted and
 // removed in random order: every query returns exactly the clusters whose cells it shares,
 // as a brute-force model of the grid says, and a saved grid loads back the same.
+// A query that lists up to 128 clusters (duplicates included) is made unique through a small
+// table, a longer one by sorting: both give each cluster once, in increasing id order.
+TEST(BroadPhase, ShortAndLongListsComeOutDistinctAndSorted) {
+  for (const std::uint32_t k : {42u, 43u}) {  // 3k listed: 126 (short), 129 (long)
+    const std::uint32_t clusters = 2 * k;
+    BroadPhase grid(40.0, 10.0, clusters);
+    std::vector<std::uint32_t> ids(clusters);
+    for (std::uint32_t c = 0; c < clusters; ++c) ids[c] = c;
+    std::shuffle(ids.begin(), ids.end(), std::mt19937_64(k));
+    for (std::uint32_t i = 0; i < clusters; ++i) {
+      // The first k in cell (0, 0) alone, the others across cells (0, 0) and (1, 0).
+      const Box in_one[1] = {{{2, 2}, {3, 3}}}, across[1] = {{{9, 2}, {11, 3}}};
+      grid.insert(ids[i], i < k ? std::span<const Box>(in_one) : std::span<const Box>(across));
+    }
+    std::vector<std::uint32_t> everyone(clusters);
+    for (std::uint32_t c = 0; c < clusters; ++c) everyone[c] = c;
+    EXPECT_EQ(found(grid, {{1, 1}, {12, 4}}), everyone) << k;
+    std::vector<std::uint32_t> out = {7, 3};  // a query appends: what was there stays
+    const Box probe[1] = {{{1, 1}, {12, 4}}};
+    grid.query(probe, out, ids[0]);
+    EXPECT_EQ(out.size(), clusters + 1) << k;
+    EXPECT_EQ(out[0], 7u);
+    EXPECT_EQ(out[1], 3u);
+    EXPECT_TRUE(std::is_sorted(out.begin() + 2, out.end())) << k;
+    EXPECT_EQ(std::find(out.begin() + 2, out.end(), ids[0]), out.end()) << k;
+  }
+}
+
 TEST(BroadPhase, CrowdedCellsAgreeWithAModelThroughInsertsRemovesAndALoad) {
   const double box = 60.0, cell = 10.0;
   const long per_side = 6;

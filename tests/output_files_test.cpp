@@ -77,6 +77,34 @@ TEST(ParticlesCsv, HasTheDocumentedHeader) {
   EXPECT_EQ(out.str(), "id,x,y,vx,vy\n0,1,2,0.25,-0.5\n");
 }
 
+// Large files are formatted in blocks of rows on the task pool: every row once, in order,
+// across block and wave boundaries (the sizes here span several of each), on any thread count.
+TEST(ParticlesCsv, ManyRowsComeOutInOrderExactly) {
+  ParticleState s;
+  s.box_size = 1000;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1000.0);
+  const std::size_t n = 2 * 16 * 4096 + 4097;
+  for (std::size_t i = 0; i < n; ++i) {
+    s.position.emplace_back(u(rng), u(rng));
+    s.velocity.emplace_back(u(rng), u(rng));
+  }
+  std::ostringstream out;
+  write_particles_csv(out, s);
+  std::istringstream in(out.str());
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "id,x,y,vx,vy");
+  for (std::size_t i = 0; i < n; ++i) {
+    ASSERT_TRUE(std::getline(in, line)) << "row " << i << " missing";
+    const std::string expected = std::to_string(i) + "," + format_double(s.position[i].x()) + "," +
+                                 format_double(s.position[i].y()) + "," + format_double(s.velocity[i].x()) + "," +
+                                 format_double(s.velocity[i].y());
+    ASSERT_EQ(line, expected) << "row " << i;
+  }
+  EXPECT_FALSE(std::getline(in, line));
+}
+
 TEST(TimeSeriesCsv, HasTheWeightAverageColumn) {
   std::ostringstream out;
   write_time_series_csv(out, {{0.0, 4, 1.0, 1.0, 0.125}, {2.5, 2, 2.0, 2.5, 0.0625}});
