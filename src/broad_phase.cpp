@@ -22,36 +22,62 @@ constexpr double kMaxCellsPerSide = 32768.0;
 // doubling added up to 40 MB to the peak of an N = 10^6 run.
 constexpr std::size_t kReservedEntriesPerCluster = 8;
 
-// A query that lists at most this many clusters (duplicates included) is made unique through
-// a table on the stack of twice as many slots, each new cluster inserted in order; longer
-// lists are sorted. In a dense aggregation a query of a small cluster lists 43 clusters,
-// 16 distinct, on average: std::sort and std::unique took 5.6 % of the run (bench/RESULTS.md).
-constexpr std::size_t kShortQuery = 128;
-constexpr std::size_t kShortQuerySlots = 2 * kShortQuery;  // a power of two
-static_assert((kShortQuerySlots & (kShortQuerySlots - 1)) == 0);
+// Lists of clusters (or cells) that a query gathers hold duplicates, and leave sorted and
+// distinct. A short list goes through a table on the stack of twice its size, each new value
+// inserted in order; a medium one through a larger table, its distinct values then sorted;
+// a long one is sorted whole. In a dense aggregation a small cluster's query lists 43
+// clusters, 16 distinct, on average: sorting them all took 5.6 % of the run (bench/RESULTS.md).
+constexpr std::size_t kShortList = 128;
+constexpr std::size_t kMediumList = 2048;
+constexpr std::uint32_t kEmpty = UINT32_MAX;  // neither a cluster (BroadPhase::kNull) nor a cell
 
-// Leaves each of out[first, end) once, in increasing order (out.size() - first <= kShortQuery).
-void keep_distinct_short(std::vector<std::uint32_t>& out, std::size_t first) {
-  constexpr std::uint32_t kEmpty = UINT32_MAX;  // never a cluster id (BroadPhase::kNull)
-  std::uint32_t listed[kShortQuery];
-  std::uint32_t seen[kShortQuerySlots];
-  const std::size_t count = out.size() - first;
-  std::copy(out.begin() + static_cast<std::ptrdiff_t>(first), out.end(), listed);
-  std::fill(std::begin(seen), std::end(seen), kEmpty);
-  out.resize(first);
-  for (std::size_t i = 0; i < count; ++i) {
-    const std::uint32_t c = listed[i];
-    std::uint32_t h = (c * 2654435761u) >> (32 - std::countr_zero(kShortQuerySlots));
-    while (seen[h] != kEmpty && seen[h] != c) h = (h + 1) & (kShortQuerySlots - 1);
-    if (seen[h] == c) continue;
-    seen[h] = c;
-    std::size_t k = out.size();
-    out.push_back(c);
-    while (k > first && out[k - 1] > c) {
-      out[k] = out[k - 1];
-      --k;
+// The values met so far, in a table of Slots entries (a power of two, at least twice the
+// values it will hold): insert() says whether a value is new.
+template <std::size_t Slots>
+class SeenTable {
+ public:
+  SeenTable() { std::fill(std::begin(slot_), std::end(slot_), kEmpty); }
+  bool insert(std::uint32_t value) {
+    std::uint32_t h = (value * 2654435761u) >> (32 - std::countr_zero(Slots));
+    while (slot_[h] != kEmpty && slot_[h] != value) h = (h + 1) & (Slots - 1);
+    if (slot_[h] == value) return false;
+    slot_[h] = value;
+    return true;
+  }
+
+ private:
+  static_assert((Slots & (Slots - 1)) == 0);
+  std::uint32_t slot_[Slots];
+};
+
+// Leaves each value of v[first, end) once, in increasing order.
+void keep_distinct(std::vector<std::uint32_t>& v, std::size_t first) {
+  const std::size_t count = v.size() - first;
+  const auto from = v.begin() + static_cast<std::ptrdiff_t>(first);
+  if (count <= kShortList) {
+    std::uint32_t listed[kShortList];
+    std::copy(from, v.end(), listed);
+    v.resize(first);
+    SeenTable<2 * kShortList> seen;
+    for (std::size_t i = 0; i < count; ++i) {
+      const std::uint32_t c = listed[i];
+      if (!seen.insert(c)) continue;
+      std::size_t k = v.size();
+      v.push_back(c);
+      for (; k > first && v[k - 1] > c; --k) v[k] = v[k - 1];
+      v[k] = c;
     }
-    out[k] = c;
+  } else if (count <= kMediumList) {
+    SeenTable<2 * kMediumList> seen;
+    std::size_t kept = first;
+    for (std::size_t i = first; i < v.size(); ++i) {
+      if (seen.insert(v[i])) v[kept++] = v[i];
+    }
+    v.resize(kept);
+    std::sort(v.begin() + static_cast<std::ptrdiff_t>(first), v.end());
+  } else {
+    std::sort(from, v.end());
+    v.erase(std::unique(v.begin() + static_cast<std::ptrdiff_t>(first), v.end()), v.end());
   }
 }
 }  // namespace
@@ -222,17 +248,11 @@ void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& o
   if (boxes.size() > 1) {
     // A large cluster's swept boxes (one per tree node about a cell wide) overlap: each cell
     // is listed once, so the sort below sees each entry once, not once per covering box.
-    std::sort(cells.begin(), cells.end());
-    cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+    keep_distinct(cells, 0);
   }
   for (const std::uint32_t cell : cells) list_cell(cell);
   // A cluster in several of the cells is listed once.
-  if (out.size() - first <= kShortQuery) {
-    keep_distinct_short(out, first);
-    return;
-  }
-  std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());
-  out.erase(std::unique(out.begin() + static_cast<std::ptrdiff_t>(first), out.end()), out.end());
+  keep_distinct(out, first);
 }
 
 void BroadPhase::insert(std::uint32_t c, std::span<const Box> boxes) {

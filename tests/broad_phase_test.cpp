@@ -93,10 +93,11 @@ std::set<long> cells_covered(const Box& b, double cell, long per_side) {
 // Many clusters crowd into few cells (more than a cell lists inline), and are inserted and
 // removed in random order: every query returns exactly the clusters whose cells it shares,
 // as a brute-force model of the grid says, and a saved grid loads back the same.
-// A query that lists up to 128 clusters (duplicates included) is made unique through a small
-// table, a longer one by sorting: both give each cluster once, in increasing id order.
+// A query's list (duplicates included) is made distinct through a small table up to 128
+// entries, a larger one up to 2048, and by sorting beyond: each cluster once, in increasing
+// id order, whichever way.
 TEST(BroadPhase, ShortAndLongListsComeOutDistinctAndSorted) {
-  for (const std::uint32_t k : {42u, 43u}) {  // 3k listed: 126 (short), 129 (long)
+  for (const std::uint32_t k : {42u, 43u, 683u, 700u}) {  // 3k listed: 126, 129, 2049, 2100
     const std::uint32_t clusters = 2 * k;
     BroadPhase grid(40.0, 10.0, clusters);
     std::vector<std::uint32_t> ids(clusters);
