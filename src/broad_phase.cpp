@@ -247,7 +247,7 @@ void BroadPhase::query(std::span<const Box> boxes, std::vector<std::uint32_t>& o
   });
   if (boxes.size() > 1) {
     // A large cluster's swept boxes (one per tree node about a cell wide) overlap: each cell
-    // is listed once, so the sort below sees each entry once, not once per covering box.
+    // is listed once, so the list below holds each entry once per cell, not once per box.
     keep_distinct(cells, 0);
   }
   for (const std::uint32_t cell : cells) list_cell(cell);
