@@ -1,5 +1,6 @@
 #include "fractal/particle_event_calendar.hpp"
 
+#include <bit>
 #include <string>
 
 namespace fractal {
@@ -13,6 +14,9 @@ namespace {
 constexpr double kEventsPerBucket = 16.0;
 constexpr double kRingHorizons = 4.0;
 constexpr std::size_t kMinRing = 16;
+// Groups of buckets in the ring at most: their lists' newest chunks (one line each in use)
+// and heads, about 70 KB, stay in the cache.
+constexpr std::size_t kMaxGroups = 1024;
 // Bucket numbers stay exact integers in a double: past kMaxBucket the calendar starts over
 // with a width that puts the earliest event at kRestartBucket.
 constexpr double kMaxBucket = 0x1p50;
@@ -30,29 +34,48 @@ void ParticleEventCalendar::start_over(std::size_t n, double earliest, std::size
   std::size_t ring = kMinRing;
   const double wanted = kRingHorizons * static_cast<double>(finite) / kEventsPerBucket;
   while (static_cast<double>(ring) < wanted) ring *= 2;
-
-  ring_.assign(ring, Bucket{});
-  mask_ = ring - 1;
+  // The ring's buckets in groups: at most kMaxGroups of them, as few buckets a group as that allows.
+  std::size_t per_group = 1;
+  while (ring / per_group > kMaxGroups) per_group *= 2;
+  group_shift_ = static_cast<std::uint32_t>(std::countr_zero(per_group));
+  fine_.assign(per_group, Bucket{});
+  fine_mask_ = per_group - 1;
+  groups_.assign(ring / per_group, Bucket{});
+  group_mask_ = groups_.size() - 1;
   ring_entries_ = 0;
-  chunk_count_ = 0;  // the blocks stay allocated for reuse
-  free_ = kNoChunk;
+  fine_pool_.reset();
+  group_pool_.reset();
   now_.clear();
   far_.clear();
   generation_.assign(n, 0);
   far_limit_ = std::max<std::size_t>(kMinFarLimit, n / 2);
   // (Negative times, which the gas never makes, all fall into the current bucket.)
   current_ = finite > 0 && earliest > 0.0 ? static_cast<std::uint64_t>(bucket_of(earliest)) : 0;
+  group_ = current_ >> group_shift_;
 }
 
 bool ParticleEventCalendar::advance() {
   if (ring_entries_ > 0) {
-    std::uint64_t b = current_ + 1;
-    while (ring_[b & mask_].head == kNoChunk) ++b;  // a bucket within the ring holds entries
-    if (static_cast<double>(b) > kMaxBucket) {
-      assign(events());  // a fresh width for times this late
-      return true;
+    // The next bucket of the current group that holds entries; else the next group that
+    // does, whose entries then go to its buckets (stale ones dropped, so it may be empty).
+    for (;;) {  // now_ is empty here
+      const std::uint64_t end = (group_ + 1) << group_shift_;
+      std::uint64_t b = current_ + 1;
+      while (b < end && fine_[b & fine_mask_].head == kNoChunk) ++b;
+      if (b < end) {
+        current_ = b;
+        break;
+      }
+      if (ring_entries_ == 0) return advance();  // the groups' entries were all stale
+      std::uint64_t g = group_ + 1;
+      while (groups_[g & group_mask_].head == kNoChunk) ++g;  // a group within the ring holds entries
+      if (static_cast<double>(g << group_shift_) > kMaxBucket) {
+        assign(events());  // a fresh width for times this late
+        return true;
+      }
+      enter_group(g);
+      if (!now_.empty()) break;  // its first bucket's events
     }
-    current_ = b;
   } else {
     while (!far_.empty() && !live(far_.front())) {
       std::pop_heap(far_.begin(), far_.end(), later);
@@ -65,14 +88,38 @@ bool ParticleEventCalendar::advance() {
       return true;
     }
     current_ = static_cast<std::uint64_t>(b);
+    group_ = current_ >> group_shift_;
+    take_far();
   }
-  take_far();
   drain(current_);
   return true;
 }
 
+// Makes g the current group, at its first bucket: its live entries go to their buckets, and
+// the far events that the ring now reaches come in.
+void ParticleEventCalendar::enter_group(std::uint64_t g) {
+  group_ = g;
+  current_ = g << group_shift_;
+  Bucket& list = groups_[g & group_mask_];
+  std::uint64_t moved = 0;
+  group_pool_.drain(list, [&](const Queued& q) {
+    ++moved;
+    if (!live(q)) return;
+    const std::uint64_t b = static_cast<std::uint64_t>(bucket_of(q.event.time));
+    if (b == current_) {
+      now_.push_back(q);  // made a heap by drain()
+    } else {
+      fine_pool_.append(fine_[b & fine_mask_], q);
+      ++ring_entries_;
+    }
+  });
+  ring_entries_ -= moved;
+  std::make_heap(now_.begin(), now_.end(), later);
+  take_far();
+}
+
 void ParticleEventCalendar::take_far() {
-  const double limit = static_cast<double>(current_) + static_cast<double>(ring_.size());
+  const double limit = reach();
   while (!far_.empty() && bucket_of(far_.front().event.time) < limit) {
     std::pop_heap(far_.begin(), far_.end(), later);
     const Queued q = far_.back();
@@ -88,26 +135,16 @@ void ParticleEventCalendar::drop_stale_far() {
 }
 
 void ParticleEventCalendar::drain(std::uint64_t bucket) {
-  Bucket& b = ring_[bucket & mask_];
-  std::uint32_t c = b.head;
-  std::uint32_t count = b.fill;  // the newest chunk's; older ones are full
-  b = Bucket{};
-  while (c != kNoChunk) {
-    Chunk& drained = chunk(c);
-    for (std::uint32_t k = 0; k < count; ++k) {
-      if (live(drained.entries[k])) now_.push_back(drained.entries[k]);
-    }
-    ring_entries_ -= count;
-    const std::uint32_t next = drained.next;
-    drained.next = free_;
-    free_ = c;
-    c = next;
-    count = kChunkEntries;
-  }
+  std::uint64_t count = 0;
+  fine_pool_.drain(fine_[bucket & fine_mask_], [&](const Queued& q) {
+    ++count;
+    if (live(q)) now_.push_back(q);
+  });
+  ring_entries_ -= count;
   std::make_heap(now_.begin(), now_.end(), later);
   // The next bucket's newest chunk, ready when this bucket is done.
-  const Bucket& after = ring_[(bucket + 1) & mask_];
-  if (after.head != kNoChunk) __builtin_prefetch(&chunk(after.head));
+  const Bucket& after = fine_[(bucket + 1) & fine_mask_];
+  if (after.head != kNoChunk && bucket + 1 < ((group_ + 1) << group_shift_)) __builtin_prefetch(&fine_pool_[after.head]);
 }
 
 std::vector<ParticleEvent> ParticleEventCalendar::events() const {
@@ -117,7 +154,7 @@ std::vector<ParticleEvent> ParticleEventCalendar::events() const {
   };
   for (const Queued& q : now_) take(q);
   for (const Queued& q : far_) take(q);
-  for_each_in_ring([&](std::uint64_t, const Queued& q) { take(q); });
+  for_each_in_ring([&](const Queued& q) { take(q); });
   return out;
 }
 
@@ -136,20 +173,33 @@ void ParticleEventCalendar::validate() const {
     count(q);
     if (bucket_of(q.event.time) > static_cast<double>(current_)) fail("a later bucket's event in the current one");
   }
-  const double limit = static_cast<double>(current_) + static_cast<double>(ring_.size());
+  const double limit = reach();
   for (const Queued& q : far_) {
     count(q);
     if (live(q) && bucket_of(q.event.time) < limit) fail("a far event within the ring");
   }
   std::uint64_t in_ring = 0;
-  for_each_in_ring([&](std::uint64_t slot, const Queued& q) {
-    ++in_ring;
-    count(q);
-    const double b = bucket_of(q.event.time);
-    if (!(b > static_cast<double>(current_) && b < limit) || (static_cast<std::uint64_t>(b) & mask_) != slot) {
-      fail("an event in the wrong bucket");
-    }
-  });
+  const double end = group_end();
+  for (std::uint64_t slot = 0; slot < fine_.size(); ++slot) {
+    fine_pool_.for_each(fine_[slot], [&](const Queued& q) {
+      ++in_ring;
+      count(q);
+      const double b = bucket_of(q.event.time);
+      if (!(b > static_cast<double>(current_) && b < end) || (static_cast<std::uint64_t>(b) & fine_mask_) != slot) {
+        fail("an event in the wrong bucket");
+      }
+    });
+  }
+  for (std::uint64_t slot = 0; slot < groups_.size(); ++slot) {
+    group_pool_.for_each(groups_[slot], [&](const Queued& q) {
+      ++in_ring;
+      count(q);
+      const double b = bucket_of(q.event.time);
+      if (!(b >= end && b < limit) || ((static_cast<std::uint64_t>(b) >> group_shift_) & group_mask_) != slot) {
+        fail("an event in the wrong group");
+      }
+    });
+  }
   if (in_ring != ring_entries_) fail("ring entry count broken");
   for (std::size_t p = 0; p < seen.size(); ++p) {
     if (seen[p] != 1) fail("particle " + std::to_string(p) + " has " + std::to_string(seen[p]) + " live events");

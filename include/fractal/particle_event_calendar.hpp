@@ -1,14 +1,18 @@
 // One pending event per particle in a calendar queue (bucketed by time, as in Paul's O(1)
 // event list for event-driven MD and Smallenburg's EDMD): the elastic phase's event list.
 //
-// An event goes into the bucket of floor(time / width). Buckets ahead of the current one
-// are chained chunks in a ring; the current bucket is a small binary heap; events beyond
-// the ring (and never-events) wait in a far heap and move into the ring as it advances.
-// Replacing a particle's event bumps its generation, which makes the old entry stale; stale
-// entries are dropped when they surface (and the far heap's, when it grows past n / 2). Only the current bucket is ever ordered, so a new
-// event costs an append (no sift through DRAM-resident levels as in a heap of 10^6), and the
-// top is always the earliest live event under ParticleEvent::before: the order of a run
-// does not depend on the width or the ring size, which assign() derives from the events.
+// An event goes into the bucket of floor(time / width). The current bucket is a small binary
+// heap; the rest of the current group of buckets (up to 2^k of them) are chained chunks; the
+// groups ahead, in a ring, are chained chunks of their own (a two-level calendar, like a
+// ladder queue's rungs), which go to their buckets when their group comes up; events beyond
+// the ring (and never-events) wait in a far heap and move in as the ring advances. Replacing
+// a particle's event bumps its generation, which makes the old entry stale; stale entries
+// are dropped when they surface (and the far heap's, when it grows past n / 2). Only the
+// current bucket is ever ordered, so a new event costs an append to one of about a thousand
+// lists whose ends stay in the cache (no sift through DRAM-resident levels as in a heap of
+// 10^6), and the top is always the earliest live event under ParticleEvent::before: the
+// order of a run does not depend on the width, the groups or the ring size, which assign()
+// derives from the events.
 #pragma once
 
 #include <algorithm>
@@ -94,19 +98,84 @@ class ParticleEventCalendar {
     if (now_.size() == 2 || later(now_[2], now_[1])) return &now_[1];
     return &now_[2];
   }
-  // Ring buckets are lists of chunks of this many entries (two 64-byte lines a chunk).
-  static constexpr std::uint32_t kChunkEntries = 5;
-  struct alignas(64) Chunk {
-    Queued entries[kChunkEntries];
-    std::uint32_t next;  // the bucket's next older chunk (full), or the free list's
+  // A list of entries in chunks of Entries, newest chunk first (the older ones are full).
+  template <std::uint32_t Entries>
+  struct alignas(64) ChunkOf {
+    Queued entries[Entries];
+    std::uint32_t next;  // the list's next older chunk, or the free list's
   };
   static constexpr std::uint32_t kNoChunk = UINT32_MAX;
-  // A ring bucket: its newest chunk and how full that chunk is, kept here so that an append
-  // reads only the ring (small enough for the cache) and merely stores into the chunk.
+  // A list's newest chunk and how full that chunk is, kept apart from the chunks so that an
+  // append reads only its list head and merely stores into the chunk.
   struct Bucket {
     std::uint32_t head = kNoChunk;
     std::uint32_t fill = 0;
   };
+  // Chunks live in blocks that never move: growing a pool copies nothing (a vector of
+  // chunks would hold its old and new copy at once when it doubles).
+  template <std::uint32_t Entries>
+  class Pool {
+   public:
+    using Chunk = ChunkOf<Entries>;
+    Chunk& operator[](std::uint32_t c) { return blocks_[c >> kBlockShift][c & kBlockMask]; }
+    const Chunk& operator[](std::uint32_t c) const { return blocks_[c >> kBlockShift][c & kBlockMask]; }
+    // Appends q to the list b (a new chunk from the free list or the pool when it is full).
+    void append(Bucket& b, const Queued& q) {
+      if (b.head == kNoChunk || b.fill == Entries) {
+        std::uint32_t c = free_;
+        if (c != kNoChunk) {
+          free_ = (*this)[c].next;
+        } else {
+          if ((count_ >> kBlockShift) == blocks_.size()) blocks_.push_back(std::make_unique<Chunk[]>(kBlockMask + 1));
+          c = count_++;
+        }
+        (*this)[c].next = b.head;
+        b.head = c;
+        b.fill = 0;
+      }
+      (*this)[b.head].entries[b.fill++] = q;
+    }
+    // Calls f(entry) for every entry of list b, then empties it (its chunks to the free list).
+    template <class F>
+    void drain(Bucket& b, F&& f) {
+      std::uint32_t c = b.head, count = b.fill;
+      b = Bucket{};
+      while (c != kNoChunk) {
+        Chunk& drained = (*this)[c];
+        const std::uint32_t next = drained.next;
+        if (next != kNoChunk) __builtin_prefetch(&(*this)[next]);
+        for (std::uint32_t k = 0; k < count; ++k) f(drained.entries[k]);
+        drained.next = free_;
+        free_ = c;
+        c = next;
+        count = Entries;
+      }
+    }
+    template <class F>
+    void for_each(const Bucket& b, F&& f) const {
+      std::uint32_t count = b.fill;
+      for (std::uint32_t c = b.head; c != kNoChunk; c = (*this)[c].next, count = Entries) {
+        for (std::uint32_t k = 0; k < count; ++k) f((*this)[c].entries[k]);
+      }
+    }
+    void reset() {  // every chunk free again; the blocks stay allocated for reuse
+      count_ = 0;
+      free_ = kNoChunk;
+    }
+
+   private:
+    static constexpr std::uint32_t kBlockShift = Entries > 8 ? 8 : 12;
+    static constexpr std::uint32_t kBlockMask = (1u << kBlockShift) - 1;
+    std::vector<std::unique_ptr<Chunk[]>> blocks_;
+    std::uint32_t count_ = 0;       // chunks handed out so far (the free list reuses them)
+    std::uint32_t free_ = kNoChunk;  // reusable chunks, most recently drained first
+  };
+  // Buckets of the current group after the current bucket: chunks of 5 entries (two lines).
+  // A group ahead: chunks of 64 entries, so that the few hundred groups' newest chunks stay
+  // in the cache while events are appended to them at random (appends straight into buckets
+  // spread over a ring of 2 MB and their chunks over 25 MB missed twice an event at N = 10^6).
+  static constexpr std::uint32_t kFineEntries = 5;
+  static constexpr std::uint32_t kGroupEntries = 64;
 
   // The comparator of the binary heaps: a max-heap under "later" is a min-heap of events.
   // A function object, not a function: passed as a pointer, the heap algorithms called it
@@ -119,35 +188,25 @@ class ParticleEventCalendar {
 
   // The bucket of a time as a double (exact for the integers that fit the ring).
   double bucket_of(double time) const { return std::floor(time / width_); }
+  // The first bucket beyond the current group, and beyond the reach of the groups ahead.
+  double group_end() const { return static_cast<double>((group_ + 1) << group_shift_); }
+  double reach() const { return static_cast<double>((group_ + groups_.size()) << group_shift_); }
 
   void place(const Queued& q) {
     const double b = bucket_of(q.event.time);
     if (b <= static_cast<double>(current_)) {
       now_.push_back(q);
       std::push_heap(now_.begin(), now_.end(), later);
-    } else if (b < static_cast<double>(current_) + static_cast<double>(ring_.size())) {
-      append(static_cast<std::uint64_t>(b), q);
+    } else if (b < group_end()) {
+      fine_pool_.append(fine_[static_cast<std::uint64_t>(b) & fine_mask_], q);
+      ++ring_entries_;
+    } else if (b < reach()) {
+      group_pool_.append(groups_[(static_cast<std::uint64_t>(b) >> group_shift_) & group_mask_], q);
+      ++ring_entries_;
     } else {
       far_.push_back(q);
       std::push_heap(far_.begin(), far_.end(), later);
     }
-  }
-
-  void append(std::uint64_t bucket, const Queued& q) {
-    Bucket& b = ring_[bucket & mask_];
-    if (b.head == kNoChunk || b.fill == kChunkEntries) {
-      std::uint32_t c = free_;
-      if (c != kNoChunk) {
-        free_ = chunk(c).next;
-      } else {
-        c = new_chunk();
-      }
-      chunk(c).next = b.head;
-      b.head = c;
-      b.fill = 0;
-    }
-    chunk(b.head).entries[b.fill++] = q;
-    ++ring_entries_;
   }
 
   // Drops stale tops; when the current bucket runs dry, moves on to the next one that has
@@ -166,42 +225,34 @@ class ParticleEventCalendar {
     }
   }
 
-  // Calls f(slot, entry) for every entry (live or stale) in the ring.
+  // Calls f(entry) for every entry (live or stale) in the buckets of the current group and
+  // in the groups ahead.
   template <class F>
   void for_each_in_ring(F&& f) const {
-    for (std::uint64_t slot = 0; slot < ring_.size(); ++slot) {
-      std::uint32_t count = ring_[slot].fill;
-      for (std::uint32_t c = ring_[slot].head; c != kNoChunk; c = chunk(c).next, count = kChunkEntries) {
-        for (std::uint32_t k = 0; k < count; ++k) f(slot, chunk(c).entries[k]);
-      }
-    }
+    for (const Bucket& b : fine_) fine_pool_.for_each(b, f);
+    for (const Bucket& g : groups_) group_pool_.for_each(g, f);
   }
 
   // Empties the calendar for n particles and sizes the buckets from the events to come: the
   // earliest time, how many are finite and their mean time after the earliest.
   void start_over(std::size_t n, double earliest, std::size_t finite, double horizon);
   bool advance();
+  void enter_group(std::uint64_t group);
   void drain(std::uint64_t bucket);
   void drop_stale_far();
   void take_far();
 
   double width_ = 1.0;
   std::uint64_t current_ = 0;          // the bucket now_ holds
-  std::uint64_t mask_ = 0;             // ring_.size() - 1 (a power of two)
-  std::uint64_t ring_entries_ = 0;     // entries (live or stale) in the ring
-  std::vector<Bucket> ring_;           // the buckets ahead
-  // Chunks live in blocks that never move: growing the pool copies nothing (a vector of
-  // chunks would hold its old and new copy at once when it doubles).
-  static constexpr std::uint32_t kBlockShift = 12;
-  Chunk& chunk(std::uint32_t c) { return blocks_[c >> kBlockShift][c & ((1u << kBlockShift) - 1)]; }
-  const Chunk& chunk(std::uint32_t c) const { return blocks_[c >> kBlockShift][c & ((1u << kBlockShift) - 1)]; }
-  std::uint32_t new_chunk() {
-    if ((chunk_count_ >> kBlockShift) == blocks_.size()) blocks_.push_back(std::make_unique<Chunk[]>(1u << kBlockShift));
-    return chunk_count_++;
-  }
-  std::vector<std::unique_ptr<Chunk[]>> blocks_;
-  std::uint32_t chunk_count_ = 0;      // chunks handed out so far (the free list reuses them)
-  std::uint32_t free_ = kNoChunk;      // reusable chunks, most recently drained first
+  std::uint64_t group_ = 0;            // the group of the current bucket
+  std::uint32_t group_shift_ = 0;      // a group is 2^group_shift_ buckets
+  std::uint64_t fine_mask_ = 0;        // fine_.size() - 1
+  std::uint64_t group_mask_ = 0;       // groups_.size() - 1 (powers of two)
+  std::uint64_t ring_entries_ = 0;     // entries (live or stale) in fine_ and groups_
+  std::vector<Bucket> fine_;           // the current group's buckets (those after current_)
+  std::vector<Bucket> groups_;         // the groups ahead, in a ring
+  Pool<kFineEntries> fine_pool_;
+  Pool<kGroupEntries> group_pool_;
   std::vector<Queued> now_;            // heap of the current bucket
   std::vector<Queued> far_;            // heap of events beyond the ring
   // far_ drops its stale entries when it grows past this: a replaced far event stays until
