@@ -1,6 +1,7 @@
 #include "fractal/particle_event_calendar.hpp"
 
 #include <bit>
+#include <stdexcept>
 #include <string>
 
 namespace fractal {
@@ -67,8 +68,10 @@ bool ParticleEventCalendar::advance() {
         break;
       }
       if (ring_entries_ == 0) return advance();  // the groups' entries were all stale
-      std::uint64_t g = group_ + 1;
-      while (groups_[g & group_mask_].head == kNoChunk) ++g;  // a group within the ring holds entries
+      std::uint64_t g = group_ + 1;  // a group within the ring holds entries
+      for (std::size_t looked = 1; groups_[g & group_mask_].head == kNoChunk; ++g) {
+        if (++looked > groups_.size()) throw std::logic_error("ParticleEventCalendar: ring entries miscounted");
+      }
       if (static_cast<double>(g << group_shift_) > kMaxBucket) {
         assign(events());  // a fresh width for times this late
         return true;

@@ -95,6 +95,53 @@ TEST(ParticleEventCalendar, TopIsTheEarliestLiveEventThroughTheEventLoopsUpdates
   }
 }
 
+// Enough particles for a ring of groups of several buckets (50 000 events: 16 buckets a
+// group), so that events go through a group's list, then its buckets' lists, then the
+// current heap; times spread over the whole ring, with ties, far and never events.
+TEST(ParticleEventCalendar, ManyEventsGoThroughGroupsAndTheirBucketsInOrder) {
+  const std::uint32_t n = 50000;
+  std::mt19937_64 rng(5);
+  const auto spread = [&](std::uint32_t owner, double now) {
+    const auto kind = rng() % 50;
+    double time;
+    if (kind == 0) {
+      time = kInfinity;
+    } else if (kind == 1) {
+      time = now + 1e7 + static_cast<double>(rng() % 1000);  // beyond the ring
+    } else if (kind < 5) {
+      time = now;
+    } else {
+      time = now + static_cast<double>(rng() % 400000) * 0.01;  // ties on a grid of 0.01
+    }
+    return Entry{time, owner, random_partner(rng, owner, n)};
+  };
+  std::vector<Entry> current(n);
+  for (std::uint32_t p = 0; p < n; ++p) current[p] = spread(p, 0.0);
+  ParticleEventCalendar calendar;
+  calendar.assign(current);
+  double last = 0.0;
+  for (int step = 0; step < 3000; ++step) {
+    if (step % 500 == 0) calendar.validate();
+    expect_top(calendar, current, "groups", step);
+    const Entry top = calendar.top();
+    ASSERT_TRUE(std::isfinite(top.time));
+    ASSERT_GE(top.time, last) << step;
+    last = top.time;
+    current[top.owner] = spread(top.owner, top.time);
+    calendar.update(current[top.owner], top.owner);
+    if (top.partner != Entry::kNoPartner) {
+      current[top.partner] = spread(top.partner, top.time);
+      calendar.update(current[top.partner]);
+    }
+  }
+  calendar.validate();
+  const std::vector<Entry> events = calendar.events();
+  for (std::uint32_t p = 0; p < n; ++p) {
+    ASSERT_EQ(events[p].time, current[p].time) << p;
+    ASSERT_EQ(events[p].partner, current[p].partner) << p;
+  }
+}
+
 // Far events replaced again and again (as in a dense gas) leave stale entries in the far
 // heap; it drops them once it holds more than 1024 (for n <= 2048), and the order holds.
 TEST(ParticleEventCalendar, ReplacedFarEventsAreDroppedAndTheOrderHolds) {
