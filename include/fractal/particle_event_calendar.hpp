@@ -164,6 +164,7 @@ class ParticleEventCalendar {
     }
 
    private:
+    // A block: 256 chunks of 64 entries (400 KB) or 4096 of 5 (512 KB).
     static constexpr std::uint32_t kBlockShift = Entries > 8 ? 8 : 12;
     static constexpr std::uint32_t kBlockMask = (1u << kBlockShift) - 1;
     std::vector<std::unique_ptr<Chunk[]>> blocks_;
@@ -171,7 +172,7 @@ class ParticleEventCalendar {
     std::uint32_t free_ = kNoChunk;  // reusable chunks, most recently drained first
   };
   // Buckets of the current group after the current bucket: chunks of 5 entries (two lines).
-  // A group ahead: chunks of 64 entries, so that the few hundred groups' newest chunks stay
+  // A group ahead: chunks of 64 entries, so that the thousand groups' newest chunks stay
   // in the cache while events are appended to them at random (appends straight into buckets
   // spread over a ring of 2 MB and their chunks over 25 MB missed twice an event at N = 10^6).
   static constexpr std::uint32_t kFineEntries = 5;
