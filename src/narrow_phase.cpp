@@ -53,6 +53,9 @@ inline bool opens_a(bool leaf_a, bool leaf_b, const ClusterForest::Node& na, con
 }
 
 // Appends the child pairs of `pair` (opening the larger circle) that can overlap by `limit`.
+// The children of what a kept pair will open are fetched as it is kept: a pair waits in the
+// search's heap for a while, and the tree's nodes (40 bytes a particle) are far out of cache
+// in a large scene, where that read was half of this function's time.
 void open_pair(const ClusterForest& forest, const NodePair& pair, const Vec2& u, double limit,
                std::vector<NodePair>& out) {
   const bool leaf_a = forest.is_leaf(pair.a);
@@ -67,7 +70,14 @@ void open_pair(const ClusterForest& forest, const NodePair& pair, const Vec2& u,
     const ClusterForest::Node& ca = forest.node(a);
     const ClusterForest::Node& cb = forest.node(b);
     const double entry = overlap_entry_time(pair.shift + cb.centre - ca.centre, u, ca.radius + cb.radius);
-    if (entry <= limit) out.push_back({entry, a, b, pair.shift});
+    if (entry > limit) continue;
+    out.push_back({entry, a, b, pair.shift});
+    const bool leaf_ca = forest.is_leaf(a), leaf_cb = forest.is_leaf(b);
+    if (!(leaf_ca && leaf_cb)) {
+      const ClusterForest::Node& next = opens_a(leaf_ca, leaf_cb, ca, cb) ? ca : cb;
+      forest.prefetch(next.child1);
+      forest.prefetch(next.child2);
+    }
   }
 }
 
@@ -152,6 +162,7 @@ void near_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t
     const bool open_a = opens_a(leaf_a, leaf_b, na, nb);
     const ClusterForest::Node& opened = open_a ? na : nb;
     for (const std::uint32_t child : {opened.child1, opened.child2}) {
+      forest.prefetch(child);  // both read soon: fetched together, not one after the other
       stack.push_back({0.0, open_a ? child : pair.a, open_a ? pair.b : child, pair.shift});
     }
   }

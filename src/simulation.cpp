@@ -403,6 +403,9 @@ struct Simulation::Engine {
     // Gather, then predict: the candidates' cache lines are fetched together instead of one
     // miss after another (the serial loop is bound by memory latency).
     for (const std::uint32_t b : candidates) __builtin_prefetch(&motion[b]);
+    // Then their roots, which the narrow phase reads first (waiting here for the first
+    // motion only, the others arriving meanwhile).
+    for (const std::uint32_t b : candidates) forest.prefetch(motion[b].root);
     const double work = static_cast<double>(k) * std::log2(2.0 + motion[a].size);
     const std::size_t entries_before = near_entries;
     if (parallel && k >= 2 && work >= kParallelWork) {

@@ -34,6 +34,12 @@ class ClusterForest {
   std::size_t node_count() const { return nodes_.size(); }
   bool is_leaf(std::uint32_t node) const { return node < leaf_count_; }
   const Node& node(std::uint32_t index) const { return nodes_[index]; }
+  // A hint (it changes nothing): the line or two of a node about to be read.
+  void prefetch(std::uint32_t index) const {
+    const char* at = reinterpret_cast<const char*>(&nodes_[index]);
+    __builtin_prefetch(at);
+    __builtin_prefetch(at + sizeof(Node) - 1);
+  }
   // The body offset of particle p.
   Vec2 offset(std::uint32_t particle) const { return nodes_[particle].centre; }
   void set_offset(std::uint32_t particle, const Vec2& offset);
