@@ -146,9 +146,25 @@ void near_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t
     }
   }
   const double leaf_reach = 1.0 + gap + kNearSlack;
-  while (!stack.empty()) {
-    const NodePair pair = stack.back();
-    stack.pop_back();
+  // Depth first, through a short queue in front of the stack: a pair's nodes are fetched as
+  // it enters the queue and read kLookahead pairs later, so that about that many node reads
+  // are in flight at once instead of one (the trees of large clusters are far out of cache;
+  // their reads were most of this walk's time). The pairs found do not depend on the order.
+  constexpr std::size_t kLookahead = 16;
+  NodePair ahead[kLookahead];
+  std::size_t head = 0, queued = 0;
+  for (;;) {
+    while (queued < kLookahead && !stack.empty()) {
+      const NodePair& next = stack.back();
+      forest.prefetch(next.a);
+      forest.prefetch(next.b);
+      ahead[(head + queued++) % kLookahead] = next;
+      stack.pop_back();
+    }
+    if (queued == 0) break;
+    const NodePair pair = ahead[head];
+    head = (head + 1) % kLookahead;
+    --queued;
     const ClusterForest::Node& na = forest.node(pair.a);
     const ClusterForest::Node& nb = forest.node(pair.b);
     const Vec2 r = pair.shift + nb.centre - na.centre;
@@ -162,7 +178,6 @@ void near_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t
     const bool open_a = opens_a(leaf_a, leaf_b, na, nb);
     const ClusterForest::Node& opened = open_a ? na : nb;
     for (const std::uint32_t child : {opened.child1, opened.child2}) {
-      forest.prefetch(child);  // both read soon: fetched together, not one after the other
       stack.push_back({0.0, open_a ? child : pair.a, open_a ? pair.b : child, pair.shift});
     }
   }

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <set>
 
 namespace fractal {
 namespace {
@@ -100,6 +101,45 @@ TEST(NarrowPhase, ContactAcrossTheBoundaryUsesTheNearImage) {
   const Contact d = first_contact(forest, 0, 1, {19.0, 0.0}, {1.0, 0.0}, 100.0, 20.0, scratch);
   ASSERT_TRUE(d.found());
   EXPECT_EQ(d.time, 0.0);  // touching the image at distance 1 and approaching it
+}
+
+// near_pairs against every particle pair in every image: each pair within the gap in some
+// image is listed, and none listed is farther than the gap (plus round-off) in all images.
+// Clusters of up to 80 particles whose circles overlap deep down, so that the walk holds
+// many more pairs than its lookahead queue.
+TEST(NarrowPhase, NearPairsAreEveryPairWithinTheGap) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> unit(0, 1);
+  std::size_t listed_in_all = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const std::size_t na = 1 + rng() % 80, nb = 1 + rng() % 80;
+    const TwoClusters t = make(rng, na, nb);
+    const double box = 12.0 + 20.0 * unit(rng);
+    const Vec2 offset(6.0 * (unit(rng) - 0.5), 6.0 * (unit(rng) - 0.5));
+    const double gap = 0.5 * unit(rng);
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> listed;
+    std::vector<NarrowPhaseScratch::NodePair> stack;
+    near_pairs(t.forest, t.root_a, t.root_b, offset, gap, box, listed, stack);
+    const auto nearest = [&](std::uint32_t p, std::uint32_t q) {
+      double d = 1e300;
+      for (int kx = -6; kx <= 6; ++kx) {
+        for (int ky = -6; ky <= 6; ++ky) {
+          d = std::min(d, (offset + Vec2(kx * box, ky * box) + t.forest.offset(q) - t.forest.offset(p)).norm());
+        }
+      }
+      return d;
+    };
+    std::set<std::pair<std::uint32_t, std::uint32_t>> expected, got(listed.begin(), listed.end());
+    for (const std::uint32_t p : t.a) {
+      for (const std::uint32_t q : t.b) {
+        if (nearest(p, q) <= 1.0 + gap) expected.insert({p, q});
+      }
+    }
+    for (const auto& pq : expected) EXPECT_TRUE(got.contains(pq)) << "trial " << trial << ": left out " << pq.first << ", " << pq.second;
+    for (const auto& [p, q] : got) EXPECT_LE(nearest(p, q), 1.0 + gap + 1e-6) << "trial " << trial;
+    listed_in_all += expected.size();
+  }
+  EXPECT_GT(listed_in_all, 2000u);  // the trials list many pairs, not only a few
 }
 
 }  // namespace
