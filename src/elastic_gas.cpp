@@ -44,6 +44,9 @@ constexpr double kCellSpacings = 1.5;
 constexpr double kDenseFraction = 0.15;
 constexpr double kDenseCellSpacings = 1.0;
 
+// Cells per side of a tile of the cell array (see cell_index).
+constexpr std::uint32_t kTile = 4;
+
 constexpr std::uint64_t kProgressEvery = 4096;
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
@@ -150,21 +153,22 @@ struct CellGasOf final : ElasticGas::CellGas {
         half_box(0.5 * initial.box_size),
         n(static_cast<std::uint32_t>(initial.size())),
         m(cells_per_axis),
+        tiles((cells_per_axis + kTile - 1) / kTile),
         cell_side(box / static_cast<double>(cells_per_axis)),
         disks(n),
-        cells(static_cast<std::size_t>(m * m)),
+        cells(static_cast<std::size_t>(tiles * tiles * kTile * kTile)),
         best(n, BestContact{kNever, kNone, 0}),
         id_of(n) {
     // Particles are stored cell by cell (row-major over cells, input order within a cell),
     // so that neighbours start out near each other in memory (a counting sort by cell).
     {
-      std::vector<std::uint32_t> cell_of(n), start(cells.size() + 1, 0);
+      std::vector<std::uint32_t> cell_of(n), start(static_cast<std::size_t>(m * m) + 1, 0);
       for (std::uint32_t p = 0; p < n; ++p) {
         const Vec2 x = wrap(initial.position[p], box);
-        cell_of[p] = cell_index(cell_coordinate(x.x()), cell_coordinate(x.y()));
+        cell_of[p] = static_cast<std::uint32_t>(cell_coordinate(x.y()) * m + cell_coordinate(x.x()));
         ++start[cell_of[p] + 1];
       }
-      for (std::size_t c = 0; c < cells.size(); ++c) start[c + 1] += start[c];
+      for (std::size_t c = 0; c + 1 < start.size(); ++c) start[c + 1] += start[c];
       for (std::uint32_t p = 0; p < n; ++p) id_of[start[cell_of[p]]++] = p;
     }
     for (std::uint32_t k = 0; k < n; ++k) {
@@ -192,16 +196,22 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (c >= 0 && c < m) return static_cast<std::uint32_t>(c);
     return static_cast<std::uint32_t>(((c % m) + m) % m);
   }
-  std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const {
-    return wrapped(cy) * static_cast<std::uint32_t>(m) + wrapped(cx);
+  // Cells are stored in square tiles of kTile x kTile (a 4 KB page of five-slot cells), tile
+  // rows one after another, so that a neighbourhood or a crossing reads one or two pages
+  // instead of three rows of cells m cells apart. The index is a column part plus a row part.
+  // (No layout can hide a contact: cells that shared a slot would only list more candidates.)
+  std::uint32_t column_part(std::uint32_t wx) const { return (wx / kTile) * kTile * kTile + wx % kTile; }
+  std::uint32_t row_part(std::uint32_t wy) const {
+    return (wy / kTile) * static_cast<std::uint32_t>(tiles) * kTile * kTile + (wy % kTile) * kTile;
   }
+  std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const { return row_part(wrapped(cy)) + column_part(wrapped(cx)); }
   // The 3x3 cells around a particle's cell, row by row (three columns and three rows
   // wrapped, not nine cells).
   void neighbourhood_of(const Disk& d, std::uint32_t (&near)[9]) const {
     std::uint32_t column[3], row[3];
     for (std::int64_t k = 0; k < 3; ++k) {
-      column[k] = wrapped(d.ix + k - 1);
-      row[k] = wrapped(d.iy + k - 1) * static_cast<std::uint32_t>(m);
+      column[k] = column_part(wrapped(d.ix + k - 1));
+      row[k] = row_part(wrapped(d.iy + k - 1));
     }
     for (std::size_t r = 0, k = 0; r < 3; ++r) {
       for (std::size_t c = 0; c < 3; ++c) near[k++] = row[r] + column[c];
@@ -653,9 +663,12 @@ struct CellGasOf final : ElasticGas::CellGas {
       seen[id] = true;
     }
     for (std::uint32_t p = 0; p < particles; ++p) {
-      const Disk& d = disks[p];
+      Disk& d = disks[p];
       const BestContact& b = gas->best[p];
-      if (d.cell != gas->cell_index(d.ix, d.iy) || !std::isfinite(d.anchor_time) ||
+      // The saved index is not trusted: it follows from the cell coordinates, and states saved
+      // before the cells were stored in tiles (same format otherwise) index them row by row.
+      d.cell = gas->cell_index(d.ix, d.iy);
+      if (!std::isfinite(d.anchor_time) ||
           (d.last_partner != kNone && d.last_partner >= particles) || (b.partner != kNone && b.partner >= particles)) {
         throw ArchiveError("elastic gas: malformed particle record");
       }
@@ -673,6 +686,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   double half_box;
   std::uint32_t n;
   std::int64_t m;  // cells per axis
+  std::int64_t tiles;  // tiles of kTile x kTile cells per axis (the last ones partly outside the box)
   double cell_side;
   double now = 0.0;
   std::vector<Disk> disks;
