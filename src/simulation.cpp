@@ -163,7 +163,7 @@ struct Simulation::Engine {
     out.value(largest_size);
     out.value<std::uint64_t>(clusters_at_grid);
     grid.save(out);
-    out.vector(queue.heap());
+    out.vector(queue.events());
     out.vector(collisions_of);
     out.value<std::uint64_t>(below_target);
     out.value(collision_target);
@@ -223,7 +223,7 @@ struct Simulation::Engine {
       if (m.size != 0 && (m.root >= forest.node_count() || first_member[p] >= n || last_member[p] >= n))
         throw ArchiveError("bad cluster record");
     }
-    for (const Event& e : queue.heap()) {
+    for (const Event& e : queue.events()) {
       const bool contact = e.kind == EventKind::contact;
       if ((!contact && e.kind != EventKind::refresh) || e.cluster_a >= n ||
           (contact && (e.cluster_b >= n || e.particle_a >= n || e.particle_b >= n)) ||
@@ -742,13 +742,12 @@ struct Simulation::Engine {
   // refresh (the flags are not part of the order, so the heap stays a heap); a cluster with
   // none gets its refresh pushed.
   void attach_initial_refreshes() {
-    std::vector<std::uint32_t> earliest(n, kNull);  // index into the heap
-    const std::vector<Event>& heap = queue.heap();
-    for (std::uint32_t i = 0; i < heap.size(); ++i) {
-      const Event& e = heap[i];
+    std::vector<std::uint32_t> earliest(n, kNull);  // index into the queue as stored
+    for (std::uint32_t i = 0; i < queue.size(); ++i) {
+      const Event& e = queue.stored(i);
       if (e.kind != EventKind::contact) continue;
       for (const std::uint32_t c : {e.cluster_a, e.cluster_b}) {
-        if (earliest[c] == kNull || precedes(e, heap[earliest[c]])) earliest[c] = i;
+        if (earliest[c] == kNull || precedes(e, queue.stored(earliest[c]))) earliest[c] = i;
       }
     }
     for (std::uint32_t c = 0; c < n; ++c) {

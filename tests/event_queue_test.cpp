@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <queue>
 #include <random>
+#include <vector>
 
 namespace fractal {
 namespace {
@@ -78,6 +80,77 @@ TEST(EventQueue, DropStaleKeepsTheOrderOfTheRest) {
     ASSERT_EQ(x.particle_b, y.particle_b);
     ASSERT_EQ(x.version_a, 0u);
   }
+}
+
+bool same_key(const Event& x, const Event& y) { return !precedes(x, y) && !precedes(y, x); }
+
+struct Later {
+  bool operator()(const Event& x, const Event& y) const { return precedes(y, x); }
+};
+using Reference = std::priority_queue<Event, std::vector<Event>, Later>;
+
+// A run like the engine's (pops in order, pushes no earlier than the last pop, many exactly
+// simultaneous), long enough for many moves from the list into the heap, against a plain
+// priority queue; a copy restored from the saved events halfway pops the same from there on.
+TEST(EventQueue, LongRunsAndRestoredCopiesPopLikeAPriorityQueue) {
+  EventQueue q;
+  Reference ref;
+  std::mt19937_64 rng(11);
+  auto make = [&](double now) {
+    // Integer times: ties at the split time and between events are common.
+    Event e = contact(now + static_cast<double>(rng() % 2000), rng() % 50, 50 + rng() % 50, rng() % 3, rng() % 3);
+    if (rng() % 4 == 0) e = {e.time, e.cluster_a, UINT32_MAX, 0, 0, 0, 0, 0, 0, EventKind::refresh};
+    return e;
+  };
+  for (int i = 0; i < 20000; ++i) {
+    const Event e = make(0.0);
+    q.push(e);
+    ref.push(e);
+  }
+  EventQueue restored;
+  Reference restored_ref;
+  for (int step = 0; step < 60000; ++step) {
+    if (step == 30000) {
+      restored.restore(q.events());
+      restored_ref = ref;
+      ASSERT_EQ(restored.size(), q.size());
+    }
+    ASSERT_FALSE(q.empty());
+    const Event e = q.pop();
+    ASSERT_TRUE(same_key(e, ref.top())) << "step " << step;
+    ref.pop();
+    if (step >= 30000) {
+      const Event r = restored.pop();
+      ASSERT_TRUE(same_key(r, restored_ref.top())) << "restored, step " << step;
+      restored_ref.pop();
+    }
+    for (std::uint64_t k = rng() % 3; k > 0; --k) {  // 0, 1 or 2 new events, so the queue breathes
+      const Event next = make(e.time);
+      q.push(next);
+      ref.push(next);
+      if (step >= 30000) {
+        restored.push(next);
+        restored_ref.push(next);
+      }
+    }
+    ASSERT_EQ(q.size(), ref.size());
+  }
+  while (!q.empty()) {
+    ASSERT_TRUE(same_key(q.pop(), ref.top()));
+    ref.pop();
+  }
+  EXPECT_TRUE(ref.empty());
+}
+
+// stored(i) for i < size() reaches every event once, wherever it is kept.
+TEST(EventQueue, StoredListsEveryEventOnce) {
+  EventQueue q;
+  std::mt19937_64 rng(5);
+  std::vector<std::uint32_t> seen(5000, 0);
+  for (std::uint32_t i = 0; i < 5000; ++i) q.push(contact(static_cast<double>(rng() % 100000), i, 6000));
+  for (int k = 0; k < 100; ++k) seen[q.pop().cluster_a] += 1;  // some in the heap, some still listed
+  for (std::size_t i = 0; i < q.size(); ++i) seen[q.stored(i).cluster_a] += 1;
+  for (const std::uint32_t count : seen) ASSERT_EQ(count, 1u);
 }
 
 }  // namespace

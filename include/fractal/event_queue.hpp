@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "fractal/release_pages.hpp"
@@ -41,84 +42,150 @@ inline bool precedes(const Event& x, const Event& y) {
   return x.particle_b < y.particle_b;
 }
 
-// A 4-ary implicit heap: half the levels of a binary heap, and the four children of a node
-// share two cache lines, which matters once the queue outgrows the caches (N ~ 10^6).
+// Two tiers: the events up to a split time in a 4-ary implicit heap (the four children of a
+// node share two cache lines), the later ones in an unordered list. When the heap runs dry,
+// about a sixteenth of the list (its earliest, by a sampled quantile of the times) moves into
+// it in one pass. At N = 10^6 a single heap of all events (2-3 million, 64-96 MB) cost three
+// or four DRAM misses a pop down its lower levels, 12 % of a dilute aggregation; the heap
+// now holds a few MB, and every event is read about 16 times in streaming passes instead.
+// Pops follow precedes(); only events equal under it (copies of one contact with other
+// versions, of which at most one is live) may come out in an order that depends on history.
 class EventQueue {
  public:
-  bool empty() const { return heap_.empty(); }
-  std::size_t size() const { return heap_.size(); }
-  void clear() { heap_.clear(); }
-  void reserve(std::size_t n) { heap_.reserve(n); }
-  const Event& top() const { return heap_.front(); }
+  bool empty() const { return near_.empty(); }  // the heap is empty only when the list is
+  std::size_t size() const { return near_.size() + far_.size(); }
+  void clear() {
+    near_.clear();
+    far_.clear();
+    split_ = -kInfinity;
+  }
+  void reserve(std::size_t n) { far_.reserve(n); }
+  const Event& top() const { return near_.front(); }
 
   void push(const Event& e) {
-    std::size_t i = heap_.size();
-    heap_.push_back(e);
+    if (e.time > split_) {
+      far_.push_back(e);
+      if (near_.empty()) refill();
+      return;
+    }
+    std::size_t i = near_.size();
+    near_.push_back(e);
     while (i > 0) {
       const std::size_t parent = (i - 1) / kArity;
-      if (!precedes(e, heap_[parent])) break;
-      heap_[i] = heap_[parent];
+      if (!precedes(e, near_[parent])) break;
+      near_[i] = near_[parent];
       i = parent;
     }
-    heap_[i] = e;
+    near_[i] = e;
   }
-
-  // Lets f change the event stored at heap()[index] in fields that precedes() does not
-  // read (the heap stays a heap).
-  template <class F>
-  void modify_unordered(std::size_t index, F&& f) {
-    f(heap_[index]);
-  }
-
-  // The heap as stored; restore() takes back exactly what heap() gave.
-  const std::vector<Event>& heap() const { return heap_; }
-  void restore(std::vector<Event> heap) { heap_ = std::move(heap); }
 
   Event pop() {
-    const Event top = heap_.front();
-    const Event last = heap_.back();
-    heap_.pop_back();
-    if (!heap_.empty()) sift_down(0, last);
+    const Event top = near_.front();
+    const Event last = near_.back();
+    near_.pop_back();
+    if (!near_.empty()) {
+      sift_down(0, last);
+    } else if (!far_.empty()) {
+      refill();
+    }
     return top;
+  }
+
+  // The events as stored, index < size() (the heap's, then the list's), in an order that
+  // depends on history.
+  const Event& stored(std::size_t index) const {
+    return index < near_.size() ? near_[index] : far_[index - near_.size()];
+  }
+  // Lets f change the event stored at `index` in fields that precedes() does not read.
+  template <class F>
+  void modify_unordered(std::size_t index, F&& f) {
+    f(index < near_.size() ? near_[index] : far_[index - near_.size()]);
+  }
+  // All events (for a saved state); restore() takes them back in any order.
+  std::vector<Event> events() const {
+    std::vector<Event> all(near_);
+    all.insert(all.end(), far_.begin(), far_.end());
+    return all;
+  }
+  void restore(std::vector<Event> events) {
+    near_.clear();
+    far_ = std::move(events);
+    split_ = -kInfinity;
+    if (!far_.empty()) refill();
   }
 
   // Drops every event for which stale(event) holds, in place, and gives the pages beyond
   // the remaining events back to the system (a vector keeps every page it ever touched; a
-  // copy into a smaller array would hold both at once). Returns how many were dropped. Later
-  // pops follow precedes() as before; only events equal under it (copies of one contact
-  // with other versions, of which at most one is live) may come out in another order.
+  // copy into a smaller array would hold both at once). Returns how many were dropped.
   template <class Stale>
   std::size_t drop_stale(Stale&& stale) {
-    const std::size_t dropped = std::erase_if(heap_, stale);
+    const std::size_t dropped = std::erase_if(near_, stale) + std::erase_if(far_, stale);
     // Floyd's heap construction: sift every parent down, the last first.
-    for (std::size_t i = heap_.size() / kArity + 1; i-- > 0;) {
-      if (i < heap_.size()) sift_down(i, heap_[i]);
+    for (std::size_t i = near_.size() / kArity + 1; i-- > 0;) {
+      if (i < near_.size()) sift_down(i, near_[i]);
     }
-    release_pages_after(heap_.data() + heap_.size(), heap_.data() + heap_.capacity());
+    if (near_.empty() && !far_.empty()) refill();
+    release_pages_after(near_.data() + near_.size(), near_.data() + near_.capacity());
+    release_pages_after(far_.data() + far_.size(), far_.data() + far_.capacity());
     return dropped;
   }
 
  private:
   static constexpr std::size_t kArity = 4;
+  static constexpr double kInfinity = std::numeric_limits<double>::infinity();
+  // A refill moves about 1/kShare of the list, and at least kMinMove events when it has them;
+  // the split is the quantile of up to kSamples times read at even strides.
+  static constexpr std::size_t kShare = 16;
+  static constexpr std::size_t kMinMove = 256;
+  static constexpr std::size_t kSamples = 1024;
 
   // Puts e at hole i or below it, moving earlier children up.
   void sift_down(std::size_t i, const Event e) {
-    const std::size_t n = heap_.size();
+    const std::size_t n = near_.size();
     while (true) {
       const std::size_t first = kArity * i + 1;
       if (first >= n) break;
       std::size_t best = first;
       const std::size_t end = std::min(first + kArity, n);
       for (std::size_t c = first + 1; c < end; ++c) {
-        if (precedes(heap_[c], heap_[best])) best = c;
+        if (precedes(near_[c], near_[best])) best = c;
       }
-      if (!precedes(heap_[best], e)) break;
-      heap_[i] = heap_[best];
+      if (!precedes(near_[best], e)) break;
+      near_[i] = near_[best];
       i = best;
     }
-    heap_[i] = e;
+    near_[i] = e;
   }
-  std::vector<Event> heap_;
+
+  // The heap is empty and the list is not: a new split at a sampled quantile of the list's
+  // times, and every event up to it into the heap (at least one: the sample's minimum).
+  void refill() {
+    const std::size_t n = far_.size();
+    if (n == 0) return;
+    const std::size_t samples = std::min(n, kSamples);
+    double sample[kSamples] = {};
+    for (std::size_t k = 0; k < samples; ++k) sample[k] = far_[k * n / samples].time;
+    const std::size_t move = std::max(n / kShare, std::min(n, kMinMove));
+    const std::size_t rank = std::min(samples - 1, move * samples / n);
+    std::nth_element(sample, sample + rank, sample + samples);
+    split_ = sample[rank];
+    std::size_t kept = 0;
+    for (std::size_t k = 0; k < n; ++k) {
+      if (far_[k].time <= split_) {
+        near_.push_back(far_[k]);
+      } else {
+        far_[kept++] = far_[k];
+      }
+    }
+    far_.resize(kept);
+    for (std::size_t i = near_.size() / kArity + 1; i-- > 0;) {
+      if (i < near_.size()) sift_down(i, near_[i]);
+    }
+  }
+
+  std::vector<Event> near_;  // a heap of every event at or before split_
+  std::vector<Event> far_;   // every event after split_, unordered
+  double split_ = -kInfinity;
 };
 
 }  // namespace fractal
