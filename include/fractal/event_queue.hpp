@@ -93,13 +93,11 @@ class EventQueue {
 
   // The events as stored, index < size() (the heap's, then the list's), in an order that
   // depends on history.
-  const Event& stored(std::size_t index) const {
-    return index < near_.size() ? near_[index] : far_[index - near_.size()];
-  }
+  const Event& stored(std::size_t index) const { return const_cast<EventQueue&>(*this).at(index); }
   // Lets f change the event stored at `index` in fields that precedes() does not read.
   template <class F>
   void modify_unordered(std::size_t index, F&& f) {
-    f(index < near_.size() ? near_[index] : far_[index - near_.size()]);
+    f(at(index));
   }
   // All events (for a saved state); restore() takes them back in any order.
   std::vector<Event> events() const {
@@ -120,10 +118,7 @@ class EventQueue {
   template <class Stale>
   std::size_t drop_stale(Stale&& stale) {
     const std::size_t dropped = std::erase_if(near_, stale) + std::erase_if(far_, stale);
-    // Floyd's heap construction: sift every parent down, the last first.
-    for (std::size_t i = near_.size() / kArity + 1; i-- > 0;) {
-      if (i < near_.size()) sift_down(i, near_[i]);
-    }
+    make_heap();
     if (near_.empty() && !far_.empty()) refill();
     release_pages_after(near_.data() + near_.size(), near_.data() + near_.capacity());
     release_pages_after(far_.data() + far_.size(), far_.data() + far_.capacity());
@@ -178,10 +173,16 @@ class EventQueue {
       }
     }
     far_.resize(kept);
+    make_heap();
+  }
+
+  // Floyd's heap construction over near_: sift every parent down, the last first.
+  void make_heap() {
     for (std::size_t i = near_.size() / kArity + 1; i-- > 0;) {
       if (i < near_.size()) sift_down(i, near_[i]);
     }
   }
+  Event& at(std::size_t index) { return index < near_.size() ? near_[index] : far_[index - near_.size()]; }
 
   std::vector<Event> near_;  // a heap of every event at or before split_
   std::vector<Event> far_;   // every event after split_, unordered
