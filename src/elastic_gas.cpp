@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <numbers>
 #include <stdexcept>
 
@@ -437,8 +438,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   void collide(std::uint32_t i, std::uint32_t j) {
     // Both neighbourhoods, fetched together before the first is read (the cells' copies of
     // the paths are rewritten below, then both particles are predicted over them).
-    prefetch_neighbourhood(i);
-    prefetch_neighbourhood(j);
+    prefetch_neighbourhoods(i, j);
     anchor(i);
     anchor(j);
     Disk& a = disks[i];
@@ -483,10 +483,16 @@ struct CellGasOf final : ElasticGas::CellGas {
   void prefetch_hinted_cell(std::uint32_t hint) const {
     if (hint < cells.size()) __builtin_prefetch(&cells[hint]);
   }
-  void prefetch_neighbourhood(std::uint32_t p) const {
-    std::uint32_t near[9];
-    neighbourhood_of(disks[p], near);
-    for (const std::uint32_t c : near) prefetch_cell(c);
+  // The union of two neighbourhoods (two colliding particles' share four to six cells):
+  // fetched once, so that a collision asks for 12 to 14 cells' lines instead of 18.
+  void prefetch_neighbourhoods(std::uint32_t p, std::uint32_t q) const {
+    std::uint32_t near_p[9], near_q[9];
+    neighbourhood_of(disks[p], near_p);
+    neighbourhood_of(disks[q], near_q);
+    for (const std::uint32_t c : near_p) prefetch_cell(c);
+    for (const std::uint32_t c : near_q) {
+      if (std::find(std::begin(near_p), std::end(near_p), c) == std::end(near_p)) prefetch_cell(c);
+    }
   }
 
   StopReason run() {
