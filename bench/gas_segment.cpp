@@ -5,6 +5,9 @@
 //
 //   gas_segment N NU SKIP EVENTS                 lattice of N disks at packing fraction NU, seed 1
 //   gas_segment --initial FILE BOX SKIP EVENTS   a state from a CSV in a box of side BOX
+//   gas_segment --strips S ...                   the gas in S strips (default: one per thread)
+//
+// With strips, the clock starts at the first round boundary at or after SKIP events.
 //
 // A benchmark, not a test: on a shared VM repeat each side several times, alternating.
 #include <chrono>
@@ -44,8 +47,14 @@ double real(const char* what, const char* text) {
 int main(int argc, char** argv) {
   using namespace fractal;
   try {
+    std::uint32_t strips = 0;
+    if (argc > 2 && std::string(argv[1]) == "--strips") {
+      strips = static_cast<std::uint32_t>(whole("S", argv[2]));
+      argv += 2;
+      argc -= 2;
+    }
     if (argc != 5 && argc != 6) {
-      std::fprintf(stderr, "usage: gas_segment N NU SKIP EVENTS | gas_segment --initial FILE BOX SKIP EVENTS\n");
+      std::fprintf(stderr, "usage: gas_segment [--strips S] N NU SKIP EVENTS | gas_segment [--strips S] --initial FILE BOX SKIP EVENTS\n");
       return 2;
     }
     const bool from_file = std::string(argv[1]) == "--initial";
@@ -69,13 +78,17 @@ int main(int argc, char** argv) {
     }
     SimulationOptions options;
     options.max_events = skip + events;
+    options.gas_strips = strips;
     std::chrono::steady_clock::time_point started;
-    std::uint64_t collisions_before = 0;
+    std::uint64_t collisions_before = 0, events_before = 0;
+    bool timing = skip == 0;
     const ElasticGas* running = nullptr;
-    options.between_events = [&] {  // called before every 4096th event: once at SKIP
-      if (running != nullptr && running->counters().events == skip) {
+    options.between_events = [&] {  // called before every 4096th event (strips: about)
+      if (running != nullptr && !timing && running->counters().events >= skip) {
+        timing = true;
         started = std::chrono::steady_clock::now();
         collisions_before = running->counters().elastic_collisions;
+        events_before = running->counters().events;
       }
     };
     ElasticGas gas(std::move(start), options);
@@ -88,10 +101,16 @@ int main(int argc, char** argv) {
       return 2;
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    const std::uint64_t timed = gas.counters().events - skip;
+    const std::uint64_t timed = gas.counters().events - (skip == 0 ? 0 : events_before);
     std::printf("%.3f s for %llu events, %.1f ns/event, %llu collisions\n", seconds,
                 static_cast<unsigned long long>(timed), 1e9 * seconds / static_cast<double>(timed),
                 static_cast<unsigned long long>(gas.counters().elastic_collisions - collisions_before));
+    const ElasticGas::StripRuns runs = gas.strip_runs();
+    if (runs.strips > 1) {
+      std::printf("%u strips: %llu rounds (%llu undone), %llu events in rounds, %llu undone\n", runs.strips,
+                  static_cast<unsigned long long>(runs.rounds), static_cast<unsigned long long>(runs.undone_rounds),
+                  static_cast<unsigned long long>(runs.round_events), static_cast<unsigned long long>(runs.undone_events));
+    }
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "gas_segment: %s\n", e.what());

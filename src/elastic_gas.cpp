@@ -8,13 +8,21 @@
 // Disks in cells that are not neighbours are more than one cell side (> 1) apart.
 #include "fractal/elastic_gas.hpp"
 
+#include <tbb/task_arena.h>
+#include <tbb/task_group.h>
+
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <iterator>
+#include <mutex>
 #include <numbers>
+#include <optional>
 #include <stdexcept>
+#include <thread>
 
 #include "fractal/archive.hpp"
 #include "fractal/contact_time.hpp"
@@ -28,6 +36,15 @@ namespace {
 
 using Entry = ParticleEvent;
 constexpr std::uint32_t kNone = ParticleEvent::kNoPartner;
+
+// One turn of a spin wait (the rounds' threads wait for each other a few microseconds).
+inline void spin_pause() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#else
+  std::this_thread::yield();
+#endif
+}
 
 // The minimum image of a neighbour is its neighbouring-cell image only when two cells are
 // less than half the box: at least five cells per axis.
@@ -62,7 +79,7 @@ constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 // One particle, 64 bytes (one cache line): its straight path since its last collision and
 // its place in the cell list. ix, iy count cells along the path from the anchor's own frame
 // (they run past the box edges; the cell index wraps them).
-struct Disk {
+struct alignas(64) Disk {
   Vec2 anchor;          // position at anchor_time, wrapped into [0, L)
   Vec2 velocity;
   double anchor_time;
@@ -140,13 +157,83 @@ struct ElasticGas::CellGas {
   virtual const std::vector<MergeRecord>& collision_log() const = 0;
   virtual void validate() const = 0;
   virtual void save(ArchiveWriter& out) const = 0;
+  virtual ElasticGas::StripRuns strip_runs() const = 0;
 };
 
 namespace {
 
+// The counters an event of the gas changes, as a lane saves them before each event it runs.
+struct GasCounts {
+  std::uint64_t events, stale_events, elastic_collisions, refreshes, predictions, candidate_pairs;
+};
+GasCounts gas_counts(const SimulationCounters& c) {
+  return {c.events, c.stale_events, c.elastic_collisions, c.refreshes, c.predictions, c.candidate_pairs};
+}
+void set_gas_counts(SimulationCounters& c, const GasCounts& g) {
+  c.events = g.events;
+  c.stale_events = g.stale_events;
+  c.elastic_collisions = g.elastic_collisions;
+  c.refreshes = g.refreshes;
+  c.predictions = g.predictions;
+  c.candidate_pairs = g.candidate_pairs;
+}
+void add_gas_counts(SimulationCounters& to, const SimulationCounters& c) {
+  to.events += c.events;
+  to.stale_events += c.stale_events;
+  to.elastic_collisions += c.elastic_collisions;
+  to.refreshes += c.refreshes;
+  to.predictions += c.predictions;
+  to.candidate_pairs += c.candidate_pairs;
+}
+
+enum class EventKind : std::uint8_t { crossing, stale, collision };
+
+// Strips: rows of cells a strip has at least (its events that stay two rows from both edges
+// run in parallel), and the events a strip runs in one round at most.
+constexpr std::int64_t kMinStripRows = 8;
+constexpr std::uint32_t kMaxStrips = 64;
+constexpr std::size_t kRoundEvents = 2048;
+// Rows of a strip: next to another strip's; one row from such an edge (below or above); deeper.
+constexpr std::uint8_t kEdgeRow = 0, kNearBottom = 1, kNearTop = 2, kDeepRow = 3;
+
 template <std::uint32_t kSlots>
 struct CellGasOf final : ElasticGas::CellGas {
   using Cell = CellOf<kSlots>;
+
+  // --- lanes ---------------------------------------------------------------------------
+  // A lane runs events: the serial loop's one, or a strip's in a round (speculative: it
+  // saves everything an event overwrites, so that the round can be cut back to any event).
+
+  // One event a strip ran in a round: its key, and what the lane had logged before it.
+  struct Record {
+    Entry key;
+    GasCounts before;
+    std::uint32_t disks, best, cells, log;  // sizes of the undo lists and the collision log
+    EventKind kind;
+    std::uint8_t reached;  // particles that reached the collision target in it
+  };
+  // A cell as a lane saved it: its count, overflow and the particles in its slots. Their
+  // paths are not saved: between events a slot holds exactly its particle's path (what
+  // validate() checks), so the restored disks give them again.
+  struct SavedCell {
+    std::uint32_t cell, count, overflow;
+    std::uint32_t particle[kSlots];
+  };
+  struct Lane {
+    double now = 0.0;
+    SimulationCounters* counters = nullptr;
+    std::vector<MergeRecord>* log = nullptr;
+    std::uint32_t strip = 0;
+    bool speculative = false;
+    std::uint32_t reached = 0;
+    SimulationCounters own_counters;
+    std::vector<MergeRecord> own_log;
+    std::vector<std::pair<std::uint32_t, Disk>> undo_disks;
+    std::vector<std::pair<std::uint32_t, BestContact>> undo_best;
+    std::vector<SavedCell> undo_cells;
+    std::vector<Record> records;
+    Entry head{kNever, kNone, kNone};  // the event it stopped at
+  };
 
   CellGasOf(const ParticleState& initial, SimulationOptions opts, std::int64_t cells_per_axis)
       : options(std::move(opts)),
@@ -160,6 +247,9 @@ struct CellGasOf final : ElasticGas::CellGas {
         cells(static_cast<std::size_t>(tiles * tiles * kTile * kTile)),
         best(n, BestContact{kNever, kNone, 0}),
         id_of(n) {
+    serial.counters = &counters;
+    serial.log = &log;
+    choose_strips();
     // Particles are stored cell by cell (row-major over cells, input order within a cell),
     // so that neighbours start out near each other in memory (a counting sort by cell).
     {
@@ -181,8 +271,35 @@ struct CellGasOf final : ElasticGas::CellGas {
       d.collisions = 0;
       d.last_partner = kNone;
       place_in_cell(k);
-      link(k);
+      link(serial, k);
     }
+  }
+
+  // Strips of whole rows, as many as asked (or threads), each at least kMinStripRows.
+  void choose_strips() {
+    std::int64_t wanted = options.gas_strips != 0 ? options.gas_strips : tbb::this_task_arena::max_concurrency();
+    wanted = std::clamp<std::int64_t>(std::min<std::int64_t>(wanted, m / kMinStripRows), 1, kMaxStrips);
+    strips = static_cast<std::uint32_t>(wanted);
+    queues.resize(strips);
+    if (strips == 1) return;
+    lanes.resize(strips);
+    strip_of_row.resize(static_cast<std::size_t>(m));
+    row_kind.resize(static_cast<std::size_t>(m));
+    for (std::uint32_t s = 0; s < strips; ++s) {
+      const std::int64_t lo = m * s / strips, hi = m * (s + 1) / strips;
+      for (std::int64_t r = lo; r < hi; ++r) {
+        strip_of_row[r] = static_cast<std::uint8_t>(s);
+        // An event of a particle in row r reads and writes rows r - 1 .. r + 1, and one more
+        // towards where it goes when it crosses into the next row (the row beyond) or when
+        // its collision's anchor lands in the next row by round-off.
+        row_kind[r] = r == lo || r + 1 == hi ? kEdgeRow : r == lo + 1 ? kNearBottom : r + 2 == hi ? kNearTop : kDeepRow;
+      }
+      lanes[s].strip = s;
+      lanes[s].speculative = true;
+      lanes[s].counters = &lanes[s].own_counters;
+      lanes[s].log = &lanes[s].own_log;
+    }
+    holder.resize(n);
   }
 
   // --- cells ---------------------------------------------------------------------------
@@ -229,8 +346,33 @@ struct CellGasOf final : ElasticGas::CellGas {
     const Disk& d = disks[p];
     return {d.anchor, d.velocity, d.anchor_time, p, d.collisions};
   }
-  void link(std::uint32_t p) {
+
+  // What a speculative lane overwrites, saved first (out of line, so that the serial loop's
+  // code stays as small as it was: inlined, the saves made the compiler stop inlining the
+  // event handlers, and the serial gas ran 20-25 % slower).
+  [[gnu::noinline]] void log_disk(Lane& w, std::uint32_t p) { w.undo_disks.emplace_back(p, disks[p]); }
+  [[gnu::noinline]] void log_best(Lane& w, std::uint32_t p) { w.undo_best.emplace_back(p, best[p]); }
+  [[gnu::noinline]] void log_cell(Lane& w, std::uint32_t c) {
+    const Cell& cell = cells[c];
+    SavedCell& saved = w.undo_cells.emplace_back();
+    saved.cell = c;
+    saved.count = cell.count;
+    saved.overflow = cell.overflow;
+    for (std::uint32_t k = 0; k < cell.count; ++k) saved.particle[k] = cell.slot[k].particle;
+  }
+  void save_disk(Lane& w, std::uint32_t p) {
+    if (w.speculative) [[unlikely]] log_disk(w, p);
+  }
+  void save_best(Lane& w, std::uint32_t p) {
+    if (w.speculative) [[unlikely]] log_best(w, p);
+  }
+  void save_cell(Lane& w, std::uint32_t c) {
+    if (w.speculative) [[unlikely]] log_cell(w, c);
+  }
+
+  [[gnu::always_inline]] inline void link(Lane& w, std::uint32_t p) {
     Disk& d = disks[p];
+    save_cell(w, d.cell);
     Cell& c = cells[d.cell];
     if (c.count < kSlots) {
       c.slot[c.count++] = path_of(p);
@@ -239,7 +381,8 @@ struct CellGasOf final : ElasticGas::CellGas {
       c.overflow = p;
     }
   }
-  void unlink(std::uint32_t p) {
+  [[gnu::always_inline]] inline void unlink(Lane& w, std::uint32_t p) {
+    save_cell(w, disks[p].cell);
     Cell& c = cells[disks[p].cell];
     for (std::uint32_t s = 0; s < c.count; ++s) {
       if (c.slot[s].particle != p) continue;
@@ -251,15 +394,21 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
       return;
     }
-    std::uint32_t* at = &c.overflow;
-    while (*at != p) at = &disks[*at].next;
-    *at = disks[p].next;
+    if (c.overflow == p) {
+      c.overflow = disks[p].next;
+      return;
+    }
+    std::uint32_t before = c.overflow;
+    while (disks[before].next != p) before = disks[before].next;
+    save_disk(w, before);
+    disks[before].next = disks[p].next;
   }
   // After p's path changed: its slot copy (none when it is beyond the slots).
-  void copy_path(std::uint32_t p) {
+  [[gnu::always_inline]] inline void copy_path(Lane& w, std::uint32_t p) {
     Cell& c = cells[disks[p].cell];
     for (std::uint32_t s = 0; s < c.count; ++s) {
       if (c.slot[s].particle == p) {
+        save_cell(w, disks[p].cell);
         c.slot[s] = path_of(p);
         return;
       }
@@ -302,7 +451,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // nearest image (their neighbouring-cell image). Two particles that have just collided with
   // each other and still touch are receding, whatever the round-off in their relative
   // velocity says.
-  double contact(std::uint32_t i, const Vec2& x, const Path& b) const {
+  double contact(double now, std::uint32_t i, const Vec2& x, const Path& b) const {
     const Disk& a = disks[i];
     const Vec2 d = (b.anchor + b.velocity * (now - b.anchor_time)) - x;
     const Vec2 r(nearest(d.x()), nearest(d.y()));
@@ -325,77 +474,143 @@ struct CellGasOf final : ElasticGas::CellGas {
   // read: at N = 10^6 each is a DRAM access. kListsSelf: the cells include i's own, so that
   // i itself is listed and skipped (the row beyond a crossing never does).
   template <bool kListsSelf, std::size_t kCells>
-  void offer_cells(std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
+  void offer_cells(Lane& w, std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
     for (std::size_t k = 0; k < kCells; ++k) prefetch_cell(near[k]);
     std::uint64_t candidates = 0;
+    const double now = w.now;
     for (std::size_t k = 0; k < kCells; ++k) {
       for_each_in_cell(cells[near[k]], [&](const Path& b) {
         if (kListsSelf && b.particle == i) return;
         ++candidates;
-        const double t = contact(i, x, b);
+        const double t = contact(now, i, x, b);
         if (t == kNever) return;
         if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
       });
     }
-    counters.candidate_pairs += candidates;
+    w.counters->candidate_pairs += candidates;
   }
 
-  // i against its whole 3x3 neighbourhood.
-  void predict_neighbourhood(std::uint32_t i) {
-    ++counters.predictions;
+  // i against its whole 3x3 neighbourhood (its best contact saved by the caller).
+  void predict_neighbourhood(Lane& w, std::uint32_t i) {
+    ++w.counters->predictions;
     const Disk& d = disks[i];
-    const Vec2 x = position_at(d, now);
+    const Vec2 x = position_at(d, w.now);
     BestContact found{kNever, kNone, 0};
     std::uint32_t near[9];
     neighbourhood_of(d, near);
-    offer_cells<true>(i, x, near, found);
+    offer_cells<true>(w, i, x, near, found);
     best[i] = found;
   }
 
   // After i stepped into a new cell: the three cells it newly neighbours (beyond), on top
   // of a still valid best contact.
-  void predict_entered(std::uint32_t i, const std::uint32_t (&beyond)[3]) {
+  [[gnu::always_inline]] inline void predict_entered(Lane& w, std::uint32_t i, const std::uint32_t (&beyond)[3]) {
     if (!valid(best[i])) {
-      predict_neighbourhood(i);
+      predict_neighbourhood(w, i);
       return;
     }
-    ++counters.predictions;
-    const Vec2 x = position_at(disks[i], now);
+    ++w.counters->predictions;
+    const Vec2 x = position_at(disks[i], w.now);
     BestContact found = best[i];
-    offer_cells<false>(i, x, beyond, found);
+    offer_cells<false>(w, i, x, beyond, found);
     best[i] = found;
   }
 
   // i's event: its best contact or its next crossing, whichever comes first.
-  Entry event_of(std::uint32_t i) const {
+  Entry event_of(double now, std::uint32_t i) const {
     const Disk& d = disks[i];
     const Entry crossing{std::max(now, std::min(crossing_x(d), crossing_y(d))), i, kNone};
     const Entry contact_event{best[i].time, i, best[i].partner};
     return best[i].partner != kNone && contact_event.before(crossing) ? contact_event : crossing;
   }
 
+  // --- strips --------------------------------------------------------------------------
+
+  std::uint32_t strip_of(std::uint32_t p) const { return strip_of_row[wrapped(disks[p].iy)]; }
+
+  // p's event, into the calendar of its strip (moved there when p changed strips).
+  [[gnu::always_inline]] inline void schedule(Lane& w, std::uint32_t p) {
+    const Entry e = event_of(w.now, p);
+    if (strips == 1) {
+      queues[0].update(e, disks[p].cell);
+      return;
+    }
+    const std::uint32_t s = strip_of(p);
+    if (s != holder[p]) {
+      if (w.speculative) [[unlikely]] throw std::logic_error("elastic gas: a strip's own event moved a particle to another strip");
+      queues[holder[p]].update(Entry{kNever, p, kNone});
+      holder[p] = static_cast<std::uint8_t>(s);
+    }
+    queues[s].update(e, disks[p].cell);
+  }
+
+  // Whether strip s may run e on its own: everything e reads or writes lies in rows of s
+  // and belongs to particles that s holds.
+  bool interior(const Entry& e, std::uint32_t s) const {
+    const Disk& a = disks[e.owner];
+    if (e.partner == kNone) {
+      const std::uint32_t q = best[e.owner].partner;  // the crossing's valid() reads it
+      if (q != kNone && holder[q] != s) return false;
+      const std::uint8_t k = row_kind[wrapped(a.iy)];
+      if (k == kDeepRow) return true;
+      if (k == kEdgeRow) return false;
+      // One row from an edge: a crossing along x, or along y away from that edge (as cross()
+      // decides it).
+      if (crossing_x(a) <= crossing_y(a)) return true;
+      return (a.velocity.y() > 0.0) == (k == kNearBottom);
+    }
+    return holder[e.partner] == s && settled_row(a, e.time) && settled_row(disks[e.partner], e.time);
+  }
+  // A collision's particle (or a stale event's owner) reads rows r - 1 .. r + 1 of the row r
+  // its anchor at time t lies in: inside its strip when r is its row now, one row from an edge.
+  bool settled_row(const Disk& d, double t) const {
+    const std::uint32_t r = wrapped(d.iy);
+    const std::uint8_t k = row_kind[r];
+    if (k == kDeepRow) return true;
+    if (k == kEdgeRow) return false;
+    return static_cast<std::uint32_t>(cell_coordinate(wrap(d.anchor.y() + d.velocity.y() * (t - d.anchor_time), box))) == r;
+  }
+
+  // The earliest event of all strips.
+  const Entry& earliest() const {
+    const Entry* e = &queues[0].top();
+    for (std::uint32_t s = 1; s < strips; ++s) {
+      if (queues[s].top().before(*e)) e = &queues[s].top();
+    }
+    return *e;
+  }
+
   void predict_all() override {
-    for (std::uint32_t p = 0; p < n; ++p) predict_neighbourhood(p);
+    for (std::uint32_t p = 0; p < n; ++p) predict_neighbourhood(serial, p);
     rebuild_queue();
   }
 
   // Every particle's event from its best contact and its cell: the queue after the
   // predictions or a load.
   void rebuild_queue() {
-    queue.assign(n, [this](std::uint32_t p) { return event_of(p); });
+    if (strips == 1) {
+      queues[0].assign(n, [this](std::uint32_t p) { return event_of(now, p); });
+      return;
+    }
+    for (std::uint32_t p = 0; p < n; ++p) holder[p] = static_cast<std::uint8_t>(strip_of(p));
+    for (std::uint32_t s = 0; s < strips; ++s) {
+      queues[s].assign(n, [&](std::uint32_t p) { return holder[p] == s ? event_of(now, p) : Entry{kNever, p, kNone}; });
+    }
   }
 
   // Cells rebuilt from the particles' cells: in each cell, particles in index order.
   void relink_all() {
     std::fill(cells.begin(), cells.end(), Cell{});
-    for (std::uint32_t p = 0; p < n; ++p) link(p);
+    for (std::uint32_t p = 0; p < n; ++p) link(serial, p);
   }
 
   // --- events --------------------------------------------------------------------------
 
-  void cross(std::uint32_t i) {
-    ++counters.refreshes;
+  [[gnu::always_inline]] inline void cross(Lane& w, std::uint32_t i) {
+    ++w.counters->refreshes;
     if (best[i].partner != kNone) __builtin_prefetch(&disks[best[i].partner]);  // valid() reads it
+    save_disk(w, i);
+    save_best(w, i);
     Disk& d = disks[i];
     const bool along_x = crossing_x(d) <= crossing_y(d);
     const int step = (along_x ? d.velocity.x() : d.velocity.y()) > 0.0 ? 1 : -1;
@@ -410,37 +625,41 @@ struct CellGasOf final : ElasticGas::CellGas {
     prefetch_cell(d.cell);
     prefetch_cell(entered);
     for (const std::uint32_t c : beyond) prefetch_cell(c);
-    unlink(i);
+    unlink(w, i);
     d.ix = ix;
     d.iy = iy;
     d.cell = entered;
-    link(i);
-    predict_entered(i, beyond);
-    queue.update(event_of(i), d.cell);
+    link(w, i);
+    predict_entered(w, i, beyond);
+    schedule(w, i);
   }
 
   // Moves a particle's anchor to now (wrapped); its cell is recomputed from the new anchor.
-  void anchor(std::uint32_t p) {
+  [[gnu::always_inline]] inline void anchor(Lane& w, std::uint32_t p) {
     Disk& d = disks[p];
-    d.anchor = wrap(position_at(d, now), box);
-    d.anchor_time = now;
+    d.anchor = wrap(position_at(d, w.now), box);
+    d.anchor_time = w.now;
     const std::uint32_t old_cell = d.cell;
     place_in_cell(p);
     if (d.cell != old_cell) {
       const std::uint32_t new_cell = d.cell;
       d.cell = old_cell;
-      unlink(p);
+      unlink(w, p);
       d.cell = new_cell;
-      link(p);
+      link(w, p);
     }
   }
 
-  void collide(std::uint32_t i, std::uint32_t j) {
+  [[gnu::always_inline]] inline void collide(Lane& w, std::uint32_t i, std::uint32_t j) {
     // Both neighbourhoods, fetched together before the first is read (the cells' copies of
     // the paths are rewritten below, then both particles are predicted over them).
     prefetch_neighbourhoods(i, j);
-    anchor(i);
-    anchor(j);
+    save_disk(w, i);
+    save_disk(w, j);
+    save_best(w, i);
+    save_best(w, j);
+    anchor(w, i);
+    anchor(w, j);
     Disk& a = disks[i];
     Disk& b = disks[j];
     const Vec2 d = minimum_image(Vec2(b.anchor - a.anchor), box);
@@ -448,19 +667,38 @@ struct CellGasOf final : ElasticGas::CellGas {
     const Vec2 delta = (a.velocity - b.velocity).dot(normal) * normal;
     a.velocity -= delta;
     b.velocity += delta;
-    ++counters.elastic_collisions;
+    ++w.counters->elastic_collisions;
     for (Disk* x : {&a, &b}) {
-      if (++x->collisions == target) --below_target;
+      if (++x->collisions == target) ++w.reached;
     }
     a.last_partner = j;
     b.last_partner = i;
-    copy_path(i);
-    copy_path(j);
-    if (options.log_merges) log.push_back({now, std::min(id_of[i], id_of[j]), std::max(id_of[i], id_of[j]), 2});
-    predict_neighbourhood(i);
-    predict_neighbourhood(j);
-    queue.update(event_of(i), a.cell);
-    queue.update(event_of(j), b.cell);
+    copy_path(w, i);
+    copy_path(w, j);
+    if (options.log_merges) w.log->push_back({w.now, std::min(id_of[i], id_of[j]), std::max(id_of[i], id_of[j]), 2});
+    predict_neighbourhood(w, i);
+    predict_neighbourhood(w, j);
+    schedule(w, i);
+    schedule(w, j);
+  }
+
+  // Runs e in lane w (its time is the lane's now from here on).
+  [[gnu::always_inline]] inline EventKind process(Lane& w, const Entry& e) {
+    ++w.counters->events;
+    w.now = e.time;
+    if (e.partner == kNone) {
+      cross(w, e.owner);
+      return EventKind::crossing;
+    }
+    if (disks[e.partner].collisions != best[e.owner].partner_collisions) {
+      ++w.counters->stale_events;
+      save_best(w, e.owner);
+      predict_neighbourhood(w, e.owner);
+      schedule(w, e.owner);
+      return EventKind::stale;
+    }
+    collide(w, e.owner, e.partner);
+    return EventKind::collision;
   }
 
   bool all_velocities_equal() const {
@@ -472,7 +710,7 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // A cell's count and first slots (the lines a prediction reads first: the count and three
   // slots of a five-slot cell, the whole of a two-slot one).
-  void prefetch_cell(std::uint32_t c) const {
+  [[gnu::always_inline]] inline void prefetch_cell(std::uint32_t c) const {
     const char* block = reinterpret_cast<const char*>(&cells[c]);
     for (std::size_t line = 0; line < std::min<std::size_t>(sizeof(Cell), 192); line += 64) {
       __builtin_prefetch(block + line);
@@ -480,12 +718,12 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
   // The cell an event's hint names: the cell its owner was in when the event was made,
   // which a crossing leaves (any value is safe: a prefetch reads nothing).
-  void prefetch_hinted_cell(std::uint32_t hint) const {
+  [[gnu::always_inline]] inline void prefetch_hinted_cell(std::uint32_t hint) const {
     if (hint < cells.size()) __builtin_prefetch(&cells[hint]);
   }
   // The union of two neighbourhoods (two colliding particles' share four to six cells):
   // fetched once, so that a collision asks for 12 to 14 cells' lines instead of 18.
-  void prefetch_neighbourhoods(std::uint32_t p, std::uint32_t q) const {
+  [[gnu::always_inline]] inline void prefetch_neighbourhoods(std::uint32_t p, std::uint32_t q) const {
     std::uint32_t near_p[9], near_q[9];
     neighbourhood_of(disks[p], near_p);
     neighbourhood_of(disks[q], near_q);
@@ -494,9 +732,42 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (std::find(std::begin(near_p), std::end(near_p), c) == std::end(near_p)) prefetch_cell(c);
     }
   }
+  // What event e reads first, fetched together (each a DRAM access at N = 10^6), and what
+  // the calendar's next event most likely reads, fetched while this one is processed.
+  // (The prefetch helpers are always inlined: a call that only prefetches has no effect the
+  // compiler must keep, and GCC dropped one such call whole, which cost the gas 25 %.)
+  [[gnu::always_inline]] inline void prefetch_for(const ParticleEventCalendar& queue, const Entry& e) const {
+    __builtin_prefetch(&best[e.owner]);
+    prefetch_hinted_cell(queue.top_hint());  // when the runner-up guess before was wrong
+    if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
+    if (const Entry* next = queue.runner_up()) {
+      __builtin_prefetch(&disks[next->owner]);
+      __builtin_prefetch(&best[next->owner]);
+      prefetch_hinted_cell(queue.runner_up_hint());
+    }
+  }
+
+  // e in the serial loop, and its checks: after a crossing, the one every kMotionCheckEvery
+  // crossings since the last collision and the stall limit.
+  [[gnu::always_inline]] inline std::optional<StopReason> serial_step(const Entry& e) {
+    const EventKind kind = process(serial, e);
+    now = e.time;
+    below_target -= serial.reached;
+    serial.reached = 0;
+    if (kind == EventKind::collision) since_contact = 0;
+    if (kind != EventKind::crossing) return std::nullopt;
+    if (++since_contact % kMotionCheckEvery == 0 && all_velocities_equal()) return StopReason::no_more_events;
+    if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) return StopReason::stalled;
+    return std::nullopt;
+  }
 
   StopReason run() {
-    std::uint64_t since_contact = 0;
+    since_contact = 0;
+    return strips == 1 ? run_serial() : run_strips();
+  }
+
+  StopReason run_serial() {
+    ParticleEventCalendar& queue = queues[0];
     std::uint64_t validated_at = counters.events;
     while (below_target > 0) {
       if (options.validate_every != 0 && counters.events - validated_at >= options.validate_every) {
@@ -510,38 +781,237 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
       const Entry e = queue.top();
       if (e.time == kNever) return StopReason::no_more_events;
-      // What this event reads first, fetched together (each a DRAM access at N = 10^6), and
-      // what the next event most likely reads, fetched while this one is processed.
-      __builtin_prefetch(&best[e.owner]);
-      prefetch_hinted_cell(queue.top_hint());  // when the runner-up guess before was wrong
-      if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
-      if (const Entry* next = queue.runner_up()) {
-        __builtin_prefetch(&disks[next->owner]);
-        __builtin_prefetch(&best[next->owner]);
-        prefetch_hinted_cell(queue.runner_up_hint());
+      prefetch_for(queue, e);
+      if (options.progress && (counters.events + 1) % kProgressEvery == 0) {
+        options.progress({"thermalize", e.time, n, counters.events + 1, counters.elastic_collisions});
       }
-      ++counters.events;
-      if (options.progress && counters.events % kProgressEvery == 0) {
-        options.progress({"thermalize", e.time, n, counters.events, counters.elastic_collisions});
-      }
-      now = e.time;
-      if (e.partner == kNone) {
-        cross(e.owner);
-        if (++since_contact % kMotionCheckEvery == 0 && all_velocities_equal()) return StopReason::no_more_events;
-        if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) return StopReason::stalled;
-        continue;
-      }
-      if (disks[e.partner].collisions != best[e.owner].partner_collisions) {
-        ++counters.stale_events;
-        predict_neighbourhood(e.owner);
-        queue.update(event_of(e.owner), disks[e.owner].cell);
-        continue;
-      }
-      since_contact = 0;
-      collide(e.owner, e.partner);
+      if (const auto stop = serial_step(e)) return *stop;
     }
     if (options.validate_every != 0) validate_now();
     return StopReason::done;
+  }
+
+  // The strips in parallel. Each round, every strip runs its own events in order, saving
+  // what each overwrites, until it meets an event that is not interior(), a round's worth,
+  // or the time another strip stopped at. The round then keeps, in each strip, the events
+  // before the earliest event any strip stopped at: they touch nothing another strip reads,
+  // so together, merged in calendar order, they are exactly what the serial loop runs next.
+  // Events a strip ran past that point are undone. The serial loop then runs the earliest
+  // event (and the next ones while they are not interior), and the next round begins.
+  StopReason run_strips() {
+    // Helpers for the rounds, as many as the task arena has threads beside this one. Each
+    // spins between rounds; if one never starts, this thread runs its lanes.
+    const int helpers = std::min<int>(tbb::this_task_arena::max_concurrency(), static_cast<int>(strips)) - 1;
+    tbb::task_group group;
+    helpers_stop.store(false, std::memory_order_release);
+    round_started.store(0, std::memory_order_release);
+    for (int h = 0; h < helpers; ++h) group.run([this] { help(); });
+    struct Release {
+      CellGasOf& gas;
+      tbb::task_group& group;
+      ~Release() {
+        gas.helpers_stop.store(true, std::memory_order_release);
+        group.wait();
+      }
+    } release{*this, group};
+    std::uint64_t validated_at = counters.events;
+    std::uint64_t reported = counters.events / kProgressEvery;
+    for (;;) {
+      if (below_target == 0) break;
+      if (options.validate_every != 0 && counters.events - validated_at >= options.validate_every) {
+        validate_now();
+        validated_at = counters.events;
+      }
+      if (counters.events / kProgressEvery != reported) {
+        reported = counters.events / kProgressEvery;
+        if (options.between_events) options.between_events();
+        if (options.progress) options.progress({"thermalize", now, n, counters.events, counters.elastic_collisions});
+      }
+      if (counters.events >= options.max_events) return StopReason::max_events;
+      if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
+        return StopReason::interrupted;
+      }
+      // The earliest event serially, and those after it that are not interior.
+      for (;;) {
+        const Entry e = earliest();
+        if (e.time == kNever) return StopReason::no_more_events;
+        if (const auto stop = serial_step(e)) return *stop;
+        if (below_target == 0 || counters.events >= options.max_events) break;
+        const Entry& next = earliest();
+        if (next.time == kNever || interior(next, holder[next.owner])) break;
+      }
+      if (below_target == 0 || counters.events >= options.max_events) continue;
+      if (const auto stop = round()) return *stop;
+    }
+    if (options.validate_every != 0) validate_now();
+    return StopReason::done;
+  }
+
+  // One strip's share of a round.
+  void run_lane(Lane& w) {
+    ParticleEventCalendar& queue = queues[w.strip];
+    w.own_counters = SimulationCounters{};
+    w.own_log.clear();
+    w.undo_disks.clear();
+    w.undo_best.clear();
+    w.undo_cells.clear();
+    w.records.clear();
+    for (;;) {
+      const Entry e = queue.top();
+      w.head = e;
+      if (e.time == kNever || e.time >= stop_time.load(std::memory_order_relaxed)) return;
+      if (w.records.size() == kRoundEvents || !interior(e, w.strip)) {
+        double seen = stop_time.load(std::memory_order_relaxed);
+        while (e.time < seen && !stop_time.compare_exchange_weak(seen, e.time, std::memory_order_relaxed)) {
+        }
+        return;
+      }
+      prefetch_for(queue, e);
+      w.records.push_back({e, gas_counts(w.own_counters), static_cast<std::uint32_t>(w.undo_disks.size()),
+                           static_cast<std::uint32_t>(w.undo_best.size()), static_cast<std::uint32_t>(w.undo_cells.size()),
+                           static_cast<std::uint32_t>(w.own_log.size()), EventKind::crossing, 0});
+      const EventKind kind = process(w, e);
+      w.records.back().kind = kind;
+      w.records.back().reached = static_cast<std::uint8_t>(w.reached);
+      w.reached = 0;
+    }
+  }
+
+  // Undoes the events of lane w from its record k on.
+  void cut_back(Lane& w, std::size_t k) {
+    if (k >= w.records.size()) return;
+    const Record from = w.records[k];
+    for (std::size_t u = w.undo_disks.size(); u-- > from.disks;) disks[w.undo_disks[u].first] = w.undo_disks[u].second;
+    for (std::size_t u = w.undo_best.size(); u-- > from.best;) best[w.undo_best[u].first] = w.undo_best[u].second;
+    // Cells after the disks: their slots' paths come from the restored disks.
+    for (std::size_t u = w.undo_cells.size(); u-- > from.cells;) {
+      const SavedCell& saved = w.undo_cells[u];
+      Cell& cell = cells[saved.cell];
+      cell.count = saved.count;
+      cell.overflow = saved.overflow;
+      for (std::uint32_t k = 0; k < saved.count; ++k) cell.slot[k] = path_of(saved.particle[k]);
+    }
+    w.undo_disks.resize(from.disks);
+    w.undo_best.resize(from.best);
+    w.undo_cells.resize(from.cells);
+    // Every particle an undone event rescheduled gets its event back. Its event before k
+    // was made at a time no later than k's and comes no earlier, and the path and best
+    // contact it was made from are restored, so event_of at k's time gives it again: the
+    // later of that time and the crossing, or the same best contact.
+    w.now = from.key.time;
+    for (std::size_t r = k; r < w.records.size(); ++r) {
+      const Record& x = w.records[r];
+      schedule(w, x.key.owner);
+      if (x.kind == EventKind::collision) schedule(w, x.key.partner);
+    }
+    set_gas_counts(w.own_counters, from.before);
+    w.own_log.resize(from.log);
+    undone_events += w.records.size() - k;
+    w.records.resize(k);
+  }
+
+  // The lanes of a round, claimed one at a time by the loop's thread and the helpers (a
+  // claim names its round, so that a late helper never takes a lane of the next one).
+  void claim_lanes(std::uint64_t round_id) {
+    for (;;) {
+      std::uint64_t claim = lane_claims.load(std::memory_order_acquire);
+      do {
+        if ((claim >> 32) != (round_id & 0xffffffffu) || (claim & 0xffffffffu) >= strips) return;
+      } while (!lane_claims.compare_exchange_weak(claim, claim + 1, std::memory_order_acq_rel));
+      Lane& w = lanes[claim & 0xffffffffu];
+      try {
+        run_lane(w);
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(lane_error_mutex);
+        if (!lane_error) lane_error = std::current_exception();
+        w.head = Entry{-kNever, 0, 0};  // the round is cut to nothing; the error is rethrown
+      }
+      lanes_done.fetch_add(1, std::memory_order_release);
+    }
+  }
+  // A helper thread for the run: it waits (spinning) for each round and takes lanes.
+  void help() {
+    std::uint64_t seen = 0;
+    for (;;) {
+      std::uint64_t id;
+      while ((id = round_started.load(std::memory_order_acquire)) == seen) {
+        if (helpers_stop.load(std::memory_order_acquire)) return;
+        spin_pause();
+      }
+      seen = id;
+      claim_lanes(id);
+    }
+  }
+
+  // A round of the strips in parallel; a stop reason when the run ends within it.
+  std::optional<StopReason> round() {
+    stop_time.store(kNever, std::memory_order_relaxed);
+    const std::uint64_t id = round_started.load(std::memory_order_relaxed) + 1;
+    lanes_done.store(0, std::memory_order_relaxed);
+    lane_claims.store((id & 0xffffffffu) << 32, std::memory_order_relaxed);
+    round_started.store(id, std::memory_order_release);
+    claim_lanes(id);
+    while (lanes_done.load(std::memory_order_acquire) != strips) spin_pause();
+    if (lane_error) {
+      std::exception_ptr error = lane_error;
+      lane_error = nullptr;
+      std::rethrow_exception(error);
+    }
+    ++rounds;
+    // The earliest event any strip stopped at; each strip keeps the events before it.
+    Entry cut = lanes[0].head;
+    for (const Lane& w : lanes) {
+      if (w.head.before(cut)) cut = w.head;
+    }
+    for (Lane& w : lanes) {
+      std::size_t k = 0;
+      while (k < w.records.size() && w.records[k].key.before(cut)) ++k;
+      if (k < w.records.size()) ++undone_rounds;
+      cut_back(w, k);
+    }
+    // The kept events in the serial loop's order (the earliest of the strips' next ones at
+    // each step), with the serial loop's checks: a stop cuts the round back to it.
+    std::vector<std::size_t>& at = merge_at;
+    std::vector<std::size_t>& log_at = merge_log_at;
+    at.assign(strips, 0);
+    log_at.assign(strips, 0);
+    std::optional<StopReason> stop;
+    bool check_motion = false;
+    std::uint64_t events = counters.events;
+    for (;;) {
+      std::uint32_t s = strips;
+      for (std::uint32_t k = 0; k < strips; ++k) {
+        if (at[k] < lanes[k].records.size() && (s == strips || lanes[k].records[at[k]].key.before(lanes[s].records[at[s]].key))) s = k;
+      }
+      if (s == strips) break;
+      if (events >= options.max_events) break;  // the serial loop stops before it
+      const Record& x = lanes[s].records[at[s]++];
+      ++events;
+      ++round_events;
+      now = x.key.time;
+      if (x.kind == EventKind::collision) {
+        since_contact = 0;
+        below_target -= x.reached;
+        if (options.log_merges) log.push_back(lanes[s].own_log[log_at[s]++]);
+        if (below_target == 0) break;
+      } else if (x.kind == EventKind::crossing) {
+        ++since_contact;
+        if (since_contact % kMotionCheckEvery == 0) {
+          check_motion = true;
+          break;
+        }
+        if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) {
+          stop = StopReason::stalled;
+          break;
+        }
+      }
+    }
+    for (std::uint32_t k = 0; k < strips; ++k) {
+      cut_back(lanes[k], at[k]);
+      add_gas_counts(counters, lanes[k].own_counters);
+    }
+    if (check_motion && all_velocities_equal()) stop = StopReason::no_more_events;
+    return stop;
   }
 
   void set_target(std::uint32_t collisions) {
@@ -558,7 +1028,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // --- checks --------------------------------------------------------------------------
 
   void validate() const override {
-    queue.validate();
+    for (const ParticleEventCalendar& q : queues) q.validate();
     std::size_t listed = 0;
     for (std::uint32_t c = 0; c < cells.size(); ++c) {
       if (cells[c].count > kSlots || (cells[c].overflow != kNone && cells[c].count < kSlots)) {
@@ -577,7 +1047,22 @@ struct CellGasOf final : ElasticGas::CellGas {
     }
     if (listed != n) throw std::logic_error("a particle is missing from the cells");
     const double slack = 1e-9 * std::max(1.0, box);
-    const std::vector<Entry> pending = queue.events();
+    std::vector<Entry> pending = queues[0].events();
+    if (strips > 1) {
+      for (std::uint32_t p = 0; p < n; ++p) {
+        if (holder[p] != strip_of(p)) throw std::logic_error("particle " + std::to_string(p) + " held by another strip");
+      }
+      for (std::uint32_t s = 1; s < strips; ++s) {
+        const std::vector<Entry> own = queues[s].events();
+        for (std::uint32_t p = 0; p < n; ++p) {
+          const Entry& none = holder[p] == s ? pending[p] : own[p];
+          if (std::isfinite(none.time) || none.partner != kNone) {
+            throw std::logic_error("particle " + std::to_string(p) + " has an event in a strip that does not hold it");
+          }
+          if (holder[p] == s) pending[p] = own[p];
+        }
+      }
+    }
     for (std::uint32_t p = 0; p < n; ++p) {
       const Disk& d = disks[p];
       const Vec2 x = position_at(d, now);
@@ -699,7 +1184,25 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::vector<Cell> cells;
   std::vector<BestContact> best;
   std::vector<std::uint32_t> id_of;     // the input id of the particle stored at each index
-  ParticleEventCalendar queue;
+  // Strips (strips == 1: the serial loop alone): each holds the particles of its rows, and
+  // their events in its own calendar.
+  std::uint32_t strips = 1;
+  std::vector<ParticleEventCalendar> queues;
+  std::vector<std::uint8_t> strip_of_row, row_kind;  // per row of cells
+  std::vector<std::uint8_t> holder;                  // per particle: the strip whose calendar has its event
+  std::vector<Lane> lanes;
+  Lane serial;
+  std::atomic<double> stop_time{kNever};
+  std::vector<std::size_t> merge_at, merge_log_at;  // scratch of round()
+  std::atomic<std::uint64_t> round_started{0};
+  std::atomic<std::uint64_t> lane_claims{0};  // (round << 32) + lanes claimed
+  std::atomic<std::uint32_t> lanes_done{0};
+  std::atomic<bool> helpers_stop{false};
+  std::mutex lane_error_mutex;
+  std::exception_ptr lane_error;
+  std::uint64_t since_contact = 0;
+  std::uint64_t rounds = 0, undone_rounds = 0, round_events = 0, undone_events = 0;
+  ElasticGas::StripRuns strip_runs() const override { return {strips, rounds, undone_rounds, round_events, undone_events}; }
   SimulationCounters counters;
   std::vector<MergeRecord> log;
   std::uint32_t target = 0;
@@ -708,7 +1211,8 @@ struct CellGasOf final : ElasticGas::CellGas {
   double time() const override { return now; }
   std::uint32_t particle_count() const override { return n; }
   void release_predictions() override {
-    queue = ParticleEventCalendar{};
+    for (ParticleEventCalendar& q : queues) q = ParticleEventCalendar{};
+    lanes.clear();
     free_storage(cells);
     free_storage(best);
   }
@@ -782,6 +1286,7 @@ void ElasticGas::require_whole(const char* what) const {
 }
 const SimulationCounters& ElasticGas::counters() const { return cells_ ? cells_->counters_so_far() : general_->counters(); }
 double ElasticGas::parallel_seconds() const { return cells_ ? 0.0 : general_->parallel_seconds(); }
+ElasticGas::StripRuns ElasticGas::strip_runs() const { return cells_ ? cells_->strip_runs() : StripRuns{}; }
 bool ElasticGas::uses_cell_list() const { return cells_ != nullptr; }
 
 double ElasticGas::kinetic_energy() const {

@@ -22,7 +22,8 @@ constexpr std::size_t kMaxGroups = 1024;
 // with a width that puts the earliest event at kRestartBucket.
 constexpr double kMaxBucket = 0x1p50;
 constexpr double kRestartBucket = 0x1p40;
-// The far heap is purged of stale entries once it holds more than max(this, n / 2).
+// The far heap is purged of stale entries once it holds more than max(this, half the
+// particles with finite events at assign()).
 constexpr std::size_t kMinFarLimit = 1024;
 
 }  // namespace
@@ -49,7 +50,7 @@ void ParticleEventCalendar::start_over(std::size_t n, double earliest, std::size
   now_.clear();
   far_.clear();
   generation_.assign(n, 0);
-  far_limit_ = std::max<std::size_t>(kMinFarLimit, n / 2);
+  far_limit_ = std::max<std::size_t>(kMinFarLimit, finite / 2);  // (a strip's calendar: its own particles)
   // (Negative times, which the gas never makes, all fall into the current bucket.)
   current_ = finite > 0 && earliest > 0.0 ? static_cast<std::uint64_t>(bucket_of(earliest)) : 0;
   group_ = current_ >> group_shift_;
@@ -152,6 +153,7 @@ void ParticleEventCalendar::drain(std::uint64_t bucket) {
 
 std::vector<ParticleEvent> ParticleEventCalendar::events() const {
   std::vector<Entry> out(generation_.size(), sentinel_);
+  for (std::uint32_t p = 0; p < out.size(); ++p) out[p].owner = p;
   const auto take = [&](const Queued& q) {
     if (live(q)) out[q.event.owner] = q.event;
   };
@@ -205,7 +207,7 @@ void ParticleEventCalendar::validate() const {
   }
   if (in_ring != ring_entries_) fail("ring entry count broken");
   for (std::size_t p = 0; p < seen.size(); ++p) {
-    if (seen[p] != 1) fail("particle " + std::to_string(p) + " has " + std::to_string(seen[p]) + " live events");
+    if (seen[p] > 1) fail("particle " + std::to_string(p) + " has " + std::to_string(seen[p]) + " live events");
   }
   if (!now_.empty() && !live(now_.front())) fail("stale top");
   for (const Entry& e : events()) {

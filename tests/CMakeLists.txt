@@ -12,6 +12,7 @@ set(FRACTAL_UNIT_TESTS
   cluster_tree_test
   contact_time_test
   elastic_gas_test
+  elastic_gas_strips_test
   event_queue_test
   initial_csv_fuzz_test
   initial_state_test

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Every output file is byte-identical for any --threads (summary.json after dropping the
-# fields that are meant to differ: threads, wall times, peak memory and work counters), the
+# fields that are meant to differ: threads, wall times, peak memory, the elastic phase's strips
+# and rounds, and work counters), the
 # snapshots and the observables in summary.json included.
 set -u
 bin=$1
@@ -14,7 +15,7 @@ for t in 1 2 3 4 8; do
   python3 - "$work/t$t/summary.json" > "$work/t$t/summary.stable.json" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
-for k in ("threads", "wall_seconds", "peak_rss_bytes", "bytes_per_particle"):
+for k in ("threads", "wall_seconds", "peak_rss_bytes", "bytes_per_particle", "gas_strips"):
     s.pop(k)
 for phase in s["counters"].values():
     phase.pop("parallel_predictions")

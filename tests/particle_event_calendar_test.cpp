@@ -247,6 +247,31 @@ TEST(ParticleEventCalendar, NeverEventsOnlyGiveANeverTop) {
   calendar.validate();
 }
 
+// A never event without a partner is not stored (a strip's calendar gives it to every
+// particle of the other strips): nothing in the far heap, events() still lists it, and
+// updating a particle to it takes its event out.
+TEST(ParticleEventCalendar, NeverEventsWithoutAPartnerAreNotStored) {
+  ParticleEventCalendar calendar;
+  std::vector<Entry> entries;
+  for (std::uint32_t p = 0; p < 5000; ++p) entries.push_back({p % 2 == 0 ? 1.0 + p : kInfinity, p, Entry::kNoPartner});
+  calendar.assign(entries);
+  EXPECT_EQ(calendar.far_entries(), 0u);
+  calendar.validate();
+  const std::vector<Entry> events = calendar.events();
+  for (std::uint32_t p = 0; p < 5000; ++p) {
+    EXPECT_EQ(events[p].owner, p);
+    EXPECT_EQ(events[p].time, entries[p].time);
+    EXPECT_EQ(events[p].partner, Entry::kNoPartner);
+  }
+  EXPECT_EQ(calendar.top().owner, 0u);
+  calendar.update({kInfinity, 0, Entry::kNoPartner});
+  EXPECT_EQ(calendar.top().owner, 2u);
+  EXPECT_FALSE(std::isfinite(calendar.events()[0].time));
+  calendar.update({kInfinity, 7, 3});  // one that names a partner is kept
+  EXPECT_EQ(calendar.events()[7].partner, 3u);
+  calendar.validate();
+}
+
 TEST(ParticleEventCalendar, VeryLateTimesKeepTheirOrder) {
   ParticleEventCalendar calendar;
   calendar.assign({{0.0, 0, Entry::kNoPartner}, {1e-9, 1, Entry::kNoPartner}, {2e-9, 2, Entry::kNoPartner}});

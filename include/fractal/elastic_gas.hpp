@@ -47,6 +47,17 @@ class ElasticGas {
   double kinetic_energy() const;
   // Collisions so far (time, lower particle, higher particle), when options.log_merges.
   const std::vector<MergeRecord>& collisions() const;
+  // How the strips ran (SimulationOptions::gas_strips): rounds, rounds in which some strip
+  // ran past the cut and was undone back to it, the events the rounds kept (the rest ran
+  // serially) and those they undid. One strip: no rounds.
+  struct StripRuns {
+    std::uint32_t strips = 1;
+    std::uint64_t rounds = 0;
+    std::uint64_t undone_rounds = 0;
+    std::uint64_t round_events = 0;
+    std::uint64_t undone_events = 0;  // events run in rounds and undone (run again later)
+  };
+  StripRuns strip_runs() const;
   // True when the cell list runs this gas (false: the general engine does).
   bool uses_cell_list() const;
   void validate() const;

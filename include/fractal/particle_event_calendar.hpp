@@ -5,9 +5,12 @@
 // heap; the rest of the current group of buckets (up to 2^k of them) are chained chunks; the
 // groups ahead, in a ring, are chained chunks of their own (a two-level calendar, like a
 // ladder queue's rungs), which go to their buckets when their group comes up; events beyond
-// the ring (and never-events) wait in a far heap and move in as the ring advances. Replacing
+// the ring (and never events that name a partner) wait in a far heap and move in as the ring advances. Replacing
 // a particle's event bumps its generation, which makes the old entry stale; stale entries
-// are dropped when they surface (and the far heap's, when it grows past n / 2). Only the
+// are dropped when they surface (and the far heap's, when it grows past half the particles
+// that had events at assign()). A never event without a partner (infinite time, kNoPartner)
+// is not stored at all: it can never come due, and a calendar for a subset of the particles
+// (a strip of the gas) gives every other particle that event. Only the
 // current bucket is ever ordered, so a new event costs an append to one of about a thousand
 // lists whose ends stay in the cache (no sift through DRAM-resident levels as in a heap of
 // 10^6), and the top is always the earliest live event under ParticleEvent::before: the
@@ -80,7 +83,8 @@ class ParticleEventCalendar {
     settle();
   }
 
-  // Each particle's live event, in particle order (O(size), for checks).
+  // Each particle's live event, in particle order (O(size), for checks); a particle without
+  // a stored entry has the never event {infinity, p, kNoPartner}.
   std::vector<Entry> events() const;
   // Entries (live or stale) in the far heap, for checks.
   std::size_t far_entries() const { return far_.size(); }
@@ -193,7 +197,11 @@ class ParticleEventCalendar {
   double group_end() const { return static_cast<double>((group_ + 1) << group_shift_); }
   double reach() const { return static_cast<double>((group_ + groups_.size()) << group_shift_); }
 
+  static bool never(const Entry& e) {
+    return e.partner == kNoPartner && e.time == std::numeric_limits<double>::infinity();
+  }
   void place(const Queued& q) {
+    if (never(q.event)) return;  // implicit: the particle has no stored entry
     const double b = bucket_of(q.event.time);
     if (b <= static_cast<double>(current_)) {
       now_.push_back(q);

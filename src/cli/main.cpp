@@ -140,6 +140,14 @@ std::string check_aggregation_time(const std::string& text) {
 }
 
 // Run limits and validation mode, for simulate and resume.
+void add_gas_strips(CLI::App* cmd, std::uint32_t& strips) {
+  cmd->add_option("--gas-strips", strips,
+                  "Elastic phase in this many strips of the box, run in parallel (0: one per thread, as far as "
+                  "the box has rows of cells for them; 1: serial). The run is the same for any value")
+      ->default_val(0)
+      ->check(CLI::Range(0u, 64u));
+}
+
 void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std::uint64_t& validate_every) {
   cmd->add_option("--max-time", max_time,
                   "Stop aggregation before the first event later than this time (outputs show the state then)")
@@ -204,6 +212,7 @@ struct SceneFlags {
       cmd->add_option("--threads", o.threads, "Worker threads for the parallel predictor (default: all hardware threads)")
           ->check(CLI::Range(1, 4096))
           ->default_str(std::to_string(hardware_threads));
+      add_gas_strips(cmd, o.gas_strips);
     }
     cmd->add_flag("--log-merges", o.log_merges, "Also write merges.csv: time,particle_i,particle_j,cluster_size");
     add_limits(cmd, o.max_time, o.max_events, o.validate_every);
@@ -269,6 +278,7 @@ int main(int argc, char** argv) {
   resume_cmd->add_option("--threads", resume.threads, "Worker threads (default: all hardware threads)")
       ->check(CLI::Range(1, 4096))
       ->default_str(std::to_string(resume.threads));
+  add_gas_strips(resume_cmd, resume.gas_strips);
   add_checkpoint_every(resume_cmd, resume.checkpoint_every);
   add_limits(resume_cmd, resume.max_time, resume.max_events, resume.validate_every);
   resume_cmd->add_flag("-q,--quiet", resume.quiet, "No progress display on stderr");

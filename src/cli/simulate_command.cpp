@@ -120,6 +120,7 @@ SimulationOptions phase_options(const SimulateOptions& o, ProgressLine& progress
   SimulationOptions options;
   options.progress = [&progress](const Progress& p) { progress.update(p); };
   options.max_events = o.max_events;
+  options.gas_strips = o.gas_strips;
   options.validate_every = o.validate_every;
   options.interrupt = o.interrupt;
   options.between_events = checkpoint_hook(o, r);
@@ -147,6 +148,7 @@ void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progr
   progress.finish_phase();
   r.thermalize_seconds += seconds_since(t0);
   r.thermal_counters = r.gas->counters();
+  r.thermal_strips = r.gas->strip_runs();
   r.thermal_parallel_seconds += r.gas->parallel_seconds();
   if (r.thermal_stop == StopReason::interrupted) return;
   if (r.thermal_stop != StopReason::done && !o.quiet) {
@@ -332,6 +334,12 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
       {"elastic_collisions", t.elastic_collisions},
       {"events", t.events + c.events},
       {"counters", {{"thermalize", to_json(t)}, {"aggregate", to_json(c)}}},
+      {"gas_strips",
+       {{"strips", r.thermal_strips.strips},
+        {"rounds", r.thermal_strips.rounds},
+        {"undone_rounds", r.thermal_strips.undone_rounds},
+        {"round_events", r.thermal_strips.round_events},
+        {"undone_events", r.thermal_strips.undone_events}}},
       {"wall_seconds", {{"thermalize", r.thermalize_seconds}, {"aggregate", r.aggregate_seconds}, {"total", total_seconds},
                         {"parallel_prediction", parallel_seconds},
                         {"snapshots", r.snapshot_seconds}, {"observables", observables_seconds}}},
@@ -429,6 +437,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   }
   if (!overrides.out.empty()) o.out = overrides.out;
   o.threads = overrides.threads;
+  o.gas_strips = overrides.gas_strips;
   o.quiet = overrides.quiet;
   o.max_time = overrides.max_time;
   o.max_events = overrides.max_events;

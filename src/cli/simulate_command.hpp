@@ -29,6 +29,7 @@ struct SimulateOptions {
   std::uint32_t thermalize_collisions = 10;
   std::string initial_file;
   int threads = 1;
+  std::uint32_t gas_strips = 0;  // SimulationOptions::gas_strips
   std::string out = "out";
   bool log_merges = false;
   bool quiet = false;
@@ -47,6 +48,7 @@ struct SimulateOptions {
 struct ResumeOverrides {
   std::string out;  // "" : the run's own output directory
   int threads = 1;
+  std::uint32_t gas_strips = 0;
   bool quiet = false;
   double max_time = std::numeric_limits<double>::infinity();
   std::uint64_t max_events = UINT64_MAX;
@@ -64,6 +66,7 @@ struct SceneRun {
   StopReason stop = StopReason::done;
   StopReason thermal_stop = StopReason::done;
   SimulationCounters thermal_counters;
+  ElasticGas::StripRuns thermal_strips;  // this process's part of the elastic phase
   double thermalize_seconds = 0.0;
   double aggregate_seconds = 0.0;
   double thermal_parallel_seconds = 0.0;

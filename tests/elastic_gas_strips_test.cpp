@@ -1,0 +1,192 @@
+// The elastic gas in strips (SimulationOptions::gas_strips) against the serial gas: any number
+// of strips, on any number of threads, must give the serial run bit for bit (every collision,
+// the state, the counters), also where the run stops inside a round (the collision target,
+// max_events, a gas without collisions) and in scenes made to break a parallel gas.
+#include <gtest/gtest.h>
+#include <tbb/task_arena.h>
+
+#include <cstring>
+#include <string>
+
+#include "fractal/elastic_gas.hpp"
+#include "fractal/initial_state.hpp"
+
+namespace fractal {
+namespace {
+
+ParticleState random_scene(std::size_t n, double nu, std::uint64_t seed) {
+  ParticleState s = make_lattice(n, box_size_for(n, nu), Lattice::square);
+  assign_random_velocities(s, seed);
+  return s;
+}
+
+struct GasRun {
+  StopReason stop = StopReason::done;
+  ParticleState state;
+  SimulationCounters counters;
+  std::vector<MergeRecord> collisions;
+  double time = 0.0;
+  ElasticGas::StripRuns strips;
+};
+
+GasRun run(const ParticleState& start, std::uint32_t strips, int threads, std::uint32_t target,
+        std::uint64_t max_events = UINT64_MAX) {
+  GasRun r;
+  tbb::task_arena arena(threads);
+  arena.execute([&] {
+    SimulationOptions options;
+    options.gas_strips = strips;
+    options.log_merges = true;
+    options.max_events = max_events;
+    ElasticGas gas(start, options);
+    EXPECT_TRUE(gas.uses_cell_list());
+    r.stop = gas.thermalize(target);
+    r.state = gas.state();
+    r.counters = gas.counters();
+    r.collisions = gas.collisions();
+    r.time = gas.time();
+    r.strips = gas.strip_runs();
+  });
+  return r;
+}
+
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+void expect_same_run(const GasRun& got, const GasRun& want) {
+  EXPECT_EQ(got.stop, want.stop);
+  EXPECT_TRUE(same_bits(got.time, want.time));
+  EXPECT_EQ(got.counters.events, want.counters.events);
+  EXPECT_EQ(got.counters.stale_events, want.counters.stale_events);
+  EXPECT_EQ(got.counters.elastic_collisions, want.counters.elastic_collisions);
+  EXPECT_EQ(got.counters.refreshes, want.counters.refreshes);
+  EXPECT_EQ(got.counters.predictions, want.counters.predictions);
+  EXPECT_EQ(got.counters.candidate_pairs, want.counters.candidate_pairs);
+  ASSERT_EQ(got.collisions.size(), want.collisions.size());
+  for (std::size_t k = 0; k < want.collisions.size(); ++k) {
+    ASSERT_TRUE(same_bits(got.collisions[k].time, want.collisions[k].time)) << "collision " << k;
+    ASSERT_EQ(got.collisions[k].particle_i, want.collisions[k].particle_i) << "collision " << k;
+    ASSERT_EQ(got.collisions[k].particle_j, want.collisions[k].particle_j) << "collision " << k;
+  }
+  ASSERT_EQ(got.state.size(), want.state.size());
+  for (std::size_t p = 0; p < want.state.size(); ++p) {
+    ASSERT_TRUE(same_bits(got.state.position[p].x(), want.state.position[p].x()) &&
+                same_bits(got.state.position[p].y(), want.state.position[p].y()) &&
+                same_bits(got.state.velocity[p].x(), want.state.velocity[p].x()) &&
+                same_bits(got.state.velocity[p].y(), want.state.velocity[p].y()))
+        << "particle " << p;
+  }
+}
+
+// Dilute, moderate and crowded gases (cells of 1.5 and of 1 spacing), 2 to 4 strips on 1, 2
+// and 4 threads: rounds run, some are undone, and the run is the serial one.
+TEST(ElasticGasStrips, AnyStripsAndThreadsGiveTheSerialRun) {
+  for (const auto& [n, nu] : {std::pair<std::size_t, double>{6000, 0.01}, {3000, 0.3}, {3136, 0.78}}) {
+    SCOPED_TRACE("N " + std::to_string(n) + " nu " + std::to_string(nu));
+    const ParticleState start = random_scene(n, nu, 5);
+    const GasRun serial = run(start, 1, 1, 3);
+    ASSERT_EQ(serial.stop, StopReason::done);
+    EXPECT_EQ(serial.strips.rounds, 0u);
+    for (const auto& [strips, threads] : {std::pair<std::uint32_t, int>{2, 1}, {2, 2}, {3, 2}, {4, 4}, {4, 1}}) {
+      SCOPED_TRACE("strips " + std::to_string(strips) + " threads " + std::to_string(threads));
+      const GasRun got = run(start, strips, threads, 3);
+      EXPECT_EQ(got.strips.strips, strips);
+      EXPECT_GT(got.strips.rounds, 100u);
+      EXPECT_GT(got.strips.round_events, got.counters.events / 2);  // most events ran in rounds
+      expect_same_run(got, serial);
+    }
+  }
+}
+
+// With lanes run one after another (one thread), a later lane that stops earlier makes the
+// first undo its events past the cut: the undo path is taken, and still exact.
+TEST(ElasticGasStrips, UndoneRoundsAreExact) {
+  const ParticleState start = random_scene(6000, 0.01, 8);
+  const GasRun serial = run(start, 1, 1, 2);
+  const GasRun got = run(start, 4, 1, 2);
+  EXPECT_GT(got.strips.undone_rounds, 0u);
+  EXPECT_GT(got.strips.undone_events, 0u);
+  expect_same_run(got, serial);
+}
+
+// Stops inside a round: max_events at odd counts, as the serial loop stops.
+TEST(ElasticGasStrips, MaxEventsStopsWhereTheSerialLoopStops) {
+  const ParticleState start = random_scene(6000, 0.05, 2);
+  for (const std::uint64_t max_events : {1ull, 777ull, 12345ull, 54321ull}) {
+    SCOPED_TRACE("max_events " + std::to_string(max_events));
+    const GasRun serial = run(start, 1, 1, 5, max_events);
+    ASSERT_EQ(serial.stop, StopReason::max_events);
+    expect_same_run(run(start, 2, 2, 5, max_events), serial);
+    expect_same_run(run(start, 3, 1, 5, max_events), serial);
+  }
+}
+
+// A checkpoint of a run in strips continues as the serial run (the state holds no strips).
+TEST(ElasticGasStrips, SaveAndLoadAcrossStripCounts) {
+  const ParticleState start = random_scene(6000, 0.02, 3);
+  const GasRun serial = run(start, 1, 1, 3);
+  std::string saved;
+  {
+    SimulationOptions options;
+    options.gas_strips = 3;
+    options.log_merges = true;
+    options.max_events = 40000;
+    ElasticGas gas(start, options);
+    ASSERT_EQ(gas.thermalize(3), StopReason::max_events);
+    saved = gas.save();
+  }
+  SimulationOptions options;
+  options.gas_strips = 2;
+  auto gas = ElasticGas::load(saved, options);
+  ASSERT_EQ(gas->thermalize(3), StopReason::done);
+  GasRun got;
+  got.stop = StopReason::done;
+  got.state = gas->state();
+  got.counters = gas->counters();
+  got.collisions = gas->collisions();
+  got.time = gas->time();
+  expect_same_run(got, serial);
+}
+
+// No collisions at all: the serial loop's check at every 65536th crossing since the last
+// contact ends the run at that crossing, in strips too.
+TEST(ElasticGasStrips, AGasThatNeverCollidesStopsAtTheSameCrossing) {
+  ParticleState s = make_lattice(2500, 400.0, Lattice::square);
+  for (Vec2& v : s.velocity) v = Vec2(0.31, 0.17);
+  const GasRun serial = run(s, 1, 1, 1);
+  ASSERT_EQ(serial.stop, StopReason::no_more_events);
+  ASSERT_EQ(serial.counters.elastic_collisions, 0u);
+  expect_same_run(run(s, 2, 2, 1), serial);
+  expect_same_run(run(s, 4, 1, 1), serial);
+}
+
+// The scene that broke the fifth session's strips: a lattice at rest, a band moving across it
+// and one disk far faster than everything through a free lane, so that chains of events cross
+// the strips' edges faster than any margin. The run is cut by max_events (the disks at rest
+// never reach the target).
+TEST(ElasticGasStrips, FastChainsAcrossStripEdgesStayExact) {
+  ParticleState s;
+  s.box_size = 200.0;
+  const double spacing = 200.0 / 60.0;
+  for (int row = 0; row < 60; ++row) {
+    for (int column = 0; column < 60; ++column) {
+      if (column == 30) continue;  // the free lane
+      const Vec2 x((column + 0.5) * spacing, (row + 0.5) * spacing);
+      s.position.push_back(x);
+      s.velocity.push_back(x.y() >= 140.0 && x.y() < 160.0 ? Vec2(10.0, 0.0) : Vec2(0.0, 0.0));
+    }
+  }
+  s.position.push_back(Vec2(30.5 * spacing, 10.0));
+  s.velocity.push_back(Vec2(1.0, 700.0));
+  const GasRun serial = run(s, 1, 1, 1, 30000);
+  ASSERT_EQ(serial.stop, StopReason::max_events);
+  ASSERT_GT(serial.counters.elastic_collisions, 1000u);
+  for (const auto& [strips, threads] : {std::pair<std::uint32_t, int>{2, 1}, {2, 2}, {4, 2}, {6, 1}}) {
+    SCOPED_TRACE("strips " + std::to_string(strips) + " threads " + std::to_string(threads));
+    const GasRun got = run(s, strips, threads, 1, 30000);
+    EXPECT_GT(got.strips.rounds, 0u);
+    expect_same_run(got, serial);
+  }
+}
+
+}  // namespace
+}  // namespace fractal
