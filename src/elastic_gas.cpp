@@ -37,8 +37,14 @@ namespace {
 using Entry = ParticleEvent;
 constexpr std::uint32_t kNone = ParticleEvent::kNoPartner;
 
-// One turn of a spin wait (the rounds' threads wait for each other a few microseconds).
-inline void spin_pause() {
+// One turn of a spin wait (the rounds' threads wait for each other a few microseconds);
+// after a thousand turns it yields, so that a machine with more runnable threads than cores
+// (parallel test jobs) does not lose whole time slices to a waiting thread.
+inline void spin_pause(std::uint32_t& turns) {
+  if (++turns > 1024) {
+    std::this_thread::yield();
+    return;
+  }
 #if defined(__x86_64__) || defined(__i386__)
   __builtin_ia32_pause();
 #else
@@ -934,9 +940,10 @@ struct CellGasOf final : ElasticGas::CellGas {
     std::uint64_t seen = 0;
     for (;;) {
       std::uint64_t id;
+      std::uint32_t turns = 0;
       while ((id = round_started.load(std::memory_order_acquire)) == seen) {
         if (helpers_stop.load(std::memory_order_acquire)) return;
-        spin_pause();
+        spin_pause(turns);
       }
       seen = id;
       claim_lanes(id);
@@ -951,7 +958,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     lane_claims.store((id & 0xffffffffu) << 32, std::memory_order_relaxed);
     round_started.store(id, std::memory_order_release);
     claim_lanes(id);
-    while (lanes_done.load(std::memory_order_acquire) != strips) spin_pause();
+    for (std::uint32_t turns = 0; lanes_done.load(std::memory_order_acquire) != strips;) spin_pause(turns);
     if (lane_error) {
       std::exception_ptr error = lane_error;
       lane_error = nullptr;
