@@ -195,8 +195,13 @@ void add_gas_counts(SimulationCounters& to, const SimulationCounters& c) {
 enum class EventKind : std::uint8_t { crossing, stale, collision };
 
 // Strips: rows of cells a strip has at least (its events that stay two rows from both edges
-// run in parallel), and the events a strip runs in one round at most.
+// run in parallel), and the events a strip runs in one round at most. The default (one strip
+// per thread) asks for more rows a strip: a round ends at the first event one row from an
+// edge, and with fewer rows a round is too short to pay for its barrier (N = 10^4 with 33
+// rows a strip: the gas 35-60 % slower on two threads than serial; at 57 rows a wash or a
+// gain, at 105 a gain; bench/RESULTS.md, "Strips by default from 48 rows").
 constexpr std::int64_t kMinStripRows = 8;
+constexpr std::int64_t kDefaultStripRows = 48;
 constexpr std::uint32_t kMaxStrips = 64;
 constexpr std::size_t kRoundEvents = 2048;
 // Rows of a strip: next to another strip's; one row from such an edge (below or above); deeper.
@@ -281,10 +286,13 @@ struct CellGasOf final : ElasticGas::CellGas {
     }
   }
 
-  // Strips of whole rows, as many as asked (or threads), each at least kMinStripRows.
+  // Strips of whole rows: as many as asked, each at least kMinStripRows; by default one per
+  // thread, each at least kDefaultStripRows.
   void choose_strips() {
-    std::int64_t wanted = options.gas_strips != 0 ? options.gas_strips : tbb::this_task_arena::max_concurrency();
-    wanted = std::clamp<std::int64_t>(std::min<std::int64_t>(wanted, m / kMinStripRows), 1, kMaxStrips);
+    const bool asked = options.gas_strips != 0;
+    std::int64_t wanted = asked ? options.gas_strips : tbb::this_task_arena::max_concurrency();
+    wanted = std::clamp<std::int64_t>(std::min<std::int64_t>(wanted, m / (asked ? kMinStripRows : kDefaultStripRows)), 1,
+                                      kMaxStrips);
     strips = static_cast<std::uint32_t>(wanted);
     queues.resize(strips);
     if (strips == 1) return;

@@ -2,7 +2,8 @@
 # Every output file is byte-identical for any --threads (summary.json after dropping the
 # fields that are meant to differ: threads, wall times, peak memory, the elastic phase's strips
 # and rounds, and work counters), the
-# snapshots and the observables in summary.json included.
+# snapshots and the observables in summary.json included. The elastic phase runs in as many
+# strips as threads (at most 6 here: 54 rows of cells, 8 a strip).
 set -u
 bin=$1
 work=$(mktemp -d)
@@ -10,7 +11,7 @@ trap 'rm -rf "$work"' EXIT
 failures=0
 for t in 1 2 3 4 8; do
   "$bin" simulate --particles 3000 --packing-fraction 0.4 --seed 3 --thermalize-collisions 5 --threads "$t" \
-    --log-merges --snapshots-at-clusters 3000,300,5 --snapshots-at-times 2.5 --quiet --out "$work/t$t" > /dev/null ||
+    --gas-strips "$t" --log-merges --snapshots-at-clusters 3000,300,5 --snapshots-at-times 2.5 --quiet --out "$work/t$t" > /dev/null ||
     { echo "FAIL: run with $t threads"; exit 1; }
   python3 - "$work/t$t/summary.json" > "$work/t$t/summary.stable.json" <<'PY'
 import json, sys

@@ -24,7 +24,9 @@ Outcome run(const ParticleState& start, int threads, std::uint32_t thermalize) {
   const tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
   ParticleState initial = start;
   if (thermalize > 0) {
-    Simulation gas(start, CollisionRule::elastic);
+    SimulationOptions strips;  // as many strips as threads (the default keeps small boxes serial)
+    strips.gas_strips = static_cast<std::uint32_t>(threads);
+    Simulation gas(start, CollisionRule::elastic, strips);
     gas.thermalize(thermalize);
     initial = gas.state();
   }

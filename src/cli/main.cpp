@@ -142,8 +142,9 @@ std::string check_aggregation_time(const std::string& text) {
 // Run limits and validation mode, for simulate and resume.
 void add_gas_strips(CLI::App* cmd, std::uint32_t& strips) {
   cmd->add_option("--gas-strips", strips,
-                  "Elastic phase in this many strips of the box, run in parallel (0: one per thread, as far as "
-                  "the box has rows of cells for them; 1: serial). The run is the same for any value")
+                  "Elastic phase in this many strips of the box, run in parallel, each at least 8 rows of cells (0: "
+                  "one per thread, each at least 48 rows, so small boxes run serially; 1: serial). The run is the "
+                  "same for any value")
       ->default_val(0)
       ->check(CLI::Range(0u, 64u));
 }
