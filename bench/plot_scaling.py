@@ -1,6 +1,8 @@
 #!/usr/bin/python3
 """Plots whole-run wall time against N on log-log axes from the Markdown tables that
-bench/scaling.py prints (one or more files), with N log N and N^2 guides.
+bench/scaling.py prints (one or more files, one series each), with the growth exponent of each
+series, an N^1.15 guide (issue 3's target) from each series' first point, and N log N and N^2
+guides; a single series also shows its two phases.
 Usage: bench/plot_scaling.py TABLE.md [TABLE.md ...] --out scaling.png"""
 import argparse, math, re
 
@@ -31,17 +33,23 @@ def main():
     p.add_argument("--out", default="bench/scaling.png")
     a = p.parse_args()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for path in a.tables:
-        nu, rows = rows_of(path)
-        if not rows:
-            continue
+    tables = [t for t in (rows_of(path) for path in a.tables) if t[1]]
+    for k, (nu, rows) in enumerate(tables):
         n = [r[0] for r in rows]
-        ax.loglog(n, [r[3] for r in rows], "o-", label=f"whole run, ν = {nu}")
-        if len(rows) > 1:
+        n0, t0 = rows[0][0], rows[0][3]
+        # Growth exponent of the whole run between the first and last sizes.
+        growth = math.log(rows[-1][3] / t0) / math.log(n[-1] / n0) if len(rows) > 1 else float("nan")
+        line, = ax.loglog(n, [r[3] for r in rows], "o-", label=f"whole run, ν = {nu} (N^{growth:.2f})")
+        if len(rows) < 2:
+            continue
+        if len(tables) == 1:  # one series: its phases too
             ax.loglog(n, [r[1] for r in rows], "s--", alpha=0.6, label=f"thermalize, ν = {nu}")
             ax.loglog(n, [r[2] for r in rows], "^--", alpha=0.6, label=f"aggregate, ν = {nu}")
-            n0, t0 = rows[0][0], rows[0][3]
-            ax.loglog(n, [t0 * (x / n0) * math.log(x) / math.log(n0) for x in n], "k:", label="∝ N log N")
+        # Guides from each series' smallest run: the N^1.15 target; N log N and N^2 once.
+        ax.loglog(n, [t0 * (x / n0) ** 1.15 for x in n], ":", color=line.get_color(), alpha=0.7,
+                  label="∝ N^1.15 (target), from each first point" if k == 0 else None)
+        if k == 0:
+            ax.loglog(n, [t0 * (x / n0) * math.log(x) / math.log(n0) for x in n], "k:", alpha=0.5, label="∝ N log N")
             ax.loglog(n, [t0 * (x / n0) ** 2 for x in n], "k-.", alpha=0.4, label="∝ N²")
     ax.set_xlabel("particles N")
     ax.set_ylabel("wall time [s]")

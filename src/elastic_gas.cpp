@@ -198,10 +198,11 @@ enum class EventKind : std::uint8_t { crossing, stale, collision };
 // run in parallel), and the events a strip runs in one round at most. The default (one strip
 // per thread) asks for more rows a strip: a round ends at the first event one row from an
 // edge, and with fewer rows a round is too short to pay for its barrier (N = 10^4 with 33
-// rows a strip: the gas 35-60 % slower on two threads than serial; at 57 rows a wash or a
-// gain, at 105 a gain; bench/RESULTS.md, "Strips by default from 48 rows").
+// rows a strip: the gas 35-60 % slower on two threads than serial; at 57 rows from a 15 %
+// gain to a 40 % loss as the VM's minutes went; at 88 and more a wash or a gain;
+// bench/RESULTS.md, "Strips by default from 64 rows").
 constexpr std::int64_t kMinStripRows = 8;
-constexpr std::int64_t kDefaultStripRows = 48;
+constexpr std::int64_t kDefaultStripRows = 64;
 constexpr std::uint32_t kMaxStrips = 64;
 constexpr std::size_t kRoundEvents = 2048;
 // Rows of a strip: next to another strip's; one row from such an edge (below or above); deeper.

@@ -143,7 +143,7 @@ std::string check_aggregation_time(const std::string& text) {
 void add_gas_strips(CLI::App* cmd, std::uint32_t& strips) {
   cmd->add_option("--gas-strips", strips,
                   "Elastic phase in this many strips of the box, run in parallel, each at least 8 rows of cells (0: "
-                  "one per thread, each at least 48 rows, so small boxes run serially; 1: serial). The run is the "
+                  "one per thread, each at least 64 rows, so small boxes run serially; 1: serial). The run is the "
                   "same for any value")
       ->default_val(0)
       ->check(CLI::Range(0u, 64u));
