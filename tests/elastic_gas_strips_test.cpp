@@ -188,5 +188,33 @@ TEST(ElasticGasStrips, FastChainsAcrossStripEdgesStayExact) {
   }
 }
 
+
+// The default (gas_strips 0) gives a strip to each thread only where each gets 64 rows of
+// cells (fewer rows make rounds too short to pay, bench/RESULTS.md); asked for, strips go
+// down to 8 rows. Cells are 1.5 mean spacings wide below nu = 0.15, one spacing above.
+TEST(ElasticGasStrips, DefaultStripsNeedSixtyFourRowsEach) {
+  const auto strips = [](std::size_t n, double nu, std::uint32_t asked, int threads) {
+    std::uint32_t got = 0;
+    tbb::task_arena arena(threads);
+    arena.execute([&] {
+      SimulationOptions options;
+      options.gas_strips = asked;
+      const ElasticGas gas(random_scene(n, nu, 1), options);
+      EXPECT_TRUE(gas.uses_cell_list());
+      got = gas.strip_runs().strips;
+    });
+    return got;
+  };
+  EXPECT_EQ(strips(10000, 0.0078, 0, 2), 1u);   // 66 rows
+  EXPECT_EQ(strips(10000, 0.0078, 2, 2), 2u);   // asked: 33 rows each
+  EXPECT_EQ(strips(10000, 0.0078, 8, 2), 8u);   // asked: 8 rows each, more strips than threads
+  EXPECT_EQ(strips(10000, 0.0078, 9, 2), 8u);   // never under 8 rows
+  EXPECT_EQ(strips(40000, 0.0078, 0, 2), 2u);   // 133 rows
+  EXPECT_EQ(strips(40000, 0.0078, 0, 8), 2u);   // 133 rows: two strips of 64, not eight
+  EXPECT_EQ(strips(40000, 0.0078, 0, 1), 1u);   // one thread: serial
+  EXPECT_EQ(strips(10000, 0.78, 0, 2), 1u);     // 100 rows
+  EXPECT_EQ(strips(19600, 0.78, 0, 4), 2u);     // 140 rows
+}
+
 }  // namespace
 }  // namespace fractal
