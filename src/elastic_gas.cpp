@@ -8,6 +8,7 @@
 // Disks in cells that are not neighbours are more than one cell side (> 1) apart.
 #include "fractal/elastic_gas.hpp"
 
+#include <tbb/global_control.h>
 #include <tbb/task_arena.h>
 #include <tbb/task_group.h>
 
@@ -194,6 +195,13 @@ void add_gas_counts(SimulationCounters& to, const SimulationCounters& c) {
 
 enum class EventKind : std::uint8_t { crossing, stale, collision };
 
+// Threads the strips may use: the task arena's, within the global limit (`--threads` sets
+// the limit, not the arena, and the arena alone reported the hardware's threads).
+int strip_threads() {
+  const std::size_t limit = tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
+  return static_cast<int>(std::min<std::size_t>(static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()), limit));
+}
+
 // Strips: rows of cells a strip has at least (its events that stay two rows from both edges
 // run in parallel), and the events a strip runs in one round at most. The default (one strip
 // per thread) asks for more rows a strip: a round ends at the first event one row from an
@@ -291,7 +299,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // thread, each at least kDefaultStripRows.
   void choose_strips() {
     const bool asked = options.gas_strips != 0;
-    std::int64_t wanted = asked ? options.gas_strips : tbb::this_task_arena::max_concurrency();
+    std::int64_t wanted = asked ? options.gas_strips : strip_threads();
     wanted = std::clamp<std::int64_t>(std::min<std::int64_t>(wanted, m / (asked ? kMinStripRows : kDefaultStripRows)), 1,
                                       kMaxStrips);
     strips = static_cast<std::uint32_t>(wanted);
@@ -816,7 +824,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   StopReason run_strips() {
     // Helpers for the rounds, as many as the task arena has threads beside this one. Each
     // spins between rounds; if one never starts, this thread runs its lanes.
-    const int helpers = std::min<int>(tbb::this_task_arena::max_concurrency(), static_cast<int>(strips)) - 1;
+    const int helpers = std::min<int>(strip_threads(), static_cast<int>(strips)) - 1;
     tbb::task_group group;
     helpers_stop.store(false, std::memory_order_release);
     round_started.store(0, std::memory_order_release);

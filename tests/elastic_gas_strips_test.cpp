@@ -3,9 +3,11 @@
 // the state, the counters), also where the run stops inside a round (the collision target,
 // max_events, a gas without collisions) and in scenes made to break a parallel gas.
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 #include <tbb/task_arena.h>
 
 #include <cstring>
+#include <optional>
 #include <string>
 
 #include "fractal/elastic_gas.hpp"
@@ -193,8 +195,11 @@ TEST(ElasticGasStrips, FastChainsAcrossStripEdgesStayExact) {
 // cells (fewer rows make rounds too short to pay, bench/RESULTS.md); asked for, strips go
 // down to 8 rows. Cells are 1.5 mean spacings wide below nu = 0.15, one spacing above.
 TEST(ElasticGasStrips, DefaultStripsNeedSixtyFourRowsEach) {
-  const auto strips = [](std::size_t n, double nu, std::uint32_t asked, int threads) {
+  // threads: the task arena's; limit: a global limit as `--threads` sets it (0: none).
+  const auto strips = [](std::size_t n, double nu, std::uint32_t asked, int threads, std::size_t limit = 0) {
     std::uint32_t got = 0;
+    std::optional<tbb::global_control> control;
+    if (limit != 0) control.emplace(tbb::global_control::max_allowed_parallelism, limit);
     tbb::task_arena arena(threads);
     arena.execute([&] {
       SimulationOptions options;
@@ -212,6 +217,8 @@ TEST(ElasticGasStrips, DefaultStripsNeedSixtyFourRowsEach) {
   EXPECT_EQ(strips(40000, 0.0078, 0, 2), 2u);   // 133 rows
   EXPECT_EQ(strips(40000, 0.0078, 0, 8), 2u);   // 133 rows: two strips of 64, not eight
   EXPECT_EQ(strips(40000, 0.0078, 0, 1), 1u);   // one thread: serial
+  EXPECT_EQ(strips(40000, 0.0078, 0, 2, 1), 1u);  // one thread by the global limit: serial
+  EXPECT_EQ(strips(40000, 0.0078, 0, 2, 2), 2u);
   EXPECT_EQ(strips(10000, 0.78, 0, 2), 1u);     // 100 rows
   EXPECT_EQ(strips(19600, 0.78, 0, 4), 2u);     // 140 rows
 }
