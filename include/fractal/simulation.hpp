@@ -79,8 +79,8 @@ struct Progress {
 struct SimulationOptions {
   bool log_merges = false;
   // The elastic gas in strips of cell rows, run in parallel, each at least 8 rows (0: one
-  // strip per thread of the task arena, each at least 64 rows; 1: serial). Any number of
-  // strips gives the same run, bit for bit.
+  // strip per thread, counting the task arena's threads within oneTBB's global limit, each
+  // at least 64 rows; 1: serial). Any number of strips gives the same run, bit for bit.
   std::uint32_t gas_strips = 0;
   std::uint64_t max_events = UINT64_MAX;
   // The phase stops before the first event later than this time; the state is then
