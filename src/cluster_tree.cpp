@@ -101,10 +101,13 @@ std::uint32_t ClusterForest::rebuild(std::uint32_t root) {
   if (root == kNull || is_leaf(root)) return root;
   if (nodes_[root].parent != kNull) throw std::logic_error("ClusterForest::rebuild: not a root");
   // Lists of the cluster's size, freed when done (a rebuild is rare; the peak memory is not).
-  std::vector<std::uint32_t> leaves, ids;
-  walk(*this, root, stack_, [&](std::uint32_t leaf) { leaves.push_back(leaf); }, [](std::uint32_t) {});
-  ids.reserve(leaves.size() - 1);
-  walk(*this, root, stack_, [](std::uint32_t) {}, [&](std::uint32_t node) { ids.push_back(node); });
+  // The leaves' centres are copied next to their ids, so that the median splits read one
+  // array in order instead of a node of the pool for every leaf at every level (a random
+  // access each: the rebuilds took 13-17 % of an N = 10^6 aggregation).
+  std::vector<LeafCentre> leaves;
+  std::vector<std::uint32_t> ids;
+  walk(*this, root, stack_, [&](std::uint32_t leaf) { leaves.push_back({nodes_[leaf].centre, leaf}); },
+       [&](std::uint32_t node) { ids.push_back(node); });
   std::sort(ids.begin(), ids.end());
   std::size_t next_id = 0;
   return build(leaves.data(), leaves.size(), kNull, ids, next_id);
@@ -112,24 +115,24 @@ std::uint32_t ClusterForest::rebuild(std::uint32_t root) {
 
 // The subtree over leaves[0, count), under `parent`: its root takes the next id, then the
 // first half's subtree, then the second's (pre-order).
-std::uint32_t ClusterForest::build(std::uint32_t* leaves, std::size_t count, std::uint32_t parent,
+std::uint32_t ClusterForest::build(LeafCentre* leaves, std::size_t count, std::uint32_t parent,
                                    const std::vector<std::uint32_t>& ids, std::size_t& next_id) {
   if (count == 1) {
-    nodes_[leaves[0]].parent = parent;
-    return leaves[0];
+    nodes_[leaves[0].leaf].parent = parent;
+    return leaves[0].leaf;
   }
   const std::uint32_t node = ids[next_id++];
-  Vec2 lo = nodes_[leaves[0]].centre, hi = lo;
+  Vec2 lo = leaves[0].centre, hi = lo;
   for (std::size_t k = 1; k < count; ++k) {
-    const Vec2 c = nodes_[leaves[k]].centre;
+    const Vec2 c = leaves[k].centre;
     lo = lo.cwiseMin(c);
     hi = hi.cwiseMax(c);
   }
   const int axis = hi.x() - lo.x() >= hi.y() - lo.y() ? 0 : 1;
   const std::size_t half = count / 2;
-  std::nth_element(leaves, leaves + half, leaves + count, [&](std::uint32_t a, std::uint32_t b) {
-    const double ka = nodes_[a].centre[axis], kb = nodes_[b].centre[axis];
-    return ka != kb ? ka < kb : a < b;
+  std::nth_element(leaves, leaves + half, leaves + count, [axis](const LeafCentre& a, const LeafCentre& b) {
+    const double ka = a.centre[axis], kb = b.centre[axis];
+    return ka != kb ? ka < kb : a.leaf < b.leaf;
   });
   const std::uint32_t first = build(leaves, half, node, ids, next_id);
   const std::uint32_t second = build(leaves + half, count - half, node, ids, next_id);

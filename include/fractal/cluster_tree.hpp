@@ -72,7 +72,12 @@ class ClusterForest {
   void insert_leaf(std::uint32_t& root, std::uint32_t leaf);
   std::uint32_t balance(std::uint32_t node, std::uint32_t& root);
   void refit(std::uint32_t node);
-  std::uint32_t build(std::uint32_t* leaves, std::size_t count, std::uint32_t parent,
+  // A leaf's centre next to its id, what a rebuild's median splits read.
+  struct LeafCentre {
+    PackedVec2 centre;
+    std::uint32_t leaf;
+  };
+  std::uint32_t build(LeafCentre* leaves, std::size_t count, std::uint32_t parent,
                       const std::vector<std::uint32_t>& ids, std::size_t& next_id);
 
   std::size_t leaf_count_;
