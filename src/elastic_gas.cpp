@@ -202,10 +202,11 @@ int strip_threads() {
   return static_cast<int>(std::min<std::size_t>(static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()), limit));
 }
 
-// Strips: rows of cells a strip has at least (its events that stay two rows from both edges
-// run in parallel), and the events a strip runs in one round at most. The default (one strip
-// per thread) asks for more rows a strip: a round ends at the first event one row from an
-// edge, and with fewer rows a round is too short to pay for its barrier (N = 10^4 with 33
+// Strips: rows of cells a strip has at least (its events run in parallel but in its top row
+// and where they leave its rows), and the events a strip runs in one round at most. The
+// default (one strip per thread) asks for more rows a strip: a round ends at the first event
+// any strip leaves to the serial loop, and with fewer rows a round is too short to pay for
+// its barrier (N = 10^4 with 33
 // rows a strip: the gas 35-60 % slower on two threads than serial; at 57 rows from a 15 %
 // gain to a 40 % loss as the VM's minutes went; at 88 and more a wash or a gain;
 // bench/RESULTS.md, "Strips by default from 64 rows").
@@ -213,8 +214,9 @@ constexpr std::int64_t kMinStripRows = 8;
 constexpr std::int64_t kDefaultStripRows = 64;
 constexpr std::uint32_t kMaxStrips = 64;
 constexpr std::size_t kRoundEvents = 2048;
-// Rows of a strip: next to another strip's; one row from such an edge (below or above); deeper.
-constexpr std::uint8_t kEdgeRow = 0, kNearBottom = 1, kNearTop = 2, kDeepRow = 3;
+// Rows of a strip (see choose_strips): its top row; its bottom row; the row below the top
+// one; the others.
+constexpr std::uint8_t kTopRow = 0, kBottomRow = 1, kNearTop = 2, kDeepRow = 3;
 
 template <std::uint32_t kSlots>
 struct CellGasOf final : ElasticGas::CellGas {
@@ -312,10 +314,18 @@ struct CellGasOf final : ElasticGas::CellGas {
       const std::int64_t lo = m * s / strips, hi = m * (s + 1) / strips;
       for (std::int64_t r = lo; r < hi; ++r) {
         strip_of_row[r] = static_cast<std::uint8_t>(s);
-        // An event of a particle in row r reads and writes rows r - 1 .. r + 1, and one more
-        // towards where it goes when it crosses into the next row (the row beyond) or when
-        // its collision's anchor lands in the next row by round-off.
-        row_kind[r] = r == lo || r + 1 == hi ? kEdgeRow : r == lo + 1 ? kNearBottom : r + 2 == hi ? kNearTop : kDeepRow;
+        // An event of a particle in row r reads rows r - 1 .. r + 1 and writes row r, and one
+        // row more towards where it goes when it crosses into the next row (it reads the row
+        // beyond and writes the row it enters) or when its collision's anchor lands in the
+        // next row by round-off. Of the two rows that face each other across an edge
+        // between strips, the lower strip's top row is frozen in a round (none of its
+        // events runs there, and none runs that writes it: the row below crosses into it
+        // only serially), so the upper strip's bottom row runs its events, which read the
+        // frozen row and write their own, which nothing else reads in the round. Only a
+        // crossing down out of the bottom row, or a collision that moves its anchor there,
+        // is left to the serial loop. (Until the eighteenth session both facing rows were
+        // frozen, and the rows next to them half: rounds ended about 1.6 times as often.)
+        row_kind[r] = r + 1 == hi ? kTopRow : r == lo ? kBottomRow : r + 2 == hi ? kNearTop : kDeepRow;
       }
       lanes[s].strip = s;
       lanes[s].speculative = true;
@@ -567,8 +577,9 @@ struct CellGasOf final : ElasticGas::CellGas {
     queues[s].update(e, disks[p].cell);
   }
 
-  // Whether strip s may run e on its own: everything e reads or writes lies in rows of s
-  // and belongs to particles that s holds.
+  // Whether strip s may run e on its own: everything e writes lies in rows of s and belongs
+  // to particles that s holds, and everything it reads lies there too or in the frozen top
+  // row of the strip below.
   bool interior(const Entry& e, std::uint32_t s) const {
     const Disk& a = disks[e.owner];
     if (e.partner == kNone) {
@@ -576,21 +587,22 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (q != kNone && holder[q] != s) return false;
       const std::uint8_t k = row_kind[wrapped(a.iy)];
       if (k == kDeepRow) return true;
-      if (k == kEdgeRow) return false;
-      // One row from an edge: a crossing along x, or along y away from that edge (as cross()
-      // decides it).
+      if (k == kTopRow) return false;
+      // The bottom row and the one below the top row: a crossing along x, or along y away
+      // from the strip's bottom edge or from its frozen top row (as cross() decides it).
       if (crossing_x(a) <= crossing_y(a)) return true;
-      return (a.velocity.y() > 0.0) == (k == kNearBottom);
+      return (a.velocity.y() > 0.0) == (k == kBottomRow);
     }
     return holder[e.partner] == s && settled_row(a, e.time) && settled_row(disks[e.partner], e.time);
   }
   // A collision's particle (or a stale event's owner) reads rows r - 1 .. r + 1 of the row r
-  // its anchor at time t lies in: inside its strip when r is its row now, one row from an edge.
+  // its anchor at time t lies in and writes row r: what strip s may, when r is its row now,
+  // in the bottom row and the one below the top row.
   bool settled_row(const Disk& d, double t) const {
     const std::uint32_t r = wrapped(d.iy);
     const std::uint8_t k = row_kind[r];
     if (k == kDeepRow) return true;
-    if (k == kEdgeRow) return false;
+    if (k == kTopRow) return false;
     return static_cast<std::uint32_t>(cell_coordinate(wrap(d.anchor.y() + d.velocity.y() * (t - d.anchor_time), box))) == r;
   }
 
