@@ -206,10 +206,10 @@ int strip_threads() {
 // and where they leave its rows), and the events a strip runs in one round at most. The
 // default (one strip per thread) asks for more rows a strip: a round ends at the first event
 // any strip leaves to the serial loop, and with fewer rows a round is too short to pay for
-// its barrier (N = 10^4 with 33
-// rows a strip: the gas 35-60 % slower on two threads than serial; at 57 rows from a 15 %
-// gain to a 40 % loss as the VM's minutes went; at 88 and more a wash or a gain;
-// bench/RESULTS.md, "Strips by default from 64 rows").
+// its barrier (N = 10^4 with 33 rows a strip: the gas 35-60 % slower on two threads than
+// serial; at 57 rows from a 15 % gain to a 40 % loss as the VM's minutes went; at 88 and more
+// a wash or a gain; bench/RESULTS.md, "Strips by default from 64 rows", measured while both
+// rows at an edge were frozen).
 constexpr std::int64_t kMinStripRows = 8;
 constexpr std::int64_t kDefaultStripRows = 64;
 constexpr std::uint32_t kMaxStrips = 64;
@@ -321,9 +321,10 @@ struct CellGasOf final : ElasticGas::CellGas {
         // between strips, the lower strip's top row is frozen in a round (none of its
         // events runs there, and none runs that writes it: the row below crosses into it
         // only serially), so the upper strip's bottom row runs its events, which read the
-        // frozen row and write their own, which nothing else reads in the round. Only a
-        // crossing down out of the bottom row, or a collision that moves its anchor there,
-        // is left to the serial loop. (Until the eighteenth session both facing rows were
+        // frozen row and write their own, which nothing else reads in the round. Of the
+        // bottom row's events only a crossing down out of the strip, a collision that moves
+        // an anchor out of its row and an event with another strip's particle are left to
+        // the serial loop (interior()). (Until the eighteenth session both facing rows were
         // frozen, and the rows next to them half: rounds ended about 1.6 times as often.)
         row_kind[r] = r + 1 == hi ? kTopRow : r == lo ? kBottomRow : r + 2 == hi ? kNearTop : kDeepRow;
       }
