@@ -835,7 +835,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // Events a strip ran past that point are undone. The serial loop then runs the earliest
   // event (and the next ones while they are not interior), and the next round begins.
   StopReason run_strips() {
-    // Helpers for the rounds, as many as the task arena has threads beside this one. Each
+    // Helpers for the rounds, as many as strip_threads() counts beside this one. Each
     // spins between rounds; if one never starts, this thread runs its lanes.
     const int helpers = std::min<int>(strip_threads(), static_cast<int>(strips)) - 1;
     tbb::task_group group;
