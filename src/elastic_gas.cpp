@@ -26,6 +26,7 @@
 #include <thread>
 
 #include "fractal/archive.hpp"
+#include "fractal/contact_filter.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/particle_event_calendar.hpp"
 #include "fractal/release_pages.hpp"
@@ -503,24 +504,70 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // --- prediction ----------------------------------------------------------------------
 
+  // Five-slot cells send their slots through may_touch() first, and only those that pass
+  // through contact(): in a gas below kDenseFraction a few per cent pass, and the branches of
+  // contact_time() mispredicted for about every other candidate (the gas 8-12 % faster at
+  // N = 10^6). In the two-slot cells of a dense gas most pass, and the filter made the
+  // nu = 0.78 gas 17 % slower (bench/RESULTS.md, "Candidates filtered two at a time").
+  static constexpr bool kFiltered = kSlots > 2;
+  // The slots of cell c whose particles may touch a particle at x with velocity va now, as
+  // bits, two slots at a time (may_contact: the relative position and velocity made as
+  // contact() makes them). A slot whose nearest image is not the plain difference is kept.
+  [[gnu::always_inline]] inline std::uint32_t may_touch(const Cell& c, double now, const Vec2& x, const Vec2& va) const {
+    std::uint32_t keep = 0;
+    for (std::uint32_t s = 0; s < c.count; s += 2) {
+      const Path& p = c.slot[s];
+      const Path& q = c.slot[s + 1 < c.count ? s + 1 : s];
+      const Lanes2 dt = now - Lanes2{p.anchor_time, q.anchor_time};
+      const Lanes2 vx{p.velocity.x(), q.velocity.x()}, vy{p.velocity.y(), q.velocity.y()};
+      const Lanes2 rx = (Lanes2{p.anchor.x(), q.anchor.x()} + vx * dt) - x.x();
+      const Lanes2 ry = (Lanes2{p.anchor.y(), q.anchor.y()} + vy * dt) - x.y();
+      const Mask2 plain = (rx <= half_box) & (rx >= -half_box) & (ry <= half_box) & (ry >= -half_box);
+      const std::uint32_t wrapped_lanes = (plain[0] == 0 ? 1u : 0u) | (plain[1] == 0 ? 2u : 0u);
+      keep |= (may_contact(rx, ry, vx - va.x(), vy - va.y()) | wrapped_lanes) << s;
+    }
+    return keep & ((1u << c.count) - 1u);
+  }
+
   // Offers every particle of the given cells to i's best contact. The cells' blocks (the
   // lines that hold the count and the first three slots) are fetched together before any is
   // read: at N = 10^6 each is a DRAM access. kListsSelf: the cells include i's own, so that
-  // i itself is listed and skipped (the row beyond a crossing never does).
+  // i itself is listed (once) and skipped (the row beyond a crossing never does).
   template <bool kListsSelf, std::size_t kCells>
   void offer_cells(Lane& w, std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
     for (std::size_t k = 0; k < kCells; ++k) prefetch_cell(near[k]);
     std::uint64_t candidates = 0;
     const double now = w.now;
-    for (std::size_t k = 0; k < kCells; ++k) {
-      for_each_in_cell(cells[near[k]], [&](const Path& b) {
-        if (kListsSelf && b.particle == i) return;
-        ++candidates;
-        const double t = contact(now, i, x, b);
-        if (t == kNever) return;
-        if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
-      });
+    const auto offer = [&](const Path& b) {
+      if (kListsSelf && b.particle == i) return;
+      const double t = contact(now, i, x, b);
+      if (t == kNever) return;
+      if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
+    };
+    if constexpr (!kFiltered) {
+      for (std::size_t k = 0; k < kCells; ++k) {
+        for_each_in_cell(cells[near[k]], [&](const Path& b) {
+          ++candidates;
+          offer(b);
+        });
+      }
+    } else {
+      const Vec2 va = disks[i].velocity;
+      for (std::size_t k = 0; k < kCells; ++k) {
+        const Cell& c = cells[near[k]];
+        candidates += c.count;
+        std::uint32_t pass = may_touch(c, now, x, va);
+        while (pass != 0) {
+          offer(c.slot[__builtin_ctz(pass)]);
+          pass &= pass - 1;
+        }
+        for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) {
+          ++candidates;
+          offer(path_of(q));
+        }
+      }
     }
+    if (kListsSelf) --candidates;
     w.counters->candidate_pairs += candidates;
   }
 

@@ -10,6 +10,7 @@ set(FRACTAL_UNIT_TESTS
   broad_phase_test
   checkpoint_test
   cluster_tree_test
+  contact_filter_test
   contact_time_test
   elastic_gas_test
   elastic_gas_strips_test
