@@ -613,7 +613,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::always_inline]] inline void schedule(Lane& w, std::uint32_t p) {
     const Entry e = event_of(w.now, p);
     if (strips == 1) {
-      queues[0].update(e, disks[p].cell);
+      queues[0].update(e, hint_of(e, disks[p]));
       return;
     }
     const std::uint32_t s = strip_of(p);
@@ -622,7 +622,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       queues[holder[p]].update(Entry{kNever, p, kNone});
       holder[p] = static_cast<std::uint8_t>(s);
     }
-    queues[s].update(e, disks[p].cell);
+    queues[s].update(e, hint_of(e, disks[p]));
   }
 
   // Whether strip s may run e on its own: everything e writes lies in rows of s and belongs
@@ -799,10 +799,39 @@ struct CellGasOf final : ElasticGas::CellGas {
       __builtin_prefetch(block + line);
     }
   }
-  // The cell an event's hint names: the cell its owner was in when the event was made,
-  // which a crossing leaves (any value is safe: a prefetch reads nothing).
+  // The hint an event carries in the calendar, for prefetch_for() to fetch what the event
+  // reads without reading its owner's disk first: the owner's cell coordinates (wrapped) and,
+  // for a crossing, the side it leaves through (as cross() will decide it from the same
+  // path). Bits 0-2: the side (0 none, 1 +x, 2 -x, 3 +y, 4 -y); bits 3-16 and 17-30: the
+  // cell's column and row. Boxes of more than 2^14 cells a side carry none.
+  static constexpr std::uint32_t kNoHint = UINT32_MAX;
+  std::uint32_t hint_of(const Entry& e, const Disk& d) const {
+    if (m > (std::int64_t{1} << 14)) return kNoHint;
+    std::uint32_t side = 0;
+    if (e.partner == kNone && e.time != kNever) {
+      side = crossing_x(d) <= crossing_y(d) ? (d.velocity.x() > 0.0 ? 1 : 2) : (d.velocity.y() > 0.0 ? 3 : 4);
+    }
+    return (wrapped(d.iy) << 17) | (wrapped(d.ix) << 3) | side;
+  }
+  // The owner's cell that a hint names (a calendar's hint of 0 names cell (0, 0): any value
+  // is safe, a prefetch reads nothing).
   [[gnu::always_inline]] inline void prefetch_hinted_cell(std::uint32_t hint) const {
-    if (hint < cells.size()) __builtin_prefetch(&cells[hint]);
+    if (hint != kNoHint) __builtin_prefetch(&cells[cell_index((hint >> 3) & 0x3fff, hint >> 17)]);
+  }
+  // What a hinted crossing reads: the cell it leaves, the one it enters and the row beyond;
+  // for another event its owner's cell.
+  [[gnu::always_inline]] inline void prefetch_hinted(std::uint32_t hint) const {
+    if (hint == kNoHint) return;
+    const std::int64_t x = (hint >> 3) & 0x3fff, y = hint >> 17;
+    const std::uint32_t side = hint & 7;
+    if (side == 0 || side > 4) {
+      __builtin_prefetch(&cells[cell_index(x, y)]);
+      return;
+    }
+    const std::int64_t sx = side == 1 ? 1 : side == 2 ? -1 : 0, sy = side == 3 ? 1 : side == 4 ? -1 : 0;
+    prefetch_cell(cell_index(x, y));
+    prefetch_cell(cell_index(x + sx, y + sy));
+    for (std::int64_t k = -1; k <= 1; ++k) prefetch_cell(cell_index(x + 2 * sx + k * sy, y + 2 * sy + k * sx));
   }
   // The union of two neighbourhoods (two colliding particles' share four to six cells):
   // fetched once, so that a collision asks for 12 to 14 cells' lines instead of 18.
@@ -826,7 +855,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (const Entry* next = queue.runner_up()) {
       __builtin_prefetch(&disks[next->owner]);
       __builtin_prefetch(&best[next->owner]);
-      prefetch_hinted_cell(queue.runner_up_hint());
+      prefetch_hinted(queue.runner_up_hint());
     }
   }
 
