@@ -472,6 +472,10 @@ struct CellGasOf final : ElasticGas::CellGas {
     return kNever;
   }
 
+  // Whether the path leaves its cell through a vertical side (else a horizontal one): what
+  // cross() follows, and what interior() and an event's hint decide by.
+  bool crosses_along_x(const Disk& d) const { return crossing_x(d) <= crossing_y(d); }
+
   // The nearest image of a displacement between two paths: a neighbour is less than half
   // a box away, and a path runs at most a few boxes from its anchor, so a step or two of
   // L does it (cheaper than std::nearbyint, a library call on baseline x86-64).
@@ -505,10 +509,11 @@ struct CellGasOf final : ElasticGas::CellGas {
   // --- prediction ----------------------------------------------------------------------
 
   // Five-slot cells send their slots through may_touch() first, and only those that pass
-  // through contact(): in a gas below kDenseFraction a few per cent pass, and the branches of
-  // contact_time() mispredicted for about every other candidate (the gas 8-12 % faster at
-  // N = 10^6). In the two-slot cells of a dense gas most pass, and the filter made the
-  // nu = 0.78 gas 17 % slower (bench/RESULTS.md, "Candidates filtered two at a time").
+  // through contact(): below kDenseFraction most candidates are too far apart to touch, and
+  // the branches of contact_time() mispredicted for about every other one (the one-thread gas
+  // 7-13 % faster at N = 10^6). In the two-slot cells of a dense gas most pass, and the
+  // filter made the nu = 0.78 gas 17 % slower (bench/RESULTS.md, "Candidates filtered two at
+  // a time").
   static constexpr bool kFiltered = kSlots > 2;
   // The slots of cell c whose particles may touch a particle at x with velocity va now, as
   // bits, two slots at a time (may_contact: the relative position and velocity made as
@@ -638,7 +643,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (k == kTopRow) return false;
       // The bottom row and the one below the top row: a crossing along x, or along y away
       // from the strip's bottom edge or from its frozen top row (as cross() decides it).
-      if (crossing_x(a) <= crossing_y(a)) return true;
+      if (crosses_along_x(a)) return true;
       return (a.velocity.y() > 0.0) == (k == kBottomRow);
     }
     return holder[e.partner] == s && settled_row(a, e.time) && settled_row(disks[e.partner], e.time);
@@ -695,7 +700,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     save_disk(w, i);
     save_best(w, i);
     Disk& d = disks[i];
-    const bool along_x = crossing_x(d) <= crossing_y(d);
+    const bool along_x = crosses_along_x(d);
     const int step = (along_x ? d.velocity.x() : d.velocity.y()) > 0.0 ? 1 : -1;
     const std::int32_t ix = along_x ? d.ix + step : d.ix, iy = along_x ? d.iy : d.iy + step;
     const std::uint32_t entered = cell_index(ix, iy);
@@ -809,7 +814,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (m > (std::int64_t{1} << 14)) return kNoHint;
     std::uint32_t side = 0;
     if (e.partner == kNone && e.time != kNever) {
-      side = crossing_x(d) <= crossing_y(d) ? (d.velocity.x() > 0.0 ? 1 : 2) : (d.velocity.y() > 0.0 ? 3 : 4);
+      side = crosses_along_x(d) ? (d.velocity.x() > 0.0 ? 1 : 2) : (d.velocity.y() > 0.0 ? 3 : 4);
     }
     return (wrapped(d.iy) << 17) | (wrapped(d.ix) << 3) | side;
   }

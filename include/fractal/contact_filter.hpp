@@ -2,8 +2,9 @@
 // data-dependent branch: contact_time()'s two kNever exits (receding; a path that misses)
 // computed with the same operations in the same order, so that a pair left out is exactly
 // one for which contact_time() gives kNever. A gas prediction tests its candidates in pairs
-// with it and calls contact_time() only for those that pass (a few per cent in a dilute gas),
-// instead of taking a mispredicted branch for about every other candidate.
+// with it and calls contact_time() only for those that pass (in a dilute gas, the few that
+// approach on paths that come within a diameter), instead of taking a mispredicted branch for
+// about every other candidate.
 #pragma once
 
 #include <cstdint>
