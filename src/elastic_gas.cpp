@@ -826,13 +826,12 @@ struct CellGasOf final : ElasticGas::CellGas {
   // What a hinted crossing reads: the cell it leaves, the one it enters and the row beyond;
   // for another event its owner's cell.
   [[gnu::always_inline]] inline void prefetch_hinted(std::uint32_t hint) const {
-    if (hint == kNoHint) return;
-    const std::int64_t x = (hint >> 3) & 0x3fff, y = hint >> 17;
     const std::uint32_t side = hint & 7;
-    if (side == 0 || side > 4) {
-      __builtin_prefetch(&cells[cell_index(x, y)]);
+    if (hint == kNoHint || side == 0) {
+      prefetch_hinted_cell(hint);
       return;
     }
+    const std::int64_t x = (hint >> 3) & 0x3fff, y = hint >> 17;
     const std::int64_t sx = side == 1 ? 1 : side == 2 ? -1 : 0, sy = side == 3 ? 1 : side == 4 ? -1 : 0;
     prefetch_cell(cell_index(x, y));
     prefetch_cell(cell_index(x + sx, y + sy));
