@@ -475,6 +475,16 @@ struct CellGasOf final : ElasticGas::CellGas {
   // Whether the path leaves its cell through a vertical side (else a horizontal one): what
   // cross() follows, and what interior() and an event's hint decide by.
   bool crosses_along_x(const Disk& d) const { return crossing_x(d) <= crossing_y(d); }
+  // The direction of that crossing along its axis: +1 or -1.
+  int crossing_step(const Disk& d, bool along_x) const {
+    return (along_x ? d.velocity.x() : d.velocity.y()) > 0.0 ? 1 : -1;
+  }
+  // The row of three cells past cell (ix, iy) that a crossing entering it newly neighbours.
+  void row_beyond(std::int64_t ix, std::int64_t iy, bool along_x, int step, std::uint32_t (&beyond)[3]) const {
+    for (std::int64_t k = -1; k <= 1; ++k) {
+      beyond[k + 1] = along_x ? cell_index(ix + step, iy + k) : cell_index(ix + k, iy + step);
+    }
+  }
 
   // The nearest image of a displacement between two paths: a neighbour is less than half
   // a box away, and a path runs at most a few boxes from its anchor, so a step or two of
@@ -701,13 +711,11 @@ struct CellGasOf final : ElasticGas::CellGas {
     save_best(w, i);
     Disk& d = disks[i];
     const bool along_x = crosses_along_x(d);
-    const int step = (along_x ? d.velocity.x() : d.velocity.y()) > 0.0 ? 1 : -1;
+    const int step = crossing_step(d, along_x);
     const std::int32_t ix = along_x ? d.ix + step : d.ix, iy = along_x ? d.iy : d.iy + step;
     const std::uint32_t entered = cell_index(ix, iy);
-    std::uint32_t beyond[3];  // the row of cells past the one it enters
-    for (std::int64_t k = -1; k <= 1; ++k) {
-      beyond[k + 1] = along_x ? cell_index(ix + step, iy + k) : cell_index(ix + k, iy + step);
-    }
+    std::uint32_t beyond[3];
+    row_beyond(ix, iy, along_x, step, beyond);
     // The five cells this crossing reads, fetched together: read one after another (the one
     // it leaves, the one it enters, the row beyond) they were three DRAM round trips.
     prefetch_cell(d.cell);
@@ -814,7 +822,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (m > (std::int64_t{1} << 14)) return kNoHint;
     std::uint32_t side = 0;
     if (e.partner == kNone && e.time != kNever) {
-      side = crosses_along_x(d) ? (d.velocity.x() > 0.0 ? 1 : 2) : (d.velocity.y() > 0.0 ? 3 : 4);
+      const bool along_x = crosses_along_x(d);
+      side = (along_x ? 1 : 3) + (crossing_step(d, along_x) > 0 ? 0 : 1);
     }
     return (wrapped(d.iy) << 17) | (wrapped(d.ix) << 3) | side;
   }
@@ -832,10 +841,14 @@ struct CellGasOf final : ElasticGas::CellGas {
       return;
     }
     const std::int64_t x = (hint >> 3) & 0x3fff, y = hint >> 17;
-    const std::int64_t sx = side == 1 ? 1 : side == 2 ? -1 : 0, sy = side == 3 ? 1 : side == 4 ? -1 : 0;
+    const bool along_x = side <= 2;
+    const int step = side % 2 == 1 ? 1 : -1;
+    const std::int64_t ix = along_x ? x + step : x, iy = along_x ? y : y + step;
+    std::uint32_t beyond[3];
+    row_beyond(ix, iy, along_x, step, beyond);
     prefetch_cell(cell_index(x, y));
-    prefetch_cell(cell_index(x + sx, y + sy));
-    for (std::int64_t k = -1; k <= 1; ++k) prefetch_cell(cell_index(x + 2 * sx + k * sy, y + 2 * sy + k * sx));
+    prefetch_cell(cell_index(ix, iy));
+    for (const std::uint32_t c : beyond) prefetch_cell(c);
   }
   // The union of two neighbourhoods (two colliding particles' share four to six cells):
   // fetched once, so that a collision asks for 12 to 14 cells' lines instead of 18.
