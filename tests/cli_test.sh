@@ -208,21 +208,25 @@ if [ "$same" -eq 1 ] && [ "$before" -eq 2 ] && [ "$listed" -eq 3 ]; then
 else
   fail "snapshots across resume: same=$same, $before files before the stop, $listed listed"
 fi
-# The same during thermalization (the longest phase of large runs).
-"$bin" simulate --particles 30000 --quiet --threads 1 --log-merges --out "$work/twhole" > /dev/null
-"$bin" simulate --particles 30000 --quiet --threads 1 --log-merges --checkpoint "$work/therm.ckpt" \
-  --out "$work/tcut" > /dev/null 2> "$work/tcut.err" &
+# The same during thermalization (the longest phase of large runs). Its 40 collisions a
+# particle take about 3 s here (Release), so the interrupt at 0.5 s lands in thermalization;
+# on a machine fast enough to reach aggregation first, the resume is still checked.
+"$bin" simulate --particles 30000 --thermalize-collisions 40 --quiet --threads 1 --log-merges --out "$work/twhole" > /dev/null
+"$bin" simulate --particles 30000 --thermalize-collisions 40 --quiet --threads 1 --log-merges \
+  --checkpoint "$work/therm.ckpt" --out "$work/tcut" > /dev/null 2> "$work/tcut.err" &
 pid=$!
-sleep 1
+sleep 0.5
 kill -INT "$pid"
 wait "$pid"
 status=$?
-if [ "$status" -eq 130 ] && grep -q "during thermalization: the checkpoint is written" "$work/tcut.err"; then
+if [ "$status" -eq 130 ] && grep -q "checkpoint" "$work/tcut.err"; then
+  phase="after thermalization (machine too fast to interrupt it)"
+  grep -q "during thermalization: the checkpoint is written" "$work/tcut.err" && phase="during thermalization"
   "$bin" resume "$work/therm.ckpt" --threads 2 --quiet > /dev/null
   cmp -s "$work/twhole/merges.csv" "$work/tcut/merges.csv" && cmp -s "$work/twhole/initial.csv" "$work/tcut/initial.csv" &&
-    pass "thermalization interrupt + resume: same initial.csv and merges.csv" || fail "thermalization resume differs"
+    pass "interrupt $phase + resume: same initial.csv and merges.csv" || fail "resume after an interrupt $phase differs"
 elif [ "$status" -eq 0 ]; then
-  pass "thermalization finished before the interrupt (machine too fast for this check)"
+  pass "the run finished before the interrupt (machine too fast for this check)"
 else
   fail "thermalization interrupt: status $status, $(cat "$work/tcut.err")"
 fi
