@@ -46,7 +46,7 @@ target_link_libraries(fractal_engine PUBLIC Eigen3::Eigen TBB::tbb PRIVATE PkgCo
 target_compile_definitions(fractal_engine PUBLIC FRACTAL_VERSION="${PROJECT_VERSION}" EIGEN_DONT_PARALLELIZE)
 
 add_executable(fractal-ed src/cli/main.cpp src/cli/simulate_command.cpp src/cli/speedup_command.cpp
-  src/cli/analyze_command.cpp src/cli/observables.cpp)
+  src/cli/analyze_command.cpp src/cli/observables.cpp src/cli/huge_pages.cpp)
 target_compile_definitions(fractal-ed PRIVATE FRACTAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(fractal-ed PRIVATE fractal::engine CLI11::CLI11 nlohmann_json::nlohmann_json)
 

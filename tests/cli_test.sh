@@ -65,6 +65,19 @@ h1=$(python3 -c "import json;print(json.load(open('$work/run/summary.json'))['st
 h2=$(python3 -c "import json;print(json.load(open('$work/again/summary.json'))['state_hash'])")
 [ "$h1" = "$h2" ] && pass "--initial reproduces the hash" || fail "hash differs"
 
+# Huge pages: on by default (summary.json says so), off with FRACTAL_HUGE_PAGES=0 or when the
+# caller's GLIBC_TUNABLES sets glibc.malloc.hugetlb itself; the same outputs either way.
+"$bin" simulate --particles 3000 --quiet --log-merges --out "$work/pages_on" > /dev/null
+FRACTAL_HUGE_PAGES=0 "$bin" simulate --particles 3000 --quiet --log-merges --out "$work/pages_off" > /dev/null
+GLIBC_TUNABLES=glibc.malloc.hugetlb=0 "$bin" simulate --particles 3000 --quiet --log-merges --out "$work/pages_own" > /dev/null
+pages() { python3 -c "import json;print(json.load(open('$work/$1/summary.json'))['huge_pages'])"; }
+[ "$(pages pages_on)" = True ] && [ "$(pages pages_off)" = False ] && [ "$(pages pages_own)" = False ] &&
+  pass "huge pages by default, off with FRACTAL_HUGE_PAGES=0 or the caller's GLIBC_TUNABLES" ||
+  fail "huge pages: default $(pages pages_on), FRACTAL_HUGE_PAGES=0 $(pages pages_off), own tunable $(pages pages_own)"
+cmp -s "$work/pages_on/merges.csv" "$work/pages_off/merges.csv" && cmp -s "$work/pages_on/final.csv" "$work/pages_off/final.csv" &&
+  pass "huge pages change no output" || fail "huge pages change the outputs"
+FRACTAL_HUGE_PAGES=yes expect_error "bad FRACTAL_HUGE_PAGES" simulate --particles 100 --out "$work/e"
+
 # Bad input: status 2 and one line on stderr.
 printf 'x,y,vx,vy\n1,1,0,0\n1,nan,0,0\n' > "$work/nan.csv"
 printf 'x,y,vx\n1,1,0\n' > "$work/nocol.csv"

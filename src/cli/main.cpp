@@ -11,10 +11,12 @@
 #include <csignal>
 #include <cstdio>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "analyze_command.hpp"
+#include "huge_pages.hpp"
 #include "fractal/initial_state.hpp"
 #include "observables.hpp"
 #include "simulate_command.hpp"
@@ -233,11 +235,21 @@ struct SceneFlags {
 }  // namespace
 
 int main(int argc, char** argv) {
+  try {
+    fractal::cli::restart_with_huge_pages(argv);
+  } catch (const std::invalid_argument& e) {
+    return fail(e.what());
+  }
   return_freed_arrays_to_the_system();
   CLI::App app{"fractal-ed " FRACTAL_VERSION
                ": exact event-driven simulation of fractal cluster formation in a 2D periodic box "
                "(Gonzalez, Thornton & Luding). Units: particle diameter d = 1, mass m = 1."};
   app.set_version_flag("--version", FRACTAL_VERSION);
+  app.footer(
+      "Environment: FRACTAL_HUGE_PAGES=1 (the default) runs with glibc's malloc in transparent huge pages "
+      "(fractal-ed starts itself again with GLIBC_TUNABLES=glibc.malloc.hugetlb=1; a GLIBC_TUNABLES that already "
+      "names glibc.malloc.hugetlb is left as it is); FRACTAL_HUGE_PAGES=0 keeps 4 KiB pages. The results are the "
+      "same either way.");
   app.require_subcommand(1);
 
   SceneFlags simulate_flags;

@@ -17,6 +17,7 @@
 #include "fractal/release_pages.hpp"
 #include "fractal/simulation.hpp"
 #include "fractal/spatial_order.hpp"
+#include "huge_pages.hpp"
 #include "observables.hpp"
 
 #ifndef FRACTAL_VERSION
@@ -344,6 +345,7 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
                         {"parallel_prediction", parallel_seconds},
                         {"snapshots", r.snapshot_seconds}, {"observables", observables_seconds}}},
       {"peak_rss_bytes", rss},
+      {"huge_pages", huge_pages_requested()},
       {"bytes_per_particle", static_cast<double>(rss) / static_cast<double>(r.particles)},
       {"state_hash", hash},
       {"snapshots", r.snapshots},
