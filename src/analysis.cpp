@@ -350,10 +350,18 @@ std::vector<std::vector<std::uint32_t>> count_within_radii(std::span<const Vec2>
   tbb::parallel_for(std::size_t{0}, centres.size(), [&](std::size_t c) {
     std::vector<std::uint32_t> histogram(radius.size() + 1, 0u);
     const Vec2 centre = positions[centres[c]];
+    const double outermost = r2.empty() ? -1.0 : r2.back();
     for (const Vec2& p : positions) {
       const double d2 = displacement(centre, p, box_size).squaredNorm();
-      // The first radius with d <= r: the particle counts for it and every larger one.
-      histogram[static_cast<std::size_t>(std::lower_bound(r2.begin(), r2.end(), d2) - r2.begin())]++;
+      // The first radius with d <= r (the particle counts for it and every larger one) is the
+      // number of radii below d: counted without branches, which the binary search mispredicted
+      // (it took most of the observables' time), and at once for a particle beyond them all.
+      std::size_t first = r2.size();
+      if (d2 <= outermost) {
+        first = 0;
+        for (const double r : r2) first += r < d2 ? 1 : 0;
+      }
+      histogram[first]++;
     }
     auto& row = counts[c];
     row.resize(radius.size());

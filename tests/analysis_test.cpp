@@ -133,6 +133,16 @@ TEST(CountWithinRadii, CountsInclusiveOfTheRadiusAndTheCentre) {
   EXPECT_EQ(periodic[0], (std::vector<std::uint32_t>{1, 3, 4, 4}));
 }
 
+// A particle exactly at the largest radius counts for it; one beyond them all for none.
+TEST(CountWithinRadii, TheLargestRadiusIsInclusiveAndWhatLiesBeyondIsLeftOut) {
+  const std::vector<Vec2> p{{0, 0}, {1, 0}, {2, 0}, {3, 0}, {0, 2.5}};
+  const std::vector<std::uint32_t> centres{0, 3};
+  const std::vector<double> r{0.5, 1.0, 2.0};
+  const auto counts = count_within_radii(p, centres, r, 0.0);
+  EXPECT_EQ(counts[0], (std::vector<std::uint32_t>{1, 2, 3}));
+  EXPECT_EQ(counts[1], (std::vector<std::uint32_t>{1, 2, 3}));
+}
+
 // --- fractal dimension on known sets ----------------------------------------------------
 
 TEST(FractalDimension, FilledBoxIsTwo) {
