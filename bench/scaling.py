@@ -29,12 +29,13 @@ def run(binary, n, nu, seed, threads, workdir):
     if proc.returncode != 0:
         sys.exit(f"run failed: {' '.join(cmd)}\n{proc.stderr}")
     rss_kb = next(int(l.split(":")[1]) for l in proc.stderr.splitlines() if "Maximum resident" in l)
+    faults = next(int(l.split(":")[1]) for l in proc.stderr.splitlines() if "Minor (reclaiming a frame)" in l)
     # The whole process (start-up, observables and output files included): summary.json's
     # total stops when the outputs start being written.
     elapsed = next(l.rsplit(" ", 1)[1] for l in proc.stderr.splitlines() if "Elapsed (wall clock)" in l)
     process = sum(float(part) * 60 ** k for k, part in enumerate(reversed(elapsed.split(":"))))
     summary = json.load(open(os.path.join(out, "summary.json")))
-    return cmd, summary, rss_kb * 1024, process
+    return cmd, summary, rss_kb * 1024, process, faults
 
 
 def main():
@@ -49,10 +50,10 @@ def main():
     rows = []
     with tempfile.TemporaryDirectory() as work:
         for n in sizes:
-            cmd, s, rss, process = run(a.binary, n, a.packing_fraction, a.seed, a.threads, work)
+            cmd, s, rss, process, faults = run(a.binary, n, a.packing_fraction, a.seed, a.threads, work)
             w = s["wall_seconds"]
             rows.append((n, w["thermalize"], w["aggregate"], w["total"], process, rss, s["elastic_collisions"],
-                         s["merges"], s["events"], s["clusters"]))
+                         s["merges"], s["events"], s["clusters"], faults, s.get("huge_pages")))
             print(f"N={n}: {process:.2f} s", file=sys.stderr)
     print(f"Machine: {machine()}  ")
     print(f"Date: {datetime.date.today().isoformat()}  ")
@@ -61,11 +62,11 @@ def main():
           f"--packing-fraction {a.packing_fraction} --seed {a.seed} --threads {a.threads} --quiet`)\n")
     print("(total: summary.json's, to the end of the run; process: the whole process, observables and output "
           "files included, from /usr/bin/time)\n")
-    print("| N | thermalize s | aggregate s | total s | process s | peak RSS MB | bytes/particle | elastic collisions | elastic collisions/s | merges | events | clusters left |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for n, th, ag, tot, proc, rss, ec, m, ev, cl in rows:
+    print("| N | thermalize s | aggregate s | total s | process s | peak RSS MB | bytes/particle | elastic collisions | elastic collisions/s | merges | events | clusters left | page faults | huge pages |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for n, th, ag, tot, proc, rss, ec, m, ev, cl, faults, huge in rows:
         rate = ec / th if th > 0 else float("nan")
-        print(f"| {n} | {th:.3f} | {ag:.3f} | {tot:.3f} | {proc:.2f} | {rss/1e6:.1f} | {rss/n:.0f} | {ec} | {rate:.3g} | {m} | {ev} | {cl} |")
+        print(f"| {n} | {th:.3f} | {ag:.3f} | {tot:.3f} | {proc:.2f} | {rss/1e6:.1f} | {rss/n:.0f} | {ec} | {rate:.3g} | {m} | {ev} | {cl} | {faults} | {'yes' if huge else 'no'} |")
     if len(rows) >= 2:
         print()
         for (n0, *_r0), (n1, *_r1) in zip(rows, rows[1:]):
@@ -73,6 +74,10 @@ def main():
             t1 = next(r[4] for r in rows if r[0] == n1)
             if t0 > 0 and t1 > 0:
                 print(f"- whole-process exponent N={n0}→{n1}: {math.log(t1 / t0) / math.log(n1 / n0):.2f}")
+        (first, last) = (rows[0], rows[-1])
+        if len(rows) > 2 and first[4] > 0 and last[4] > 0:
+            print(f"- whole-process exponent N={first[0]}→{last[0]}: "
+                  f"{math.log(last[4] / first[4]) / math.log(last[0] / first[0]):.2f}")
 
 
 if __name__ == "__main__":
