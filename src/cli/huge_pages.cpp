@@ -11,8 +11,9 @@
 
 // Why: this VM charges about 10 µs for the first touch of each 4 KiB page, and a run at
 // N = 10^6 first-touches about 1 GB (each phase frees its arrays and the next maps its own):
-// 260 000-290 000 faults. In huge pages a run takes 31 000-39 000, and the three N = 10^6
-// rows ran 4-9 % faster for 2-11 MB more peak memory (bench/RESULTS.md, twentieth session).
+// 260 000-290 000 faults. In huge pages a run takes 30 000-40 000, and paired runs were 2-6 %
+// faster (single N = 10^6 rows 4-9 %) for 2-11 MB more peak memory (bench/RESULTS.md,
+// twentieth session).
 
 namespace fractal::cli {
 
