@@ -3,8 +3,11 @@
 // unwrap (a sorted grid of unit cells, O(M log M)) and the counting (K·M distance
 // evaluations with a binary search over the radii), both fine at M = 10^6.
 #include "fractal/analysis.hpp"
+#include "fractal/radius_bins.hpp"
+#include "fractal/release_pages.hpp"
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
 #include <array>
@@ -14,6 +17,7 @@
 #include <random>
 #include <sstream>
 #include <stdexcept>
+#include <type_traits>
 
 namespace fractal {
 
@@ -25,7 +29,9 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // A grid of cells no smaller than the contact distance, kept sparse so that memory is O(M)
 // whatever the box size: particles sorted by cell, and an open-addressing hash table from
 // each occupied cell to its run of particles (lookups only, so the result does not depend
-// on the hash). Where the periodic grid has at most kDenseCellsPerParticle cells a
+// on the hash). A row's cells hash to consecutive slots (the row is hashed, the column
+// added), so that the three cells of a row around a particle are one or two cache lines,
+// not three random ones. Where the periodic grid has at most kDenseCellsPerParticle cells a
 // particle (a dense scene), each cell's run is found by its index instead: same runs, same
 // visits, without a hash probe into a table of twice the particles for each of them.
 constexpr std::size_t kDenseCellsPerParticle = 4;
@@ -60,11 +66,13 @@ class ContactGrid {
       const auto [ix, iy] = cell_of(positions[i]);
       entries[i] = {key(ix, iy), static_cast<std::uint32_t>(i)};
     }
-    std::sort(entries.begin(), entries.end());
+    tbb::parallel_sort(entries.begin(), entries.end());  // distinct (index): one order on any threads
     particles_.resize(entries.size());
     for (std::size_t i = 0; i < entries.size(); ++i) particles_[i] = entries[i].second;
+    std::size_t occupied = 0;  // cells, each a run of entries
+    for (std::size_t i = 0; i < entries.size(); ++i) occupied += i == 0 || entries[i].first != entries[i - 1].first;
     std::size_t capacity = 16;
-    while (capacity < 2 * entries.size()) capacity *= 2;
+    while (capacity < 2 * occupied) capacity *= 2;
     mask_ = capacity - 1;
     slots_.assign(capacity, Slot{});
     for (std::size_t b = 0; b < entries.size();) {
@@ -86,7 +94,11 @@ class ContactGrid {
     return {index(p.x()), index(p.y())};
   }
 
-  // Calls visit(j) for every particle in the 3x3 cells around p's cell (each cell once).
+  // The particles sorted by cell (then by index): rank k is particle(k).
+  std::uint32_t particle(std::size_t rank) const { return particles_[rank]; }
+
+  // Calls visit(k) for the rank k of every particle in the 3x3 cells around p's cell (each
+  // cell once), cell by cell, each cell's in increasing rank (and so increasing index).
   template <class Visit>
   void for_each_near(const Vec2& p, Visit&& visit) const {
     const auto [cx, cy] = cell_of(p);
@@ -110,14 +122,14 @@ class ContactGrid {
     if (!run_start_.empty()) {
       for (std::size_t c = 0; c < count; ++c) {
         const std::size_t index = static_cast<std::size_t>(cells[c]);
-        for (std::uint32_t k = run_start_[index]; k < run_start_[index + 1]; ++k) visit(particles_[k]);
+        for (std::uint32_t k = run_start_[index]; k < run_start_[index + 1]; ++k) visit(k);
       }
       return;
     }
     for (std::size_t c = 0; c < count; ++c) {
       for (std::size_t h = hash(cells[c]) & mask_; slots_[h].end != 0; h = (h + 1) & mask_) {
         if (slots_[h].key != cells[c]) continue;
-        for (std::uint32_t k = slots_[h].begin; k < slots_[h].end; ++k) visit(particles_[k]);
+        for (std::uint32_t k = slots_[h].begin; k < slots_[h].end; ++k) visit(k);
         break;
       }
     }
@@ -134,12 +146,14 @@ class ContactGrid {
   static std::uint64_t key(std::int64_t ix, std::int64_t iy) {
     return (static_cast<std::uint64_t>(ix + 0x80000000LL) << 32) | (static_cast<std::uint64_t>(iy + 0x80000000LL) & 0xffffffffu);
   }
-  static std::uint64_t hash(std::uint64_t k) {  // splitmix64 finaliser
-    k ^= k >> 30;
-    k *= 0xbf58476d1ce4e5b9ULL;
-    k ^= k >> 27;
-    k *= 0x94d049bb133111ebULL;
-    return k ^ (k >> 31);
+  // The row (the high half: ix) through the splitmix64 finaliser, plus the column.
+  static std::uint64_t hash(std::uint64_t k) {
+    std::uint64_t row = k >> 32;
+    row ^= row >> 30;
+    row *= 0xbf58476d1ce4e5b9ULL;
+    row ^= row >> 27;
+    row *= 0x94d049bb133111ebULL;
+    return (row ^ (row >> 31)) + (k & 0xffffffffu);
   }
 
   double box_;
@@ -298,42 +312,59 @@ PowerLawFit fit_power_law(std::span<const double> x, std::span<const double> y, 
 UnwrappedCluster unwrap_cluster(std::span<const Vec2> wrapped, double box_size) {
   UnwrappedCluster out;
   const std::size_t m = wrapped.size();
-  out.position.assign(wrapped.begin(), wrapped.end());
   if (m == 0) return out;
   std::vector<Vec2> local(wrapped.begin(), wrapped.end());
   if (box_size > 0.0) {
     for (Vec2& p : local) p = wrap(p, box_size);
   }
   const ContactGrid grid(local, box_size);
+  // The walk runs over ranks (the particles in cell order), so that the neighbours it reads
+  // lie together in memory instead of anywhere in the cluster. It visits the same particles
+  // in the same order as by index, and lifts each the same way: the result is the same bit
+  // for bit. (With the rows' cells in consecutive slots, `analyze` of an N = 10^7 run went
+  // from 15.9-17.1 to 13.5-13.9 s; bench/RESULTS.md.)
+  std::vector<Vec2> at(m);       // wrapped position by rank
+  std::vector<Vec2> lifted(m);   // unwrapped position by rank
+  std::vector<std::uint32_t> rank_of(m);
+  for (std::size_t k = 0; k < m; ++k) {
+    const std::uint32_t i = grid.particle(k);
+    at[k] = local[i];
+    rank_of[i] = static_cast<std::uint32_t>(k);
+  }
+  free_storage(local);
   constexpr double contact2 = kContactDistance * kContactDistance;
   std::vector<std::uint8_t> visited(m, 0);
   std::vector<std::uint32_t> queue;
   queue.reserve(m);
   for (std::size_t seed = 0; seed < m; ++seed) {
-    if (visited[seed]) continue;
+    const std::uint32_t s = rank_of[seed];
+    if (visited[s]) continue;
     ++out.components;
-    out.position[seed] = seed == 0 ? wrapped[0] : Vec2(wrapped[0] + displacement(local[0], local[seed], box_size));
-    visited[seed] = 1;
+    lifted[s] = seed == 0 ? wrapped[0] : Vec2(wrapped[0] + displacement(at[rank_of[0]], at[s], box_size));
+    visited[s] = 1;
     queue.clear();
-    queue.push_back(static_cast<std::uint32_t>(seed));
+    queue.push_back(s);
     for (std::size_t head = 0; head < queue.size(); ++head) {
       const std::uint32_t i = queue[head];
-      grid.for_each_near(local[i], [&](std::uint32_t j) {
+      grid.for_each_near(at[i], [&](std::uint32_t j) {
         if (j == i) return;
-        const Vec2 d = displacement(local[i], local[j], box_size);
+        const Vec2 d = displacement(at[i], at[j], box_size);
         if (d.squaredNorm() > contact2) return;
-        const Vec2 lifted = out.position[i] + d;
+        const Vec2 p = lifted[i] + d;
         if (!visited[j]) {
           visited[j] = 1;
-          out.position[j] = lifted;
+          lifted[j] = p;
           queue.push_back(j);
-        } else if ((lifted - out.position[j]).squaredNorm() > 0.25) {
+        } else if ((p - lifted[j]).squaredNorm() > 0.25) {
           // Reached again through a path that went around the torus.
           out.wraps_around = true;
         }
       });
     }
   }
+  free_storage(at);
+  out.position.resize(m);
+  for (std::size_t k = 0; k < m; ++k) out.position[grid.particle(k)] = lifted[k];
   return out;
 }
 
@@ -346,31 +377,38 @@ std::vector<std::vector<std::uint32_t>> count_within_radii(std::span<const Vec2>
   for (std::size_t j = 0; j < radius.size(); ++j) r2[j] = radius[j] * radius[j];
   if (!std::is_sorted(r2.begin(), r2.end())) throw std::invalid_argument("count_within_radii: radii not ascending");
   std::vector<std::vector<std::uint32_t>> counts(centres.size());
+  if (r2.empty()) return counts;
+  // The first radius with d <= r (the particle counts for it and every larger one) is the
+  // number of radii below d, from a table of d^2's leading bits: one look-up and, rarely, a
+  // comparison, instead of a comparison with each radius (a branchless count, which had
+  // replaced a binary search that mispredicted; bench/RESULTS.md).
+  const RadiusBins bins(r2);
   // One task a centre, each writing its own row: the same counts on any number of threads.
-  tbb::parallel_for(std::size_t{0}, centres.size(), [&](std::size_t c) {
-    std::vector<std::uint32_t> histogram(radius.size() + 1, 0u);
-    const Vec2 centre = positions[centres[c]];
-    const double outermost = r2.empty() ? -1.0 : r2.back();
-    for (const Vec2& p : positions) {
-      const double d2 = displacement(centre, p, box_size).squaredNorm();
-      // The first radius with d <= r (the particle counts for it and every larger one) is the
-      // number of radii below d: counted without branches, which the binary search mispredicted
-      // (it took most of the observables' time), and at once for a particle beyond them all.
-      std::size_t first = r2.size();
-      if (d2 <= outermost) {
-        first = 0;
-        for (const double r : r2) first += r < d2 ? 1 : 0;
+  // A loop for each metric, with its own copy of the table's bounds: the minimum image's
+  // library call would otherwise make it reload them for every particle.
+  const auto count = [&](auto periodic) {
+    tbb::parallel_for(std::size_t{0}, centres.size(), [&](std::size_t c) {
+      const RadiusBins own = bins;
+      std::vector<std::uint32_t> histogram(radius.size() + 1, 0u);
+      const Vec2 centre = positions[centres[c]];
+      for (const Vec2& p : positions) {
+        const Vec2 d = p - centre;
+        histogram[own.below((periodic ? minimum_image(d, box_size) : d).squaredNorm())]++;
       }
-      histogram[first]++;
-    }
-    auto& row = counts[c];
-    row.resize(radius.size());
-    std::uint32_t cumulative = 0;
-    for (std::size_t j = 0; j < radius.size(); ++j) {
-      cumulative += histogram[j];
-      row[j] = cumulative;
-    }
-  });
+      auto& row = counts[c];
+      row.resize(radius.size());
+      std::uint32_t cumulative = 0;
+      for (std::size_t j = 0; j < radius.size(); ++j) {
+        cumulative += histogram[j];
+        row[j] = cumulative;
+      }
+    });
+  };
+  if (box_size > 0.0) {
+    count(std::true_type{});
+  } else {
+    count(std::false_type{});
+  }
   return counts;
 }
 
@@ -419,7 +457,7 @@ FractalDimensionResult fractal_dimension(std::span<const Vec2> wrapped, const Un
   {
     std::vector<std::pair<double, std::uint32_t>> ranked(d2.size());
     for (std::size_t i = 0; i < d2.size(); ++i) ranked[i] = {d2[i], static_cast<std::uint32_t>(i)};
-    std::sort(ranked.begin(), ranked.end());
+    tbb::parallel_sort(ranked.begin(), ranked.end());  // distinct (index): one order on any threads
     for (std::size_t i = 0; i < ranked.size(); ++i) order[i] = ranked[i].second;
   }
   const std::size_t third = std::max<std::size_t>(1, order.size() / 3);

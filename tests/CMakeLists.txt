@@ -20,9 +20,11 @@ set(FRACTAL_UNIT_TESTS
   narrow_phase_test
   output_files_test
   particle_event_calendar_test
+  radius_bins_test
   release_pages_test
   simulation_test
   simulation_reference_test
+  vec_test
 )
 foreach(name IN LISTS FRACTAL_UNIT_TESTS)
   add_executable(${name} ${name}.cpp)

@@ -23,8 +23,11 @@ inline Vec2 wrap(const Vec2& p, double box_size) {
   return {wrap(p.x(), box_size), wrap(p.y(), box_size)};
 }
 
-// Shortest periodic image of a displacement.
+// Shortest periodic image of a displacement. Within half a box (and not zero, whose sign the
+// formula can flip) the formula gives d itself, so d is returned without the rounding, a
+// library call on baseline x86-64.
 inline double minimum_image(double d, double box_size) {
+  if (d != 0.0 && std::abs(d) < 0.5 * box_size) return d;
   return d - box_size * std::nearbyint(d / box_size);
 }
 
