@@ -117,7 +117,8 @@ struct FractalDimensionResult {
 };
 
 // Counts particles within each radius of each centre. positions are unwrapped (Euclidean
-// distances) unless box_size > 0, then distances are minimum-image. O(K M log R).
+// distances) unless box_size > 0, then distances are minimum-image. O(K M), a particle
+// costs one look-up in a table of the distances' leading bits (RadiusBins).
 std::vector<std::vector<std::uint32_t>> count_within_radii(std::span<const Vec2> positions,
                                                            std::span<const std::uint32_t> centres,
                                                            std::span<const double> radius, double box_size);
