@@ -1,7 +1,8 @@
-// Observables from a run's outputs (analysis.hpp). Everything here is serial and sums in
-// index order: the inputs alone decide every bit of the result. The costly parts are the
-// unwrap (a sorted grid of unit cells, O(M log M)) and the counting (K·M distance
-// evaluations with a binary search over the radii), both fine at M = 10^6.
+// Observables from a run's outputs (analysis.hpp). Sums run in index order and the parallel
+// parts (the counting, one task a centre; sorts of distinct keys) give the same result on
+// any number of threads: the inputs alone decide every bit of the result. The costly parts
+// are the unwrap (a sorted grid of unit cells, O(M log M)) and the counting (K·M distance
+// evaluations, each a look-up in RadiusBins), about 8 s at M = 10^7.
 #include "fractal/analysis.hpp"
 #include "fractal/radius_bins.hpp"
 #include "fractal/release_pages.hpp"
