@@ -242,7 +242,9 @@ struct CellGasOf final : ElasticGas::CellGas {
     std::uint32_t cell, count, overflow;
     std::uint32_t particle[kSlots];
   };
-  struct Lane {
+  // Aligned to a cache line: the lanes lie side by side in a vector, each written by its own
+  // thread at every event, and must not share a line.
+  struct alignas(64) Lane {
     double now = 0.0;
     SimulationCounters* counters = nullptr;
     std::vector<MergeRecord>* log = nullptr;

@@ -31,7 +31,9 @@
 
 namespace fractal {
 
-class ParticleEventCalendar {
+// Aligned to a cache line: the strips' calendars lie side by side in a vector, each written by
+// its own thread at every event, and must not share a line.
+class alignas(64) ParticleEventCalendar {
  public:
   using Entry = ParticleEvent;
   static constexpr std::uint32_t kNoPartner = ParticleEvent::kNoPartner;
