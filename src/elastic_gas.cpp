@@ -166,6 +166,7 @@ struct ElasticGas::CellGas {
   virtual void validate() const = 0;
   virtual void save(ArchiveWriter& out) const = 0;
   virtual ElasticGas::StripRuns strip_runs() const = 0;
+  virtual std::uint64_t crossings_since_collision() const = 0;
 };
 
 namespace {
@@ -251,6 +252,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     std::uint32_t strip = 0;
     bool speculative = false;
     std::uint32_t reached = 0;
+    std::uint64_t round_reached = 0;  // particles that reached the target in the round's events kept so far
     SimulationCounters own_counters;
     std::vector<MergeRecord> own_log;
     std::vector<std::pair<std::uint32_t, Disk>> undo_disks;
@@ -987,6 +989,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     w.undo_best.clear();
     w.undo_cells.clear();
     w.records.clear();
+    w.round_reached = 0;
     for (;;) {
       const Entry e = queue.top();
       w.head = e;
@@ -1004,6 +1007,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       const EventKind kind = process(w, e);
       w.records.back().kind = kind;
       w.records.back().reached = static_cast<std::uint8_t>(w.reached);
+      w.round_reached += w.reached;
       w.reached = 0;
     }
   }
@@ -1032,6 +1036,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     w.now = from.key.time;
     for (std::size_t r = k; r < w.records.size(); ++r) {
       const Record& x = w.records[r];
+      w.round_reached -= x.reached;
       schedule(w, x.key.owner);
       if (x.kind == EventKind::collision) schedule(w, x.key.partner);
     }
@@ -1096,45 +1101,49 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (w.head.before(cut)) cut = w.head;
     }
     for (Lane& w : lanes) {
-      std::size_t k = 0;
-      while (k < w.records.size() && w.records[k].key.before(cut)) ++k;
+      // A lane's records are in key order (it runs its events in order).
+      const auto kept_end = std::partition_point(w.records.begin(), w.records.end(), [&](const Record& r) { return r.key.before(cut); });
+      const auto k = static_cast<std::size_t>(kept_end - w.records.begin());
       if (k < w.records.size()) ++undone_rounds;
       cut_back(w, k);
     }
-    // The kept events in the serial loop's order (the earliest of the strips' next ones at
-    // each step), with the serial loop's checks: a stop cuts the round back to it.
     std::vector<std::size_t>& at = merge_at;
-    std::vector<std::size_t>& log_at = merge_log_at;
-    at.assign(strips, 0);
-    log_at.assign(strips, 0);
     std::optional<StopReason> stop;
     bool check_motion = false;
-    std::uint64_t events = counters.events;
-    for (;;) {
-      std::uint32_t s = strips;
-      for (std::uint32_t k = 0; k < strips; ++k) {
-        if (at[k] < lanes[k].records.size() && (s == strips || lanes[k].records[at[k]].key.before(lanes[s].records[at[s]].key))) s = k;
-      }
-      if (s == strips) break;
-      if (events >= options.max_events) break;  // the serial loop stops before it
-      const Record& x = lanes[s].records[at[s]++];
-      ++events;
-      ++round_events;
-      now = x.key.time;
-      if (x.kind == EventKind::collision) {
-        since_contact = 0;
-        below_target -= x.reached;
-        if (options.log_merges) log.push_back(lanes[s].own_log[log_at[s]++]);
-        if (below_target == 0) break;
-      } else if (x.kind == EventKind::crossing) {
-        ++since_contact;
-        if (since_contact % kMotionCheckEvery == 0) {
-          check_motion = true;
-          break;
+    if (!take_kept_whole()) {
+      // A stop of the serial loop may fall among the kept events: they are taken in its
+      // order (the earliest of the strips' next ones at each step), with its checks, and a
+      // stop cuts the round back to it.
+      std::vector<std::size_t>& log_at = merge_log_at;
+      at.assign(strips, 0);
+      log_at.assign(strips, 0);
+      std::uint64_t events = counters.events;
+      for (;;) {
+        std::uint32_t s = strips;
+        for (std::uint32_t k = 0; k < strips; ++k) {
+          if (at[k] < lanes[k].records.size() && (s == strips || lanes[k].records[at[k]].key.before(lanes[s].records[at[s]].key))) s = k;
         }
-        if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) {
-          stop = StopReason::stalled;
-          break;
+        if (s == strips) break;
+        if (events >= options.max_events) break;  // the serial loop stops before it
+        const Record& x = lanes[s].records[at[s]++];
+        ++events;
+        ++round_events;
+        now = x.key.time;
+        if (x.kind == EventKind::collision) {
+          since_contact = 0;
+          below_target -= x.reached;
+          if (options.log_merges) log.push_back(lanes[s].own_log[log_at[s]++]);
+          if (below_target == 0) break;
+        } else if (x.kind == EventKind::crossing) {
+          ++since_contact;
+          if (since_contact % kMotionCheckEvery == 0) {
+            check_motion = true;
+            break;
+          }
+          if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) {
+            stop = StopReason::stalled;
+            break;
+          }
         }
       }
     }
@@ -1144,6 +1153,80 @@ struct CellGasOf final : ElasticGas::CellGas {
     }
     if (check_motion && all_velocities_equal()) stop = StopReason::no_more_events;
     return stop;
+  }
+
+  // The events a round kept, taken whole when no stop of the serial loop can fall among
+  // them (nearly every round): the same as taking them one by one in the serial order, as
+  // round() does otherwise, without walking them in that order. Those checks are the
+  // collision target (the kept events bring fewer particles to it than are left), the
+  // event limit, and the motion check and the stall limit on the crossings since the last
+  // collision (with C crossings kept, the count after each lies in since_contact + 1 ..
+  // since_contact + C before the first collision and in 1 .. C after one). Sets `at` to
+  // every lane's whole record list; false, changing nothing, when a check might stop.
+  bool take_kept_whole() {
+    std::uint64_t kept = 0, crossings = 0, reached = 0;
+    for (const Lane& w : lanes) {
+      kept += w.records.size();
+      crossings += w.own_counters.refreshes;  // one a crossing (cross())
+      reached += w.round_reached;
+    }
+    const std::uint64_t stall = kStallEventsBase + kStallEventsPerParticle * n;
+    if (reached >= below_target || counters.events + kept > options.max_events || crossings >= kMotionCheckEvery ||
+        (since_contact + crossings) / kMotionCheckEvery != since_contact / kMotionCheckEvery ||
+        since_contact + crossings > stall) {
+      return false;
+    }
+    // The serial order's last event and last collision: the latest of the lanes' last ones.
+    const Record* last = nullptr;
+    const Record* last_collision = nullptr;
+    for (const Lane& w : lanes) {
+      if (w.records.empty()) continue;
+      if (last == nullptr || last->key.before(w.records.back().key)) last = &w.records.back();
+      for (auto r = w.records.rbegin(); r != w.records.rend(); ++r) {
+        if (r->kind != EventKind::collision) continue;
+        if (last_collision == nullptr || last_collision->key.before(r->key)) last_collision = &*r;
+        break;
+      }
+    }
+    if (last_collision == nullptr) {
+      since_contact += crossings;
+    } else {
+      since_contact = 0;
+      for (const Lane& w : lanes) {
+        for (auto r = w.records.rbegin(); r != w.records.rend() && last_collision->key.before(r->key); ++r) {
+          since_contact += r->kind == EventKind::crossing ? 1 : 0;
+        }
+      }
+    }
+    if (last != nullptr) now = last->key.time;
+    if (options.log_merges) merge_logs();
+    below_target -= reached;
+    round_events += kept;
+    merge_at.resize(strips);
+    for (std::uint32_t k = 0; k < strips; ++k) merge_at[k] = lanes[k].records.size();
+    return true;
+  }
+
+  // Appends the lanes' collision logs (whole) to the run's in the serial order.
+  void merge_logs() {
+    std::vector<std::size_t>& at = merge_at;
+    std::vector<std::size_t>& log_at = merge_log_at;
+    at.assign(strips, 0);
+    log_at.assign(strips, 0);
+    const auto next_collision = [&](std::uint32_t k) {
+      const std::vector<Record>& r = lanes[k].records;
+      while (at[k] < r.size() && r[at[k]].kind != EventKind::collision) ++at[k];
+      return at[k] < r.size();
+    };
+    for (;;) {
+      std::uint32_t s = strips;
+      for (std::uint32_t k = 0; k < strips; ++k) {
+        if (next_collision(k) && (s == strips || lanes[k].records[at[k]].key.before(lanes[s].records[at[s]].key))) s = k;
+      }
+      if (s == strips) return;
+      ++at[s];
+      log.push_back(lanes[s].own_log[log_at[s]++]);
+    }
   }
 
   void set_target(std::uint32_t collisions) {
@@ -1335,6 +1418,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::uint64_t since_contact = 0;
   std::uint64_t rounds = 0, undone_rounds = 0, round_events = 0, undone_events = 0;
   ElasticGas::StripRuns strip_runs() const override { return {strips, rounds, undone_rounds, round_events, undone_events}; }
+  std::uint64_t crossings_since_collision() const override { return since_contact; }
   SimulationCounters counters;
   std::vector<MergeRecord> log;
   std::uint32_t target = 0;
@@ -1419,6 +1503,7 @@ void ElasticGas::require_whole(const char* what) const {
 const SimulationCounters& ElasticGas::counters() const { return cells_ ? cells_->counters_so_far() : general_->counters(); }
 double ElasticGas::parallel_seconds() const { return cells_ ? 0.0 : general_->parallel_seconds(); }
 ElasticGas::StripRuns ElasticGas::strip_runs() const { return cells_ ? cells_->strip_runs() : StripRuns{}; }
+std::uint64_t ElasticGas::crossings_since_collision() const { return cells_ ? cells_->crossings_since_collision() : 0; }
 bool ElasticGas::uses_cell_list() const { return cells_ != nullptr; }
 
 double ElasticGas::kinetic_energy() const {

@@ -29,6 +29,7 @@ struct GasRun {
   std::vector<MergeRecord> collisions;
   double time = 0.0;
   ElasticGas::StripRuns strips;
+  std::uint64_t crossings_since_collision = 0;
 };
 
 GasRun run(const ParticleState& start, std::uint32_t strips, int threads, std::uint32_t target,
@@ -48,6 +49,7 @@ GasRun run(const ParticleState& start, std::uint32_t strips, int threads, std::u
     r.collisions = gas.collisions();
     r.time = gas.time();
     r.strips = gas.strip_runs();
+    r.crossings_since_collision = gas.crossings_since_collision();
   });
   return r;
 }
@@ -63,6 +65,7 @@ void expect_same_run(const GasRun& got, const GasRun& want) {
   EXPECT_EQ(got.counters.refreshes, want.counters.refreshes);
   EXPECT_EQ(got.counters.predictions, want.counters.predictions);
   EXPECT_EQ(got.counters.candidate_pairs, want.counters.candidate_pairs);
+  EXPECT_EQ(got.crossings_since_collision, want.crossings_since_collision);  // what the stall check counts
   ASSERT_EQ(got.collisions.size(), want.collisions.size());
   for (std::size_t k = 0; k < want.collisions.size(); ++k) {
     ASSERT_TRUE(same_bits(got.collisions[k].time, want.collisions[k].time)) << "collision " << k;
@@ -119,6 +122,24 @@ TEST(ElasticGasStrips, MaxEventsStopsWhereTheSerialLoopStops) {
     ASSERT_EQ(serial.stop, StopReason::max_events);
     expect_same_run(run(start, 2, 2, 5, max_events), serial);
     expect_same_run(run(start, 3, 1, 5, max_events), serial);
+  }
+}
+
+// Rounds whose kept events cannot hold a stop are taken whole, not one by one in the serial
+// order (take_kept_whole): the count the stall and motion checks keep, crossings since the
+// last collision, must still be the serial one wherever a run stops. Stops every few hundred
+// events, dilute and at nu = 0.2 (where stale events come after a round's last collision).
+TEST(ElasticGasStrips, CrossingsSinceTheLastCollisionAreCountedAsSerially) {
+  for (const double nu : {0.01, 0.2}) {
+    const ParticleState start = random_scene(3000, nu, 4);
+    for (std::uint64_t max_events = 5000; max_events < 35000; max_events += 487) {
+      SCOPED_TRACE("nu " + std::to_string(nu) + " max_events " + std::to_string(max_events));
+      const GasRun serial = run(start, 1, 1, 5, max_events);
+      ASSERT_EQ(serial.stop, StopReason::max_events);
+      const GasRun got = run(start, 2, 2, 5, max_events);
+      EXPECT_EQ(got.crossings_since_collision, serial.crossings_since_collision);
+      EXPECT_EQ(got.counters.events, serial.counters.events);
+    }
   }
 }
 

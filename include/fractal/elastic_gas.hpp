@@ -58,6 +58,9 @@ class ElasticGas {
     std::uint64_t undone_events = 0;  // events run in rounds and undone (run again later)
   };
   StripRuns strip_runs() const;
+  // Cell crossings since the last collision in the current thermalize() call, as its stall
+  // and motion checks count them (the cell list only; 0 on the general engine).
+  std::uint64_t crossings_since_collision() const;
   // True when the cell list runs this gas (false: the general engine does).
   bool uses_cell_list() const;
   void validate() const;
