@@ -15,6 +15,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <numbers>
 #include <stdexcept>
 #include <string>
 #include <unordered_map>
@@ -34,15 +35,30 @@ namespace {
 constexpr std::uint32_t kNull = UINT32_MAX;
 constexpr std::uint32_t kVersionMask = 0xFFFFFF;     // Event::version_b has 24 bits
 constexpr std::uint32_t kVersionMaskA = 0x3FFFFFFF;  // Event::version_a has 30 bits
-// Cell side in units of the mean cluster spacing L / sqrt(M), and the smallest cell side.
-constexpr double kCellsPerSpacing = 1.0;
+// Grid cells and prediction windows: the cell side in units of the mean cluster spacing
+// L / sqrt(M), and the cells a window lets a cluster move (a window also lasts at most
+// kWindowPerContactDelay times the delay to its earliest predicted contact).
+struct Sizing {
+  double cells_per_spacing;
+  double window_cells;
+};
+constexpr Sizing kSizing{1.0, 1.0};
+// In a dilute scene (particles covering less than kDiluteFraction of the box) clusters fly
+// many cells between contacts and refreshes are most of the events (6.6 a merge at
+// nu = 0.0078): larger cells and longer windows make fewer of them. The N = 10^6
+// aggregations from their thermalized states (bench/RESULTS.md, twenty-second session): at
+// nu = 0.0078 about 10 % faster and 15 MB smaller; at 0.078 no faster; at 0.78 10 % slower.
+constexpr Sizing kDiluteSizing{1.3, 1.5};
+constexpr double kDiluteFraction = 0.025;
 constexpr double kMinCellSize = 1.0;
-// A prediction window lets a cluster move this many cells, or lasts this many times the
-// delay to its earliest predicted contact, whichever is shorter.
-constexpr double kWindowCells = 1.0;
 constexpr double kWindowPerContactDelay = 4.0;
+
+Sizing sizing_for(std::size_t particles, double box) {
+  const double covered = static_cast<double>(particles) * std::numbers::pi / 4.0;  // unit diameters
+  return covered < kDiluteFraction * box * box ? kDiluteSizing : kSizing;
+}
 // Events between two collisions after which a run is declared stalled: generous, since
-// each refresh moves a cluster by about a cell.
+// each refresh moves a cluster by a cell or two.
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerCluster = 1000;
 constexpr std::uint64_t kProgressEvery = 4096;
@@ -114,6 +130,7 @@ struct Simulation::Engine {
         rule(rule_),
         options(std::move(options_)),
         n(particles),
+        sizing(sizing_for(particles, box_size)),
         forest(n),
         cluster_of(n),
         next_member(n, kNull),
@@ -239,7 +256,7 @@ struct Simulation::Engine {
 
   double target_cell_size(std::size_t clusters) const {
     const double spacing = box / std::sqrt(static_cast<double>(std::max<std::size_t>(clusters, 1)));
-    return std::max(kMinCellSize, kCellsPerSpacing * spacing);
+    return std::max(kMinCellSize, sizing.cells_per_spacing * spacing);
   }
 
   // Cluster c's body origin now (unwrapped).
@@ -284,7 +301,7 @@ struct Simulation::Engine {
   void open_window(std::uint32_t c) {
     Motion& m = motion[c];
     const double speed = m.velocity.norm();
-    m.window_end = speed > 0.0 ? now + kWindowCells * grid.cell_size() / speed : kNever;
+    m.window_end = speed > 0.0 ? now + sizing.window_cells * grid.cell_size() / speed : kNever;
     footprint(c, now, m.window_end);
     if (grid.contains(c)) grid.remove(c);
     grid.insert(c, boxes);
@@ -1078,6 +1095,7 @@ struct Simulation::Engine {
   CollisionRule rule;
   SimulationOptions options;
   std::size_t n;
+  Sizing sizing;
   bool predictions_released = false;
 
   ClusterForest forest;  // leaf centres are the particles' body offsets

@@ -210,7 +210,7 @@ grep -q '"resumed": true' "$work/cut/summary.json" && pass "summary says resumed
 "$bin" simulate --particles 3000 --thermalize-collisions 0 --quiet --snapshots-at-clusters 2000,100,2 \
   --out "$work/swhole" > /dev/null
 "$bin" simulate --particles 3000 --thermalize-collisions 0 --quiet --snapshots-at-clusters 2000,100,2 \
-  --checkpoint "$work/snap.ckpt" --max-events 20000 --out "$work/scut" > /dev/null 2>&1
+  --checkpoint "$work/snap.ckpt" --max-events 10000 --out "$work/scut" > /dev/null 2>&1
 before=$(ls "$work/scut/snapshots" 2>/dev/null | wc -l)
 "$bin" resume "$work/snap.ckpt" --quiet > /dev/null
 same=1
