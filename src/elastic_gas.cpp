@@ -1119,10 +1119,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       log_at.assign(strips, 0);
       std::uint64_t events = counters.events;
       for (;;) {
-        std::uint32_t s = strips;
-        for (std::uint32_t k = 0; k < strips; ++k) {
-          if (at[k] < lanes[k].records.size() && (s == strips || lanes[k].records[at[k]].key.before(lanes[s].records[at[s]].key))) s = k;
-        }
+        const std::uint32_t s = earliest_lane(at);
         if (s == strips) break;
         if (events >= options.max_events) break;  // the serial loop stops before it
         const Record& x = lanes[s].records[at[s]++];
@@ -1213,20 +1210,25 @@ struct CellGasOf final : ElasticGas::CellGas {
     std::vector<std::size_t>& log_at = merge_log_at;
     at.assign(strips, 0);
     log_at.assign(strips, 0);
-    const auto next_collision = [&](std::uint32_t k) {
-      const std::vector<Record>& r = lanes[k].records;
-      while (at[k] < r.size() && r[at[k]].kind != EventKind::collision) ++at[k];
-      return at[k] < r.size();
-    };
     for (;;) {
-      std::uint32_t s = strips;
-      for (std::uint32_t k = 0; k < strips; ++k) {
-        if (next_collision(k) && (s == strips || lanes[k].records[at[k]].key.before(lanes[s].records[at[s]].key))) s = k;
+      for (std::uint32_t k = 0; k < strips; ++k) {  // each lane at its next collision
+        const std::vector<Record>& r = lanes[k].records;
+        while (at[k] < r.size() && r[at[k]].kind != EventKind::collision) ++at[k];
       }
+      const std::uint32_t s = earliest_lane(at);
       if (s == strips) return;
       ++at[s];
       log.push_back(lanes[s].own_log[log_at[s]++]);
     }
+  }
+
+  // The lane whose record at[lane] comes first (strips when every lane is past its last).
+  std::uint32_t earliest_lane(const std::vector<std::size_t>& at) const {
+    std::uint32_t s = strips;
+    for (std::uint32_t k = 0; k < strips; ++k) {
+      if (at[k] < lanes[k].records.size() && (s == strips || lanes[k].records[at[k]].key.before(lanes[s].records[at[s]].key))) s = k;
+    }
+    return s;
   }
 
   void set_target(std::uint32_t collisions) {
