@@ -15,7 +15,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <numbers>
 #include <stdexcept>
 #include <string>
 #include <unordered_map>
@@ -54,8 +53,7 @@ constexpr double kMinCellSize = 1.0;
 constexpr double kWindowPerContactDelay = 4.0;
 
 Sizing sizing_for(std::size_t particles, double box) {
-  const double covered = static_cast<double>(particles) * std::numbers::pi / 4.0;  // unit diameters
-  return covered < kDiluteFraction * box * box ? kDiluteSizing : kSizing;
+  return packing_fraction(particles, box) < kDiluteFraction ? kDiluteSizing : kSizing;
 }
 // Events between two collisions after which a run is declared stalled: generous, since
 // each refresh moves a cluster by a cell or two.
