@@ -636,8 +636,12 @@ struct CellGasOf final : ElasticGas::CellGas {
       return;
     }
     const std::uint32_t s = strip_of(p);
-    if (s != holder[p]) {
-      if (w.speculative) [[unlikely]] throw std::logic_error("elastic gas: a strip's own event moved a particle to another strip");
+    if (w.speculative) {
+      // A strip's lane runs only events of particles it holds (interior()), so holder[p] is
+      // w.strip and is not read (at N = 10^7 that byte missed the cache: a dilute gas
+      // event 546 -> 484 ns without it).
+      if (s != w.strip) [[unlikely]] throw std::logic_error("elastic gas: a strip's own event moved a particle to another strip");
+    } else if (s != holder[p]) {
       queues[holder[p]].update(Entry{kNever, p, kNone});
       holder[p] = static_cast<std::uint8_t>(s);
     }
