@@ -276,6 +276,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         id_of(n) {
     serial.counters = &counters;
     serial.log = &log;
+    tabulate_parts();
     choose_strips();
     // Particles are stored cell by cell (row-major over cells, input order within a cell),
     // so that neighbours start out near each other in memory (a counting sort by cell).
@@ -361,14 +362,34 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::uint32_t row_part(std::uint32_t wy) const {
     return (wy / kTile) * static_cast<std::uint32_t>(tiles) * kTile * kTile + (wy % kTile) * kTile;
   }
-  std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const { return row_part(wrapped(cy)) + column_part(wrapped(cx)); }
+  // The parts for coordinates from -kPartPad to m - 1 + kPartPad (a path's cell coordinates
+  // run a few cells past the box edges before its next collision re-anchors it), looked up:
+  // one load each instead of a wrap and the tile arithmetic, a dozen times an event.
+  static constexpr std::int64_t kPartPad = 8;
+  void tabulate_parts() {
+    column_parts.resize(static_cast<std::size_t>(m + 2 * kPartPad));
+    row_parts.resize(column_parts.size());
+    for (std::int64_t c = -kPartPad; c < m + kPartPad; ++c) {
+      column_parts[static_cast<std::size_t>(c + kPartPad)] = column_part(wrapped(c));
+      row_parts[static_cast<std::size_t>(c + kPartPad)] = row_part(wrapped(c));
+    }
+  }
+  [[gnu::always_inline]] inline std::uint32_t column_of(std::int64_t cx) const {
+    const auto k = static_cast<std::uint64_t>(cx + kPartPad);
+    return k < column_parts.size() ? column_parts[k] : column_part(wrapped(cx));
+  }
+  [[gnu::always_inline]] inline std::uint32_t row_of(std::int64_t cy) const {
+    const auto k = static_cast<std::uint64_t>(cy + kPartPad);
+    return k < row_parts.size() ? row_parts[k] : row_part(wrapped(cy));
+  }
+  [[gnu::always_inline]] inline std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const { return row_of(cy) + column_of(cx); }
   // The 3x3 cells around a particle's cell, row by row (three columns and three rows
   // wrapped, not nine cells).
   void neighbourhood_of(const Disk& d, std::uint32_t (&near)[9]) const {
     std::uint32_t column[3], row[3];
     for (std::int64_t k = 0; k < 3; ++k) {
-      column[k] = column_part(wrapped(d.ix + k - 1));
-      row[k] = row_part(wrapped(d.iy + k - 1));
+      column[k] = column_of(d.ix + k - 1);
+      row[k] = row_of(d.iy + k - 1);
     }
     for (std::size_t r = 0, k = 0; r < 3; ++r) {
       for (std::size_t c = 0; c < 3; ++c) near[k++] = row[r] + column[c];
@@ -541,9 +562,11 @@ struct CellGasOf final : ElasticGas::CellGas {
       const Lanes2 vx{p.velocity.x(), q.velocity.x()}, vy{p.velocity.y(), q.velocity.y()};
       const Lanes2 rx = (Lanes2{p.anchor.x(), q.anchor.x()} + vx * dt) - x.x();
       const Lanes2 ry = (Lanes2{p.anchor.y(), q.anchor.y()} + vy * dt) - x.y();
-      const Mask2 plain = (rx <= half_box) & (rx >= -half_box) & (ry <= half_box) & (ry >= -half_box);
-      const std::uint32_t wrapped_lanes = (plain[0] == 0 ? 1u : 0u) | (plain[1] == 0 ? 2u : 0u);
-      keep |= (may_contact(rx, ry, vx - va.x(), vy - va.y()) | wrapped_lanes) << s;
+      const Lanes2 above{half_box, half_box}, below{-half_box, -half_box};
+      const Mask2 plain = both(both(lanes_less_equal(rx, above), lanes_less_equal(below, rx)),
+                               both(lanes_less_equal(ry, above), lanes_less_equal(below, ry)));
+      // Left out: the lanes sure to miss whose image is the plain difference.
+      keep |= (~lane_bits(both(never_contact(rx, ry, vx - va.x(), vy - va.y()), plain)) & 3u) << s;
     }
     return keep & ((1u << c.count) - 1u);
   }
@@ -1409,6 +1432,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // their events in its own calendar.
   std::uint32_t strips = 1;
   std::vector<ParticleEventCalendar> queues;
+  std::vector<std::uint32_t> column_parts, row_parts;  // see tabulate_parts()
   std::vector<std::uint8_t> strip_of_row, row_kind;  // per row of cells
   std::vector<std::uint8_t> holder;                  // per particle: the strip whose calendar has its event
   std::vector<Lane> lanes;

@@ -9,23 +9,51 @@
 
 #include <cstdint>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace fractal {
 
 // Two lanes of doubles (GCC's vector extensions: SSE2 on x86-64, plain code elsewhere), and
-// a comparison's lanes (all ones or zero).
+// a comparison's lanes (all ones or zero), made, combined and read as bits through these
+// helpers. On x86-64 they are SSE2 intrinsics: GCC 12 rebuilt the lanes of an '&' or '|' of
+// two vector comparisons one by one (a dozen instructions) before the mask could be read.
 using Lanes2 = double __attribute__((vector_size(16)));
+#if defined(__SSE2__)
+using Mask2 = __m128d;
+inline Mask2 lanes_less_equal(Lanes2 a, Lanes2 b) { return _mm_cmple_pd(a, b); }
+inline Mask2 lanes_less(Lanes2 a, Lanes2 b) { return _mm_cmplt_pd(a, b); }
+inline Mask2 both(Mask2 a, Mask2 b) { return _mm_and_pd(a, b); }
+inline Mask2 either(Mask2 a, Mask2 b) { return _mm_or_pd(a, b); }
+// Bit k set where lane k of m is all ones.
+inline unsigned lane_bits(Mask2 m) { return static_cast<unsigned>(_mm_movemask_pd(m)); }
+#else
 using Mask2 = std::int64_t __attribute__((vector_size(16)));
+inline Mask2 lanes_less_equal(Lanes2 a, Lanes2 b) { return a <= b; }
+inline Mask2 lanes_less(Lanes2 a, Lanes2 b) { return a < b; }
+inline Mask2 both(Mask2 a, Mask2 b) { return a & b; }
+inline Mask2 either(Mask2 a, Mask2 b) { return a | b; }
+inline unsigned lane_bits(Mask2 m) { return (m[0] != 0 ? 1u : 0u) | (m[1] != 0 ? 2u : 0u); }
+#endif
+
+// All ones in lane k when contact_time({rx[k], ry[k]}, {ux[k], uy[k]}) is sure to be kNever
+// (for inputs that are not NaN exactly when it is; a NaN lane is zero: the scalar test then
+// decides).
+inline Mask2 never_contact(Lanes2 rx, Lanes2 ry, Lanes2 ux, Lanes2 uy) {
+  const Lanes2 b = rx * ux + ry * uy;
+  const Lanes2 c = (rx * rx + ry * ry) - 1.0;
+  const Lanes2 cross = rx * uy - ry * ux;
+  const Lanes2 discriminant = (ux * ux + uy * uy) - cross * cross;
+  const Lanes2 zero{0.0, 0.0};
+  return either(lanes_less_equal(zero, b), both(lanes_less(zero, c), lanes_less(discriminant, zero)));
+}
 
 // Bit k is set unless contact_time({rx[k], ry[k]}, {ux[k], uy[k]}) is sure to be kNever:
 // for inputs that are not NaN, the bit is set exactly when contact_time() returns a time.
 // (A NaN lane's bit is set: the scalar test then decides.)
 inline unsigned may_contact(Lanes2 rx, Lanes2 ry, Lanes2 ux, Lanes2 uy) {
-  const Lanes2 b = rx * ux + ry * uy;
-  const Lanes2 c = (rx * rx + ry * ry) - 1.0;
-  const Lanes2 cross = rx * uy - ry * ux;
-  const Lanes2 discriminant = (ux * ux + uy * uy) - cross * cross;
-  const Mask2 never = (b >= 0.0) | ((c > 0.0) & (discriminant < 0.0));
-  return static_cast<unsigned>((never[0] == 0 ? 1u : 0u) | (never[1] == 0 ? 2u : 0u));
+  return ~lane_bits(never_contact(rx, ry, ux, uy)) & 3u;
 }
 
 }  // namespace fractal
