@@ -374,13 +374,16 @@ struct CellGasOf final : ElasticGas::CellGas {
       row_parts[static_cast<std::size_t>(c + kPartPad)] = row_part(wrapped(c));
     }
   }
+  template <class Part>
+  [[gnu::always_inline]] inline std::uint32_t part_of(const std::vector<std::uint32_t>& parts, std::int64_t c, Part part) const {
+    const auto k = static_cast<std::uint64_t>(c + kPartPad);
+    return k < parts.size() ? parts[k] : part(wrapped(c));
+  }
   [[gnu::always_inline]] inline std::uint32_t column_of(std::int64_t cx) const {
-    const auto k = static_cast<std::uint64_t>(cx + kPartPad);
-    return k < column_parts.size() ? column_parts[k] : column_part(wrapped(cx));
+    return part_of(column_parts, cx, [this](std::uint32_t w) { return column_part(w); });
   }
   [[gnu::always_inline]] inline std::uint32_t row_of(std::int64_t cy) const {
-    const auto k = static_cast<std::uint64_t>(cy + kPartPad);
-    return k < row_parts.size() ? row_parts[k] : row_part(wrapped(cy));
+    return part_of(row_parts, cy, [this](std::uint32_t w) { return row_part(w); });
   }
   [[gnu::always_inline]] inline std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const { return row_of(cy) + column_of(cx); }
   // The 3x3 cells around a particle's cell, row by row (three columns and three rows
@@ -555,6 +558,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // contact() makes them). A slot whose nearest image is not the plain difference is kept.
   [[gnu::always_inline]] inline std::uint32_t may_touch(const Cell& c, double now, const Vec2& x, const Vec2& va) const {
     std::uint32_t keep = 0;
+    const Lanes2 above{half_box, half_box}, below{-half_box, -half_box};
     for (std::uint32_t s = 0; s < c.count; s += 2) {
       const Path& p = c.slot[s];
       const Path& q = c.slot[s + 1 < c.count ? s + 1 : s];
@@ -562,7 +566,6 @@ struct CellGasOf final : ElasticGas::CellGas {
       const Lanes2 vx{p.velocity.x(), q.velocity.x()}, vy{p.velocity.y(), q.velocity.y()};
       const Lanes2 rx = (Lanes2{p.anchor.x(), q.anchor.x()} + vx * dt) - x.x();
       const Lanes2 ry = (Lanes2{p.anchor.y(), q.anchor.y()} + vy * dt) - x.y();
-      const Lanes2 above{half_box, half_box}, below{-half_box, -half_box};
       const Mask2 plain = both(both(lanes_less_equal(rx, above), lanes_less_equal(below, rx)),
                                both(lanes_less_equal(ry, above), lanes_less_equal(below, ry)));
       // Left out: the lanes sure to miss whose image is the plain difference.
