@@ -866,15 +866,26 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::always_inline]] inline void prefetch_hinted_cell(std::uint32_t hint) const {
     if (hint != kNoHint) __builtin_prefetch(&cells[cell_index((hint >> 3) & 0x3fff, hint >> 17)]);
   }
-  // What a hinted crossing reads: the cell it leaves, the one it enters and the row beyond;
-  // for another event its owner's cell.
-  [[gnu::always_inline]] inline void prefetch_hinted(std::uint32_t hint) const {
+  // What a hinted event reads: for a crossing, the cell it leaves, the one it enters and the
+  // row beyond; for a contact (partner given), the partner's disk and the owner's 3x3 cells,
+  // which a collision or a stale contact re-predicts over (the partner's neighbourhood lies
+  // mostly within them; at nu = 0.078-0.78 this took 4-9 % off an event at N = 10^6,
+  // bench/RESULTS.md); for another event its owner's cell.
+  [[gnu::always_inline]] inline void prefetch_hinted(std::uint32_t hint, std::uint32_t partner = kNone) const {
     const std::uint32_t side = hint & 7;
+    const std::int64_t x = (hint >> 3) & 0x3fff, y = hint >> 17;
+    if (hint != kNoHint && partner != kNone) {
+      __builtin_prefetch(&disks[partner]);
+      for (std::int64_t dy = -1; dy <= 1; ++dy) {
+        const std::uint32_t row = row_of(y + dy);
+        for (std::int64_t dx = -1; dx <= 1; ++dx) prefetch_cell(row + column_of(x + dx));
+      }
+      return;
+    }
     if (hint == kNoHint || side == 0) {
       prefetch_hinted_cell(hint);
       return;
     }
-    const std::int64_t x = (hint >> 3) & 0x3fff, y = hint >> 17;
     const bool along_x = side <= 2;
     const int step = side % 2 == 1 ? 1 : -1;
     const std::int64_t ix = along_x ? x + step : x, iy = along_x ? y : y + step;
@@ -906,7 +917,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (const Entry* next = queue.runner_up()) {
       __builtin_prefetch(&disks[next->owner]);
       __builtin_prefetch(&best[next->owner]);
-      prefetch_hinted(queue.runner_up_hint());
+      prefetch_hinted(queue.runner_up_hint(), next->partner);
     }
   }
 
