@@ -867,15 +867,17 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (hint != kNoHint) __builtin_prefetch(&cells[cell_index((hint >> 3) & 0x3fff, hint >> 17)]);
   }
   // What a hinted event reads: for a crossing, the cell it leaves, the one it enters and the
-  // row beyond; for a contact (partner given), the partner's disk and the owner's 3x3 cells,
-  // which a collision or a stale contact re-predicts over (the partner's neighbourhood lies
-  // mostly within them; at nu = 0.078-0.78 this took 4-9 % off an event at N = 10^6,
-  // bench/RESULTS.md); for another event its owner's cell.
+  // row beyond; for a contact (partner given), the partner's disk and best contact (a
+  // collision saves it) and the owner's 3x3 cells, which a collision or a stale contact
+  // re-predicts over (the partner's neighbourhood lies mostly within them; at nu = 0.078-0.78
+  // this took 4-9 % off an event at N = 10^6, bench/RESULTS.md); for another event its
+  // owner's cell.
   [[gnu::always_inline]] inline void prefetch_hinted(std::uint32_t hint, std::uint32_t partner = kNone) const {
     const std::uint32_t side = hint & 7;
     const std::int64_t x = (hint >> 3) & 0x3fff, y = hint >> 17;
     if (hint != kNoHint && partner != kNone) {
       __builtin_prefetch(&disks[partner]);
+      __builtin_prefetch(&best[partner]);
       for (std::int64_t dy = -1; dy <= 1; ++dy) {
         const std::uint32_t row = row_of(y + dy);
         for (std::int64_t dx = -1; dx <= 1; ++dx) prefetch_cell(row + column_of(x + dx));
@@ -913,7 +915,10 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::always_inline]] inline void prefetch_for(const ParticleEventCalendar& queue, const Entry& e) const {
     __builtin_prefetch(&best[e.owner]);
     prefetch_hinted_cell(queue.top_hint());  // when the runner-up guess before was wrong
-    if (e.partner != kNone) __builtin_prefetch(&disks[e.partner]);
+    if (e.partner != kNone) {
+      __builtin_prefetch(&disks[e.partner]);
+      __builtin_prefetch(&best[e.partner]);
+    }
     if (const Entry* next = queue.runner_up()) {
       __builtin_prefetch(&disks[next->owner]);
       __builtin_prefetch(&best[next->owner]);
