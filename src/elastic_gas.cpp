@@ -69,6 +69,8 @@ constexpr double kCellSpacings = 1.5;
 // -45 % at 0.78, no change at 0.078; bench/RESULTS.md, "Crowded gases in cells of one spacing").
 constexpr double kDenseFraction = 0.15;
 constexpr double kDenseCellSpacings = 1.0;
+// From this packing fraction on, candidates skip the filter (see CellGasOf::filtered).
+constexpr double kCrowdedFraction = 0.6;
 
 // Cells per side of a tile of the cell array (see cell_index).
 constexpr std::uint32_t kTile = 4;
@@ -137,6 +139,11 @@ struct BestContact {
 
 bool is_dense(double box, std::size_t particles) {
   return static_cast<double>(particles) * std::numbers::pi / 4.0 >= kDenseFraction * box * box;
+}
+// Whether a gas is packed so tightly that most of a prediction's candidates may touch, and
+// the candidate filter costs more than the contact times it saves (see CellGasOf::filtered).
+bool is_crowded(double box, std::size_t particles) {
+  return static_cast<double>(particles) * std::numbers::pi / 4.0 >= kCrowdedFraction * box * box;
 }
 
 std::int64_t cells_per_axis_for(double box, std::size_t particles) {
@@ -266,6 +273,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       : options(std::move(opts)),
         box(initial.box_size),
         half_box(0.5 * initial.box_size),
+        filtered(!is_crowded(initial.box_size, initial.size())),
         n(static_cast<std::uint32_t>(initial.size())),
         m(cells_per_axis),
         tiles((cells_per_axis + kTile - 1) / kTile),
@@ -546,13 +554,13 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // --- prediction ----------------------------------------------------------------------
 
-  // Five-slot cells send their slots through may_touch() first, and only those that pass
-  // through contact(): below kDenseFraction most candidates are too far apart to touch, and
-  // the branches of contact_time() mispredicted for about every other one (the one-thread gas
-  // 7-13 % faster at N = 10^6). In the two-slot cells of a dense gas most pass, and the
-  // filter made the nu = 0.78 gas 17 % slower (bench/RESULTS.md, "Candidates filtered two at
-  // a time").
-  static constexpr bool kFiltered = kSlots > 2;
+  // Cells send their slots through may_touch() first, and only those that pass through
+  // contact(): most candidates cannot touch, and the branches of contact_time() mispredicted
+  // for about every other one (the one-thread dilute gas 7-13 % faster at N = 10^6). Below
+  // kCrowdedFraction that holds in the two-slot cells of a dense gas too (since the filter's
+  // masks went through SSE2: N = 10^6 one-strip segments -14 % at nu = 0.15, -9 % at 0.3,
+  // -4 % at 0.5, even at 0.65); from there on most pass, and the filter made nu = 0.78 9 %
+  // slower (bench/RESULTS.md). Whether this gas does: `filtered`.
   // The slots of cell c whose particles may touch a particle at x with velocity va now, as
   // bits, two slots at a time (may_contact: the relative position and velocity made as
   // contact() makes them). A slot whose nearest image is not the plain difference is kept.
@@ -589,7 +597,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (t == kNever) return;
       if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
     };
-    if constexpr (!kFiltered) {
+    if (kSlots <= 2 && !filtered) {  // (five-slot cells: always filtered, no branch)
       for (std::size_t k = 0; k < kCells; ++k) {
         for_each_in_cell(cells[near[k]], [&](const Path& b) {
           ++candidates;
@@ -1438,6 +1446,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   SimulationOptions options;
   double box;
   double half_box;
+  bool filtered;  // candidates go through may_touch() (below kCrowdedFraction)
   std::uint32_t n;
   std::int64_t m;  // cells per axis
   std::int64_t tiles;  // tiles of kTile x kTile cells per axis (the last ones partly outside the box)
