@@ -651,11 +651,15 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   // i's event: its best contact or its next crossing, whichever comes first.
-  Entry event_of(double now, std::uint32_t i) const {
+  // With `hint`, also the event's hint for the calendar (hint_of), from the same crossing times.
+  Entry event_of(double now, std::uint32_t i, std::uint32_t* hint = nullptr) const {
     const Disk& d = disks[i];
-    const Entry crossing{std::max(now, std::min(crossing_x(d), crossing_y(d))), i, kNone};
+    const double cx = crossing_x(d), cy = crossing_y(d);
+    const Entry crossing{std::max(now, std::min(cx, cy)), i, kNone};
     const Entry contact_event{best[i].time, i, best[i].partner};
-    return best[i].partner != kNone && contact_event.before(crossing) ? contact_event : crossing;
+    const bool contact = best[i].partner != kNone && contact_event.before(crossing);
+    if (hint != nullptr) *hint = contact || crossing.time == kNever ? hint_of(d, 0) : hint_of(d, crossing_side(d, cx <= cy));
+    return contact ? contact_event : crossing;
   }
 
   // --- strips --------------------------------------------------------------------------
@@ -664,9 +668,10 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // p's event, into the calendar of its strip (moved there when p changed strips).
   [[gnu::always_inline]] inline void schedule(Lane& w, std::uint32_t p) {
-    const Entry e = event_of(w.now, p);
+    std::uint32_t hint;
+    const Entry e = event_of(w.now, p, &hint);
     if (strips == 1) {
-      queues[0].update(e, hint_of(e, disks[p]));
+      queues[0].update(e, hint);
       return;
     }
     const std::uint32_t s = strip_of(p);
@@ -679,7 +684,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       queues[holder[p]].update(Entry{kNever, p, kNone});
       holder[p] = static_cast<std::uint8_t>(s);
     }
-    queues[s].update(e, hint_of(e, disks[p]));
+    queues[s].update(e, hint);
   }
 
   // Whether strip s may run e on its own: everything e writes lies in rows of s and belongs
@@ -859,15 +864,15 @@ struct CellGasOf final : ElasticGas::CellGas {
   // for a crossing, the side it leaves through (as cross() will decide it from the same
   // path). Bits 0-2: the side (0 none, 1 +x, 2 -x, 3 +y, 4 -y); bits 3-16 and 17-30: the
   // cell's column and row. Boxes of more than 2^14 cells a side carry none.
+  // (event_of() makes it, with the crossing's side from crossing_side(), or 0 for another
+  // event.)
   static constexpr std::uint32_t kNoHint = UINT32_MAX;
-  std::uint32_t hint_of(const Entry& e, const Disk& d) const {
+  std::uint32_t hint_of(const Disk& d, std::uint32_t side) const {
     if (m > (std::int64_t{1} << 14)) return kNoHint;
-    std::uint32_t side = 0;
-    if (e.partner == kNone && e.time != kNever) {
-      const bool along_x = crosses_along_x(d);
-      side = (along_x ? 1 : 3) + (crossing_step(d, along_x) > 0 ? 0 : 1);
-    }
     return (wrapped(d.iy) << 17) | (wrapped(d.ix) << 3) | side;
+  }
+  std::uint32_t crossing_side(const Disk& d, bool along_x) const {
+    return (along_x ? 1 : 3) + (crossing_step(d, along_x) > 0 ? 0 : 1);
   }
   // The owner's cell that a hint names (a calendar's hint of 0 names cell (0, 0): any value
   // is safe, a prefetch reads nothing).

@@ -60,7 +60,7 @@ bool ParticleEventCalendar::advance() {
   if (ring_entries_ > 0) {
     // The next bucket of the current group that holds entries; else the next group that
     // does, whose entries then go to its buckets (stale ones dropped, so it may be empty).
-    for (;;) {  // now_ is empty here
+    for (;;) {  // now_ holds at most the top here
       const std::uint64_t end = (group_ + 1) << group_shift_;
       std::uint64_t b = current_ + 1;
       while (b < end && fine_[b & fine_mask_].head == kNoChunk) ++b;
