@@ -925,14 +925,20 @@ struct CellGasOf final : ElasticGas::CellGas {
   // the calendar's next event most likely reads, fetched while this one is processed.
   // (The prefetch helpers are always inlined: a call that only prefetches has no effect the
   // compiler must keep, and GCC dropped one such call whole, which cost the gas 25 %.)
-  [[gnu::always_inline]] inline void prefetch_for(const ParticleEventCalendar& queue, const Entry& e) const {
+  [[gnu::always_inline]] inline void prefetch_for(const ParticleEventCalendar& queue, const Entry& e, std::uint32_t& guessed) const {
     __builtin_prefetch(&best[e.owner]);
-    prefetch_hinted_cell(queue.top_hint());  // when the runner-up guess before was wrong
-    if (e.partner != kNone) {
+    if (e.owner != guessed) {
+      // The guess was wrong (an event just scheduled came first): what the hint names, now,
+      // instead of each line when the disk that names it has arrived.
+      __builtin_prefetch(&disks[e.owner]);
+      prefetch_hinted(queue.top_hint(), e.partner);
+    } else if (e.partner != kNone) {
       __builtin_prefetch(&disks[e.partner]);
       __builtin_prefetch(&best[e.partner]);
     }
+    guessed = kNone;
     if (const Entry* next = queue.runner_up()) {
+      guessed = next->owner;
       __builtin_prefetch(&disks[next->owner]);
       __builtin_prefetch(&best[next->owner]);
       prefetch_hinted(queue.runner_up_hint(), next->partner);
@@ -960,6 +966,7 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   StopReason run_serial() {
     ParticleEventCalendar& queue = queues[0];
+    std::uint32_t guessed = kNone;  // the runner-up whose data were fetched
     std::uint64_t validated_at = counters.events;
     while (below_target > 0) {
       if (options.validate_every != 0 && counters.events - validated_at >= options.validate_every) {
@@ -973,7 +980,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
       const Entry e = queue.top();
       if (e.time == kNever) return StopReason::no_more_events;
-      prefetch_for(queue, e);
+      prefetch_for(queue, e, guessed);
       if (options.progress && (counters.events + 1) % kProgressEvery == 0) {
         options.progress({"thermalize", e.time, n, counters.events + 1, counters.elastic_collisions});
       }
@@ -1042,6 +1049,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // One strip's share of a round.
   void run_lane(Lane& w) {
     ParticleEventCalendar& queue = queues[w.strip];
+    std::uint32_t guessed = kNone;  // the runner-up whose data were fetched
     w.own_counters = SimulationCounters{};
     w.own_log.clear();
     w.undo_disks.clear();
@@ -1059,7 +1067,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         }
         return;
       }
-      prefetch_for(queue, e);
+      prefetch_for(queue, e, guessed);
       w.records.push_back({e, gas_counts(w.own_counters), static_cast<std::uint32_t>(w.undo_disks.size()),
                            static_cast<std::uint32_t>(w.undo_best.size()), static_cast<std::uint32_t>(w.undo_cells.size()),
                            static_cast<std::uint32_t>(w.own_log.size()), EventKind::crossing, 0});
