@@ -22,9 +22,12 @@ constexpr std::size_t kMaxGroups = 1024;
 // with a width that puts the earliest event at kRestartBucket.
 constexpr double kMaxBucket = 0x1p50;
 constexpr double kRestartBucket = 0x1p40;
-// The far heap is purged of stale entries once it holds more than max(this, half the
-// particles with finite events at assign()).
+// The far heap is purged of stale entries once it holds more than max(this, an eighth of the
+// particles with finite events at assign()). (With half of them, the far heap of a dense gas,
+// N = 10^6 at nu = 0.78, reached 430 000 entries, and the calendar 55 MB, against 49 MB: the
+// gas phase holds that run's peak, within a few MB of 300.)
 constexpr std::size_t kMinFarLimit = 1024;
+constexpr std::size_t kFarLimitShare = 8;
 
 }  // namespace
 
@@ -50,7 +53,7 @@ void ParticleEventCalendar::start_over(std::size_t n, double earliest, std::size
   now_.clear();
   far_.clear();
   generation_.assign(n, 0);
-  far_limit_ = std::max<std::size_t>(kMinFarLimit, finite / 2);  // (a strip's calendar: its own particles)
+  far_limit_ = std::max<std::size_t>(kMinFarLimit, finite / kFarLimitShare);  // (a strip's calendar: its own particles)
   // (Negative times, which the gas never makes, all fall into the current bucket.)
   current_ = finite > 0 && earliest > 0.0 ? static_cast<std::uint64_t>(bucket_of(earliest)) : 0;
   group_ = current_ >> group_shift_;

@@ -7,8 +7,8 @@
 // ladder queue's rungs), which go to their buckets when their group comes up; events beyond
 // the ring (and never events that name a partner) wait in a far heap and move in as the ring advances. Replacing
 // a particle's event bumps its generation, which makes the old entry stale; stale entries
-// are dropped when they surface (and the far heap's, when it grows past half the particles
-// that had events at assign()). A never event without a partner (infinite time, kNoPartner)
+// are dropped when they surface (and the far heap's, when it grows past an eighth of the
+// particles that had events at assign()). A never event without a partner (infinite time, kNoPartner)
 // is not stored at all: it can never come due, and a calendar for a subset of the particles
 // (a strip of the gas) gives every other particle that event. Only the
 // current bucket is ever ordered, so a new event costs an append to one of about a thousand
