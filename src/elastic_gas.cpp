@@ -888,9 +888,10 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::always_inline]] inline void prefetch_hinted(std::uint32_t hint, std::uint32_t partner = kNone) const {
     const std::uint32_t side = hint & 7;
     const std::int64_t x = (hint >> 3) & 0x3fff, y = hint >> 17;
-    if (hint != kNoHint && partner != kNone) {
+    if (partner != kNone) {
       __builtin_prefetch(&disks[partner]);
       __builtin_prefetch(&best[partner]);
+      if (hint == kNoHint) return;
       for (std::int64_t dy = -1; dy <= 1; ++dy) {
         const std::uint32_t row = row_of(y + dy);
         for (std::int64_t dx = -1; dx <= 1; ++dx) prefetch_cell(row + column_of(x + dx));
