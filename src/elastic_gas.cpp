@@ -396,11 +396,13 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::always_inline]] inline std::uint32_t cell_index(std::int64_t cx, std::int64_t cy) const { return row_of(cy) + column_of(cx); }
   // The 3x3 cells around a particle's cell, row by row (three columns and three rows
   // wrapped, not nine cells).
-  void neighbourhood_of(const Disk& d, std::uint32_t (&near)[9]) const {
+  void neighbourhood_of(const Disk& d, std::uint32_t (&near)[9]) const { neighbourhood_at(d.ix, d.iy, near); }
+  // The same around cell (cx, cy).
+  [[gnu::always_inline]] inline void neighbourhood_at(std::int64_t cx, std::int64_t cy, std::uint32_t (&near)[9]) const {
     std::uint32_t column[3], row[3];
     for (std::int64_t k = 0; k < 3; ++k) {
-      column[k] = column_of(d.ix + k - 1);
-      row[k] = row_of(d.iy + k - 1);
+      column[k] = column_of(cx + k - 1);
+      row[k] = row_of(cy + k - 1);
     }
     for (std::size_t r = 0, k = 0; r < 3; ++r) {
       for (std::size_t c = 0; c < 3; ++c) near[k++] = row[r] + column[c];
@@ -892,10 +894,9 @@ struct CellGasOf final : ElasticGas::CellGas {
       __builtin_prefetch(&disks[partner]);
       __builtin_prefetch(&best[partner]);
       if (hint == kNoHint) return;
-      for (std::int64_t dy = -1; dy <= 1; ++dy) {
-        const std::uint32_t row = row_of(y + dy);
-        for (std::int64_t dx = -1; dx <= 1; ++dx) prefetch_cell(row + column_of(x + dx));
-      }
+      std::uint32_t near[9];
+      neighbourhood_at(x, y, near);
+      for (const std::uint32_t c : near) prefetch_cell(c);
       return;
     }
     if (hint == kNoHint || side == 0) {
@@ -933,10 +934,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       // instead of each line when the disk that names it has arrived.
       __builtin_prefetch(&disks[e.owner]);
       prefetch_hinted(queue.top_hint(), e.partner);
-    } else if (e.partner != kNone) {
-      __builtin_prefetch(&disks[e.partner]);
-      __builtin_prefetch(&best[e.partner]);
-    }
+    }  // (a right guess fetched all of it, the partner's lines included, one event ago)
     guessed = kNone;
     if (const Entry* next = queue.runner_up()) {
       guessed = next->owner;
