@@ -2,9 +2,12 @@
 // neighbouring cells, their contact time is no earlier than the best contact one of them
 // holds (its own event comes no later than that). A collision re-predicts both particles
 // over their whole 3x3 neighbourhood; a crossing predicts the crossing particle against the
-// row or column of cells it newly neighbours and keeps its best contact if that is still
-// valid (its partner has not collided since), otherwise it re-predicts over the whole
-// neighbourhood; a best contact found stale when it comes due is re-predicted the same way.
+// row or column of cells it newly neighbours, on top of its best contact, stale or not; a
+// best contact found stale (its partner has collided since) when it comes due is
+// re-predicted over the whole neighbourhood. A stale best contact still bounds the contacts
+// with the particles it was chosen among that have not collided since (it was the first of
+// them), and those that have collided predicted their new paths themselves, so it may wait
+// until its time to be re-predicted.
 // Disks in cells that are not neighbours are more than one cell side (> 1) apart.
 #include "fractal/elastic_gas.hpp"
 
@@ -548,12 +551,6 @@ struct CellGasOf final : ElasticGas::CellGas {
     return now + tau;
   }
 
-  // A best contact still bounds every contact with the particles it was chosen among when
-  // its partner has not collided since (none found is a valid bound too: never).
-  bool valid(const BestContact& c) const {
-    return c.partner == kNone || disks[c.partner].collisions == c.partner_collisions;
-  }
-
   // --- prediction ----------------------------------------------------------------------
 
   // Cells send their slots through may_touch() first, and only those that pass through
@@ -639,12 +636,12 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   // After i stepped into a new cell: the three cells it newly neighbours (beyond), on top
-  // of a still valid best contact.
+  // of its best contact. A stale one is not re-predicted here but when it comes due (see the
+  // top of this file): checking it here read its partner's disk, a dependent DRAM access at
+  // every crossing (N = 10^6, nu = 0.3: one thread 8.7-8.9 -> 9.5·10^5 collisions/s, with
+  // 0.20 stale events a collision instead of 0.165; the dilute gas, whose best contacts are
+  // mostly none, the same).
   [[gnu::always_inline]] inline void predict_entered(Lane& w, std::uint32_t i, const std::uint32_t (&beyond)[3]) {
-    if (!valid(best[i])) {
-      predict_neighbourhood(w, i);
-      return;
-    }
     ++w.counters->predictions;
     const Vec2 x = position_at(disks[i], w.now);
     BestContact found = best[i];
@@ -695,8 +692,6 @@ struct CellGasOf final : ElasticGas::CellGas {
   bool interior(const Entry& e, std::uint32_t s) const {
     const Disk& a = disks[e.owner];
     if (e.partner == kNone) {
-      const std::uint32_t q = best[e.owner].partner;  // the crossing's valid() reads it
-      if (q != kNone && holder[q] != s) return false;
       const std::uint8_t k = row_kind[wrapped(a.iy)];
       if (k == kDeepRow) return true;
       if (k == kTopRow) return false;
@@ -755,7 +750,6 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   [[gnu::always_inline]] inline void cross(Lane& w, std::uint32_t i) {
     ++w.counters->refreshes;
-    if (best[i].partner != kNone) __builtin_prefetch(&disks[best[i].partner]);  // valid() reads it
     save_disk(w, i);
     save_best(w, i);
     Disk& d = disks[i];
