@@ -119,7 +119,7 @@ void ParticleEventCalendar::enter_group(std::uint64_t g) {
       fine_pool_.append(fine_[b & fine_mask_], q);
       ++ring_entries_;
     }
-  });
+  }, [this](const Queued& q) { fetch_generation(q); });
   ring_entries_ -= moved;
   std::make_heap(now_.begin(), now_.end(), later);
   take_far();
@@ -146,7 +146,7 @@ void ParticleEventCalendar::drain(std::uint64_t bucket) {
   fine_pool_.drain(fine_[bucket & fine_mask_], [&](const Queued& q) {
     ++count;
     if (live(q)) now_.push_back(q);
-  });
+  }, [this](const Queued& q) { fetch_generation(q); });
   ring_entries_ -= count;
   std::make_heap(now_.begin(), now_.end(), later);
   // The next bucket's newest chunk, ready when this bucket is done.
