@@ -31,6 +31,7 @@
 #include "fractal/archive.hpp"
 #include "fractal/contact_filter.hpp"
 #include "fractal/contact_time.hpp"
+#include "fractal/floor.hpp"
 #include "fractal/particle_event_calendar.hpp"
 #include "fractal/release_pages.hpp"
 #include "fractal/vec.hpp"
@@ -356,7 +357,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // --- cells ---------------------------------------------------------------------------
 
   std::int32_t cell_coordinate(double x) const {
-    const auto c = static_cast<std::int64_t>(std::floor(x / cell_side));
+    const auto c = static_cast<std::int64_t>(floor_of(x / cell_side));
     return static_cast<std::int32_t>(std::clamp<std::int64_t>(c, 0, m - 1));
   }
   // Most coordinates are already in [0, m): the division (tens of cycles, several per

@@ -15,6 +15,7 @@ set(FRACTAL_UNIT_TESTS
   elastic_gas_test
   elastic_gas_strips_test
   event_queue_test
+  floor_test
   initial_csv_fuzz_test
   initial_state_test
   narrow_phase_test

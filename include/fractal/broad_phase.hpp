@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "fractal/archive.hpp"
+#include "fractal/floor.hpp"
 #include "fractal/vec.hpp"
 
 namespace fractal {
@@ -114,10 +115,10 @@ class BroadPhase {
 };
 
 inline BroadPhase::CellRange BroadPhase::cells_of(const Box& box) const {
-  CellRange r{static_cast<long>(std::floor(box.lo.x() / cell_size_)),
-              static_cast<long>(std::floor(box.hi.x() / cell_size_)),
-              static_cast<long>(std::floor(box.lo.y() / cell_size_)),
-              static_cast<long>(std::floor(box.hi.y() / cell_size_))};
+  CellRange r{static_cast<long>(floor_of(box.lo.x() / cell_size_)),
+              static_cast<long>(floor_of(box.hi.x() / cell_size_)),
+              static_cast<long>(floor_of(box.lo.y() / cell_size_)),
+              static_cast<long>(floor_of(box.hi.y() / cell_size_))};
   const long n = cells_per_side_;
   if (r.x1 - r.x0 + 1 >= n) { r.x0 = 0; r.x1 = n - 1; }
   if (r.y1 - r.y0 + 1 >= n) { r.y0 = 0; r.y1 = n - 1; }

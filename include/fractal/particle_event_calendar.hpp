@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "fractal/particle_event.hpp"
+#include "fractal/floor.hpp"
 
 namespace fractal {
 
@@ -201,7 +202,7 @@ class alignas(64) ParticleEventCalendar {
   void fetch_generation(const Queued& q) const { __builtin_prefetch(&generation_[q.event.owner]); }
 
   // The bucket of a time as a double (exact for the integers that fit the ring).
-  double bucket_of(double time) const { return std::floor(time / width_); }
+  double bucket_of(double time) const { return floor_of(time / width_); }
   // The first bucket beyond the current group, and beyond the reach of the groups ahead.
   double group_end() const { return static_cast<double>((group_ + 1) << group_shift_); }
   double reach() const { return static_cast<double>((group_ + groups_.size()) << group_shift_); }

@@ -5,6 +5,8 @@
 #include <Eigen/Core>
 #include <cmath>
 
+#include "fractal/floor.hpp"
+
 namespace fractal {
 
 using Vec2 = Eigen::Vector2d;
@@ -15,7 +17,7 @@ using PackedVec2 = Eigen::Matrix<double, 2, 1, Eigen::DontAlign>;
 
 // Wraps a coordinate into [0, L). The second test guards against x + L rounding to L.
 inline double wrap(double x, double box_size) {
-  double w = x - box_size * std::floor(x / box_size);
+  double w = x - box_size * floor_of(x / box_size);
   return (w >= box_size || w < 0.0) ? 0.0 : w;
 }
 
