@@ -582,9 +582,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     return keep & ((1u << c.count) - 1u);
   }
 
-  // Offers every particle of the given cells to i's best contact. The cells' blocks (the
-  // lines that hold the count and the first three slots) are fetched together before any is
-  // read: at N = 10^6 each is a DRAM access. kListsSelf: the cells include i's own, so that
+  // Offers every particle of the given cells to i's best contact. The cells' blocks are
+  // fetched together before any is read: at N = 10^6 each is a DRAM access. kListsSelf: the cells include i's own, so that
   // i itself is listed (once) and skipped (the row beyond a crossing never does).
   template <bool kListsSelf, std::size_t kCells>
   void offer_cells(Lane& w, std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
@@ -848,11 +847,12 @@ struct CellGasOf final : ElasticGas::CellGas {
     return true;
   }
 
-  // A cell's count and first slots (the lines a prediction reads first: the count and three
-  // slots of a five-slot cell, the whole of a two-slot one).
+  // A cell's whole block (a five-slot cell's four lines: with only the first three, which
+  // hold the count and three slots, N = 10^6 one-strip segments took 6-10 % longer an event
+  // in the dilute gas and 4.5 % at nu = 0.078; a two-slot cell's two).
   [[gnu::always_inline]] inline void prefetch_cell(std::uint32_t c) const {
     const char* block = reinterpret_cast<const char*>(&cells[c]);
-    for (std::size_t line = 0; line < std::min<std::size_t>(sizeof(Cell), 192); line += 64) {
+    for (std::size_t line = 0; line < sizeof(Cell); line += 64) {
       __builtin_prefetch(block + line);
     }
   }
