@@ -583,8 +583,9 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   // Offers every particle of the given cells to i's best contact. The cells' blocks are
-  // fetched together before any is read: at N = 10^6 each is a DRAM access. kListsSelf: the cells include i's own, so that
-  // i itself is listed (once) and skipped (the row beyond a crossing never does).
+  // fetched together before any is read: at N = 10^6 each is a DRAM access. kListsSelf: the
+  // cells include i's own, so that i itself is listed (once) and skipped (the row beyond a
+  // crossing never does).
   template <bool kListsSelf, std::size_t kCells>
   void offer_cells(Lane& w, std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
     for (std::size_t k = 0; k < kCells; ++k) prefetch_cell(near[k]);

@@ -27,8 +27,8 @@
 #include <stdexcept>
 #include <vector>
 
-#include "fractal/particle_event.hpp"
 #include "fractal/floor.hpp"
+#include "fractal/particle_event.hpp"
 
 namespace fractal {
 
