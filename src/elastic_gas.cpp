@@ -141,14 +141,14 @@ struct BestContact {
   std::uint32_t partner_collisions;  // the partner's collision count when it was found
 };
 
-bool is_dense(double box, std::size_t particles) {
-  return static_cast<double>(particles) * std::numbers::pi / 4.0 >= kDenseFraction * box * box;
+// Whether unit-diameter disks cover at least `fraction` of a box.
+bool packed_to(double fraction, double box, std::size_t particles) {
+  return static_cast<double>(particles) * std::numbers::pi / 4.0 >= fraction * box * box;
 }
+bool is_dense(double box, std::size_t particles) { return packed_to(kDenseFraction, box, particles); }
 // Whether a gas is packed so tightly that most of a prediction's candidates may touch, and
 // the candidate filter costs more than the contact times it saves (see CellGasOf::filtered).
-bool is_crowded(double box, std::size_t particles) {
-  return static_cast<double>(particles) * std::numbers::pi / 4.0 >= kCrowdedFraction * box * box;
-}
+bool is_crowded(double box, std::size_t particles) { return packed_to(kCrowdedFraction, box, particles); }
 
 std::int64_t cells_per_axis_for(double box, std::size_t particles) {
   if (particles < 2 || !(box > 0.0)) return 0;
