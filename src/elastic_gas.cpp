@@ -565,11 +565,10 @@ struct CellGasOf final : ElasticGas::CellGas {
   // bits, two slots at a time (may_contact: the relative position and velocity made as
   // contact() makes them). A slot whose nearest image is not the plain difference is kept.
   [[gnu::always_inline]] inline std::uint32_t may_touch(const Cell& c, double now, const Vec2& x, const Vec2& va) const {
-    std::uint32_t keep = 0;
     const Lanes2 above{half_box, half_box}, below{-half_box, -half_box};
-    for (std::uint32_t s = 0; s < c.count; s += 2) {
+    const auto pair = [&](std::uint32_t s) {
       const Path& p = c.slot[s];
-      const Path& q = c.slot[s + 1 < c.count ? s + 1 : s];
+      const Path& q = c.slot[s + 1 < kSlots ? s + 1 : s];
       const Lanes2 dt = now - Lanes2{p.anchor_time, q.anchor_time};
       const Lanes2 vx{p.velocity.x(), q.velocity.x()}, vy{p.velocity.y(), q.velocity.y()};
       const Lanes2 rx = (Lanes2{p.anchor.x(), q.anchor.x()} + vx * dt) - x.x();
@@ -577,10 +576,19 @@ struct CellGasOf final : ElasticGas::CellGas {
       const Mask2 plain = both(both(lanes_less_equal(rx, above), lanes_less_equal(below, rx)),
                                both(lanes_less_equal(ry, above), lanes_less_equal(below, ry)));
       // Left out: the lanes sure to miss whose image is the plain difference.
-      keep |= (~lane_bits(both(never_contact(rx, ry, vx - va.x(), vy - va.y()), plain)) & 3u) << s;
-    }
+      return (~lane_bits(both(never_contact(rx, ry, vx - va.x(), vy - va.y()), plain)) & 3u) << s;
+    };
+    // The first kFixedSlots slots whatever the count (a slot not in use holds a path that
+    // was, or the zeros it started with, and its bit is masked off): a loop that stopped at
+    // the count mispredicted its exit about once a cell. The rest only where they are used.
+    std::uint32_t keep = 0;
+    for (std::uint32_t s = 0; s < kFixedSlots; s += 2) keep |= pair(s);
+    for (std::uint32_t s = kFixedSlots; s < c.count; s += 2) keep |= pair(s);
     return keep & ((1u << c.count) - 1u);
   }
+  // The slots that may_touch() tests in every cell: four of five (a dilute gas's cells hold
+  // 2.25 particles on average; 8 % hold more than four), or both of two.
+  static constexpr std::uint32_t kFixedSlots = kSlots < 4 ? kSlots : 4;
 
   // Offers every particle of the given cells to i's best contact. The cells' blocks are
   // fetched together before any is read: at N = 10^6 each is a DRAM access. kListsSelf: the
