@@ -121,7 +121,7 @@ void ParticleEventCalendar::enter_group(std::uint64_t g) {
     }
   }, [this](const Queued& q) { fetch_generation(q); });
   ring_entries_ -= moved;
-  std::make_heap(now_.begin(), now_.end(), later);
+  make_now();
   take_far();
 }
 
@@ -148,7 +148,7 @@ void ParticleEventCalendar::drain(std::uint64_t bucket) {
     if (live(q)) now_.push_back(q);
   }, [this](const Queued& q) { fetch_generation(q); });
   ring_entries_ -= count;
-  std::make_heap(now_.begin(), now_.end(), later);
+  make_now();
   // The next bucket's newest chunk, ready when this bucket is done.
   const Bucket& after = fine_[(bucket + 1) & fine_mask_];
   if (after.head != kNoChunk && bucket + 1 < ((group_ + 1) << group_shift_)) __builtin_prefetch(&fine_pool_[after.head]);

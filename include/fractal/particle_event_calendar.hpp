@@ -228,15 +228,46 @@ class alignas(64) ParticleEventCalendar {
     }
   }
 
+  // now_ as a binary heap under `later`, as std::pop_heap and std::make_heap keep it, with
+  // each step's child picked without a branch: std's choice mispredicted about every other
+  // level.
+  // The top removed (as pop_heap and pop_back).
+  void pop_now() {
+    const std::size_t n = now_.size() - 1;
+    sift(0, now_[n], n);  // the last entry, still there, into the hole at the top
+    now_.pop_back();
+  }
+  // All of now_ made a heap.
+  void make_now() {
+    for (std::size_t i = now_.size() / 2; i-- > 0;) sift(i, now_[i], now_.size());
+  }
+  // Fills the hole at h[hole] of h[0, n), whose subtrees below it are heaps, with q (Floyd's:
+  // the hole goes down to a leaf along the earlier child, then q comes back up, no higher
+  // than where the hole was).
+  void sift(std::size_t hole, const Queued q, std::size_t n) {
+    Queued* const h = now_.data();
+    const std::size_t top = hole;
+    for (std::size_t c = 2 * hole + 1; c < n; c = 2 * hole + 1) {
+      const std::size_t right = c + 1 < n ? c + 1 : c;
+      c += static_cast<std::size_t>(later(h[c], h[right]));
+      h[hole] = h[c];
+      hole = c;
+    }
+    while (hole > top) {
+      const std::size_t parent = (hole - 1) / 2;
+      if (!later(h[parent], q)) break;
+      h[hole] = h[parent];
+      hole = parent;
+    }
+    h[hole] = q;
+  }
+
   // Drops stale tops; when the current heap is down to its top (or empty), moves on to the
   // next bucket that has entries (taking in the far events that the ring now reaches), whose
   // entries join the heap: all are later than the top, which stays first.
   void settle() {
     for (;;) {
-      while (!now_.empty() && !live(now_.front())) {
-        std::pop_heap(now_.begin(), now_.end(), later);
-        now_.pop_back();
-      }
+      while (!now_.empty() && !live(now_.front())) pop_now();
       if (now_.size() > 1) {
         __builtin_prefetch(&generation_[runner_up()->owner]);
         return;
