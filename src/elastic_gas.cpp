@@ -916,16 +916,33 @@ struct CellGasOf final : ElasticGas::CellGas {
     prefetch_cell(cell_index(ix, iy));
     for (const std::uint32_t c : beyond) prefetch_cell(c);
   }
-  // The union of two neighbourhoods (two colliding particles' share four to six cells):
-  // fetched once, so that a collision asks for 12 to 14 cells' lines instead of 18.
+  // The union of two neighbourhoods (two colliding particles' share four to nine cells):
+  // fetched once, so that a collision asks for 9 to 14 cells' lines instead of 18. q's cell
+  // is p's or one next to it (touching disks lie within a cell side of each other), so q adds
+  // the column and the row on its side of p's, if any. (Found by searching p's cells for each
+  // of q's, the union's exits mispredicted about six times a collision at nu = 0.3.)
   [[gnu::always_inline]] inline void prefetch_neighbourhoods(std::uint32_t p, std::uint32_t q) const {
-    std::uint32_t near_p[9], near_q[9];
-    neighbourhood_of(disks[p], near_p);
-    neighbourhood_of(disks[q], near_q);
-    for (const std::uint32_t c : near_p) prefetch_cell(c);
-    for (const std::uint32_t c : near_q) {
-      if (std::find(std::begin(near_p), std::end(near_p), c) == std::end(near_p)) prefetch_cell(c);
+    const Disk &a = disks[p], &b = disks[q];
+    std::uint32_t near[9];
+    neighbourhood_of(a, near);
+    for (const std::uint32_t c : near) prefetch_cell(c);
+    const std::int64_t ox = cell_offset(b.ix, a.ix), oy = cell_offset(b.iy, a.iy);
+    if (ox < -1 || ox > 1 || oy < -1 || oy > 1) [[unlikely]] {  // (a prefetch: any cells are safe)
+      neighbourhood_of(b, near);
+      for (const std::uint32_t c : near) prefetch_cell(c);
+      return;
     }
+    for (std::int64_t k = -1; k <= 1; ++k) {
+      if (ox != 0) prefetch_cell(cell_index(b.ix + ox, b.iy + k));
+      if (oy != 0) prefetch_cell(cell_index(b.ix + k, b.iy + oy));
+    }
+  }
+  // Cell coordinate cq less cp, taken across the box edge when that is shorter.
+  std::int64_t cell_offset(std::int64_t cq, std::int64_t cp) const {
+    std::int64_t d = static_cast<std::int64_t>(wrapped(cq)) - static_cast<std::int64_t>(wrapped(cp));
+    if (d > m / 2) d -= m;
+    if (d < -(m / 2)) d += m;
+    return d;
   }
   // What event e reads first, fetched together (each a DRAM access at N = 10^6), and what
   // the calendar's next event most likely reads, fetched while this one is processed.
