@@ -228,10 +228,10 @@ class alignas(64) ParticleEventCalendar {
     }
   }
 
-  // now_ as a binary heap under `later`, as std::pop_heap and std::make_heap keep it, with
-  // each step's child picked without a branch: std's choice mispredicted about every other
-  // level.
-  // The top removed (as pop_heap and pop_back).
+  // now_ is a binary heap under `later`, kept as std::pop_heap and std::make_heap would keep
+  // it but with each step's child picked without a branch (std's choice mispredicted about
+  // every other level).
+  // Removes the top (as pop_heap and pop_back).
   void pop_now() {
     const std::size_t n = now_.size() - 1;
     sift(0, now_[n], n);  // the last entry, still there, into the hole at the top
