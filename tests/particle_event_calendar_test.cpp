@@ -202,6 +202,32 @@ TEST(ParticleEventCalendar, RunnerUpComesDueNext) {
   }
 }
 
+// Thousands of events in one bucket, which becomes the current heap at once when the bucket
+// comes up (made a heap in one go, not event by event): they come out in order, ties
+// included, and the heap stays valid while they are taken one at a time.
+TEST(ParticleEventCalendar, AFullBucketComesOutInOrder) {
+  const std::uint32_t n = 4001;
+  std::mt19937_64 rng(11);
+  std::vector<Entry> current(n);
+  current[0] = {0.0, 0, Entry::kNoPartner};  // the first bucket's; the rest lie in one later bucket
+  for (std::uint32_t p = 1; p < n; ++p) {
+    current[p] = {1.0 + static_cast<double>(rng() % 500) * 1e-12, p, random_partner(rng, p, n)};
+  }
+  ParticleEventCalendar calendar;
+  calendar.assign(current);
+  std::vector<Entry> expected(current.begin(), current.end());
+  std::sort(expected.begin(), expected.end(), [](const Entry& a, const Entry& b) { return a.before(b); });
+  for (std::uint32_t k = 0; k < n; ++k) {
+    if (k % 400 == 0) calendar.validate();
+    const Entry top = calendar.top();
+    ASSERT_EQ(top.owner, expected[k].owner) << k;
+    ASSERT_EQ(top.partner, expected[k].partner) << k;
+    ASSERT_EQ(top.time, expected[k].time) << k;
+    calendar.update({kInfinity, top.owner, Entry::kNoPartner});  // taken: no event left
+  }
+  EXPECT_FALSE(std::isfinite(calendar.top().time));
+}
+
 // A hint travels with its event through the ring, the far heap and the current bucket:
 // top_hint() and runner_up_hint() are the hints given with those events, whatever else was
 // updated in between (what the gas prefetches with them). The runner-up may be a replaced
