@@ -124,12 +124,29 @@ static_assert(sizeof(Path) == 48);
 // of cells in a dilute gas) are listed through Disk::next and read from the disks. From
 // kDenseFraction on, cells of one spacing hold about one, in two slots (128 bytes; 0.1 % of
 // the particles of an N = 10^6, nu = 0.78 gas lie beyond them). Slot copies are rewritten whenever a
-// path changes (collide).
+// path changes (collide). The slots lie field by field (an array of each of a path's parts), so
+// that the candidate filter loads two or four slots' x, y, ... in one instruction each.
 template <std::uint32_t Slots>
 struct alignas(64) CellOf {
+  double anchor_x[Slots] = {}, anchor_y[Slots] = {};
+  double velocity_x[Slots] = {}, velocity_y[Slots] = {};
+  double anchor_time[Slots] = {};
+  std::uint32_t particle[Slots] = {}, collisions[Slots] = {};
   std::uint32_t count = 0;     // slots in use
   std::uint32_t overflow = kNone;  // first particle beyond the slots
-  Path slot[Slots];
+
+  Path slot(std::uint32_t s) const {
+    return {Vec2(anchor_x[s], anchor_y[s]), Vec2(velocity_x[s], velocity_y[s]), anchor_time[s], particle[s], collisions[s]};
+  }
+  void set_slot(std::uint32_t s, const Path& p) {
+    anchor_x[s] = p.anchor.x();
+    anchor_y[s] = p.anchor.y();
+    velocity_x[s] = p.velocity.x();
+    velocity_y[s] = p.velocity.y();
+    anchor_time[s] = p.anchor_time;
+    particle[s] = p.particle;
+    collisions[s] = p.collisions;
+  }
 };
 static_assert(sizeof(CellOf<5>) == 256);
 static_assert(sizeof(CellOf<2>) == 128);
@@ -144,6 +161,14 @@ struct BestContact {
 // Whether unit-diameter disks cover at least `fraction` of a box.
 bool packed_to(double fraction, double box, std::size_t particles) {
   return static_cast<double>(particles) * std::numbers::pi / 4.0 >= fraction * box * box;
+}
+// Whether this build and this CPU run the four-lane candidate filter.
+bool four_lanes_here() {
+#if defined(FRACTAL_FOUR_LANES)
+  return four_lanes_available();
+#else
+  return false;
+#endif
 }
 bool is_dense(double box, std::size_t particles) { return packed_to(kDenseFraction, box, particles); }
 // Whether a gas is packed so tightly that most of a prediction's candidates may touch, and
@@ -278,6 +303,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         box(initial.box_size),
         half_box(0.5 * initial.box_size),
         filtered(!is_crowded(initial.box_size, initial.size())),
+        four_lanes(options.four_lanes && four_lanes_here()),
         n(static_cast<std::uint32_t>(initial.size())),
         m(cells_per_axis),
         tiles((cells_per_axis + kTile - 1) / kTile),
@@ -435,7 +461,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     saved.cell = c;
     saved.count = cell.count;
     saved.overflow = cell.overflow;
-    for (std::uint32_t k = 0; k < cell.count; ++k) saved.particle[k] = cell.slot[k].particle;
+    for (std::uint32_t k = 0; k < cell.count; ++k) saved.particle[k] = cell.particle[k];
   }
   void save_disk(Lane& w, std::uint32_t p) {
     if (w.speculative) [[unlikely]] log_disk(w, p);
@@ -452,7 +478,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     save_cell(w, d.cell);
     Cell& c = cells[d.cell];
     if (c.count < kSlots) {
-      c.slot[c.count++] = path_of(p);
+      c.set_slot(c.count++, path_of(p));
     } else {
       d.next = c.overflow;
       c.overflow = p;
@@ -462,12 +488,13 @@ struct CellGasOf final : ElasticGas::CellGas {
     save_cell(w, disks[p].cell);
     Cell& c = cells[disks[p].cell];
     for (std::uint32_t s = 0; s < c.count; ++s) {
-      if (c.slot[s].particle != p) continue;
-      c.slot[s] = c.slot[--c.count];
+      if (c.particle[s] != p) continue;
+      --c.count;
+      c.set_slot(s, c.slot(c.count));
       if (c.overflow != kNone) {  // the first particle beyond the slots takes the free one
         const std::uint32_t q = c.overflow;
         c.overflow = disks[q].next;
-        c.slot[c.count++] = path_of(q);
+        c.set_slot(c.count++, path_of(q));
       }
       return;
     }
@@ -484,9 +511,9 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::always_inline]] inline void copy_path(Lane& w, std::uint32_t p) {
     Cell& c = cells[disks[p].cell];
     for (std::uint32_t s = 0; s < c.count; ++s) {
-      if (c.slot[s].particle == p) {
+      if (c.particle[s] == p) {
         save_cell(w, disks[p].cell);
-        c.slot[s] = path_of(p);
+        c.set_slot(s, path_of(p));
         return;
       }
     }
@@ -494,7 +521,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // Calls f(path) for every particle of cell c.
   template <class F>
   void for_each_in_cell(const Cell& c, F&& f) const {
-    for (std::uint32_t s = 0; s < c.count; ++s) f(c.slot[s]);
+    for (std::uint32_t s = 0; s < c.count; ++s) f(c.slot(s));
     for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) f(path_of(q));
   }
 
@@ -565,27 +592,58 @@ struct CellGasOf final : ElasticGas::CellGas {
   // bits, two slots at a time (may_contact: the relative position and velocity made as
   // contact() makes them). A slot whose nearest image is not the plain difference is kept.
   [[gnu::always_inline]] inline std::uint32_t may_touch(const Cell& c, double now, const Vec2& x, const Vec2& va) const {
-    const Lanes2 above{half_box, half_box}, below{-half_box, -half_box};
-    const auto pair = [&](std::uint32_t s) {
-      const Path& p = c.slot[s];
-      const Path& q = c.slot[s + 1 < kSlots ? s + 1 : s];
-      const Lanes2 dt = now - Lanes2{p.anchor_time, q.anchor_time};
-      const Lanes2 vx{p.velocity.x(), q.velocity.x()}, vy{p.velocity.y(), q.velocity.y()};
-      const Lanes2 rx = (Lanes2{p.anchor.x(), q.anchor.x()} + vx * dt) - x.x();
-      const Lanes2 ry = (Lanes2{p.anchor.y(), q.anchor.y()} + vy * dt) - x.y();
-      const Mask2 plain = both(both(lanes_less_equal(rx, above), lanes_less_equal(below, rx)),
-                               both(lanes_less_equal(ry, above), lanes_less_equal(below, ry)));
-      // Left out: the lanes sure to miss whose image is the plain difference.
-      return (~lane_bits(both(never_contact(rx, ry, vx - va.x(), vy - va.y()), plain)) & 3u) << s;
-    };
     // The first kFixedSlots slots whatever the count (a slot not in use holds a path that
     // was, or the zeros it started with, and its bit is masked off): a loop that stopped at
     // the count mispredicted its exit about once a cell. The rest only where they are used.
     std::uint32_t keep = 0;
-    for (std::uint32_t s = 0; s < kFixedSlots; s += 2) keep |= pair(s);
-    for (std::uint32_t s = kFixedSlots; s < c.count; s += 2) keep |= pair(s);
+    for (std::uint32_t s = 0; s < kFixedSlots; s += 2) keep |= may_touch_two(c, s, now, x, va);
+    for (std::uint32_t s = kFixedSlots; s < c.count; s += 2) keep |= may_touch_two(c, s, now, x, va);
     return keep & ((1u << c.count) - 1u);
   }
+  // may_touch() for slots s and s + 1, as bits s and s + 1.
+  [[gnu::always_inline]] inline std::uint32_t may_touch_two(const Cell& c, std::uint32_t s, double now, const Vec2& x,
+                                                            const Vec2& va) const {
+    const Lanes2 above{half_box, half_box}, below{-half_box, -half_box};
+    // Slots s and s + 1 (s twice for the last of an odd number).
+    const auto two = [&](const double (&part)[kSlots]) {
+      return s + 1 < kSlots ? Lanes2{part[s], part[s + 1]} : Lanes2{part[s], part[s]};
+    };
+    const Lanes2 dt = now - two(c.anchor_time);
+    const Lanes2 vx = two(c.velocity_x), vy = two(c.velocity_y);
+    const Lanes2 rx = (two(c.anchor_x) + vx * dt) - x.x();
+    const Lanes2 ry = (two(c.anchor_y) + vy * dt) - x.y();
+    const Mask2 plain = both(both(lanes_less_equal(rx, above), lanes_less_equal(below, rx)),
+                             both(lanes_less_equal(ry, above), lanes_less_equal(below, ry)));
+    // Left out: the lanes sure to miss whose image is the plain difference.
+    return (~lane_bits(both(never_contact(rx, ry, vx - va.x(), vy - va.y()), plain)) & 3u) << s;
+  }
+#if defined(FRACTAL_FOUR_LANES)
+  // may_touch() of a five-slot cell with its first four slots in one go, on AVX: the same
+  // operations in the same order, four lanes wide (the dilute gas's filter cost half its
+  // instructions a cell).
+  [[gnu::target("avx"), gnu::always_inline]] inline std::uint32_t may_touch_four(const Cell& c, double now, const Vec2& x,
+                                                                              const Vec2& va) const {
+    static_assert(kSlots >= 4);
+    const Lanes4 dt = lanes4_of(now) - lanes4_from(c.anchor_time);
+    const Lanes4 vx = lanes4_from(c.velocity_x), vy = lanes4_from(c.velocity_y);
+    const Lanes4 rx = (lanes4_from(c.anchor_x) + vx * dt) - lanes4_of(x.x());
+    const Lanes4 ry = (lanes4_from(c.anchor_y) + vy * dt) - lanes4_of(x.y());
+    const __m256d above = __m256d(lanes4_of(half_box)), below = __m256d(lanes4_of(-half_box));
+    const __m256d plain = _mm256_and_pd(
+        _mm256_and_pd(_mm256_cmp_pd(__m256d(rx), above, _CMP_LE_OS), _mm256_cmp_pd(below, __m256d(rx), _CMP_LE_OS)),
+        _mm256_and_pd(_mm256_cmp_pd(__m256d(ry), above, _CMP_LE_OS), _mm256_cmp_pd(below, __m256d(ry), _CMP_LE_OS)));
+    const __m256d never = never_contact4(rx, ry, vx - lanes4_of(va.x()), vy - lanes4_of(va.y()));
+    std::uint32_t keep = ~static_cast<std::uint32_t>(_mm256_movemask_pd(_mm256_and_pd(never, plain))) & 15u;
+    for (std::uint32_t s = 4; s < c.count; s += 2) keep |= may_touch_two(c, s, now, x, va);
+    return keep & ((1u << c.count) - 1u);
+  }
+  // may_touch_four() for each of the given cells.
+  template <std::size_t kCells>
+  [[gnu::target("avx"), gnu::noinline]] void may_touch_four_cells(const std::uint32_t (&near)[kCells], double now, const Vec2& x,
+                                                                  const Vec2& va, std::uint32_t (&pass)[kCells]) const {
+    for (std::size_t k = 0; k < kCells; ++k) pass[k] = may_touch_four(cells[near[k]], now, x, va);
+  }
+#endif
   // The slots that may_touch() tests in every cell: four of five (a dilute gas's cells hold
   // 2.25 particles on average; 8 % hold more than four), or both of two.
   static constexpr std::uint32_t kFixedSlots = kSlots < 4 ? kSlots : 4;
@@ -614,12 +672,25 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
     } else {
       const Vec2 va = disks[i].velocity;
+      std::uint32_t passes[kCells];
+      bool passed = false;
+#if defined(FRACTAL_FOUR_LANES)
+      if constexpr (kSlots >= 4) {
+        if (four_lanes) {
+          may_touch_four_cells(near, now, x, va, passes);
+          passed = true;
+        }
+      }
+#endif
+      if (!passed) {
+        for (std::size_t k = 0; k < kCells; ++k) passes[k] = may_touch(cells[near[k]], now, x, va);
+      }
       for (std::size_t k = 0; k < kCells; ++k) {
         const Cell& c = cells[near[k]];
         candidates += c.count;
-        std::uint32_t pass = may_touch(c, now, x, va);
+        std::uint32_t pass = passes[k];
         while (pass != 0) {
-          offer(c.slot[__builtin_ctz(pass)]);
+          offer(c.slot(__builtin_ctz(pass)));
           pass &= pass - 1;
         }
         for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) {
@@ -1111,7 +1182,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       Cell& cell = cells[saved.cell];
       cell.count = saved.count;
       cell.overflow = saved.overflow;
-      for (std::uint32_t k = 0; k < saved.count; ++k) cell.slot[k] = path_of(saved.particle[k]);
+      for (std::uint32_t k = 0; k < saved.count; ++k) cell.set_slot(k, path_of(saved.particle[k]));
     }
     w.undo_disks.resize(from.disks);
     w.undo_best.resize(from.best);
@@ -1480,6 +1551,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   double box;
   double half_box;
   bool filtered;  // candidates go through may_touch() (below kCrowdedFraction)
+  bool four_lanes;  // ... and five-slot cells through may_touch_four() (on AVX)
   std::uint32_t n;
   std::int64_t m;  // cells per axis
   std::int64_t tiles;  // tiles of kTile x kTile cells per axis (the last ones partly outside the box)

@@ -1,6 +1,6 @@
-// The two-lane contact filter: for every pair that is not NaN it passes exactly the pairs for
-// which contact_time() returns a time, so that a prediction that skips the others finds the
-// same contacts.
+// The two-lane contact filter and its four-lane form (AVX, where the CPU has it): for every
+// pair that is not NaN each passes exactly the pairs for which contact_time() returns a time,
+// so that a prediction that skips the others finds the same contacts.
 #include "fractal/contact_filter.hpp"
 
 #include <gtest/gtest.h>
@@ -29,6 +29,26 @@ void expect_same(const Pair& p, const Pair& q, std::size_t at) {
       << "pair " << at + 1 << ": r = (" << q.r.x() << ", " << q.r.y() << "), u = (" << q.u.x() << ", " << q.u.y() << ")";
 }
 
+#if defined(FRACTAL_FOUR_LANES)
+// The four-lane filter's bits for four pairs, against contact_time() for each.
+void expect_same_four(const Pair (&p)[4], std::size_t at) {
+  double rx[4], ry[4], ux[4], uy[4];
+  for (int k = 0; k < 4; ++k) {
+    rx[k] = p[k].r.x();
+    ry[k] = p[k].r.y();
+    ux[k] = p[k].u.x();
+    uy[k] = p[k].u.y();
+  }
+  const unsigned bits = may_contact4(rx, ry, ux, uy);
+  EXPECT_EQ(bits & ~15u, 0u);
+  for (unsigned k = 0; k < 4; ++k) {
+    EXPECT_EQ((bits >> k & 1u) != 0, contact_time(p[k].r, p[k].u) != kNever)
+        << "pair " << at + k << ": r = (" << p[k].r.x() << ", " << p[k].r.y() << "), u = (" << p[k].u.x() << ", "
+        << p[k].u.y() << ")";
+  }
+}
+#endif
+
 TEST(ContactFilter, EachCaseOfContactTimeInEitherLane) {
   const std::vector<Pair> cases = {
       {{3.0, 0.0}, {-1.0, 0.0}},           // head-on: a time
@@ -45,6 +65,17 @@ TEST(ContactFilter, EachCaseOfContactTimeInEitherLane) {
   for (std::size_t a = 0; a < cases.size(); ++a) {
     for (std::size_t b = 0; b < cases.size(); ++b) expect_same(cases[a], cases[b], a);
   }
+#if defined(FRACTAL_FOUR_LANES)
+  if (!four_lanes_available()) return;
+  // Each case in each of the four lanes, beside the others.
+  for (std::size_t a = 0; a < cases.size(); ++a) {
+    for (std::size_t lane = 0; lane < 4; ++lane) {
+      Pair four[4];
+      for (std::size_t k = 0; k < 4; ++k) four[k] = cases[k == lane ? a : (a + k + 1) % cases.size()];
+      expect_same_four(four, 0);
+    }
+  }
+#endif
 }
 
 TEST(ContactFilter, AgreesWithContactTimeOnRandomPairs) {
@@ -71,6 +102,29 @@ TEST(ContactFilter, AgreesWithContactTimeOnRandomPairs) {
   EXPECT_GT(passed, total / 20);
   EXPECT_LT(passed, total / 2);
 }
+
+#if defined(FRACTAL_FOUR_LANES)
+TEST(ContactFilter, FourLanesAgreeWithContactTimeOnRandomPairs) {
+  if (!four_lanes_available()) GTEST_SKIP() << "this CPU does not run AVX";
+  std::mt19937_64 random(20261224);
+  std::uniform_real_distribution<double> near(-3.0, 3.0), far(-40.0, 40.0), speed(-1.0, 1.0), fast(-1e3, 1e3);
+  std::size_t passed = 0, total = 0;
+  for (int k = 0; k < 100000; ++k) {
+    Pair four[4];
+    for (int lane = 0; lane < 4; ++lane) {
+      const bool close = (k + lane) % 2 == 0;
+      four[lane].r = close ? Vec2(near(random), near(random)) : Vec2(far(random), far(random));
+      four[lane].u = (k + lane) % 7 == 0 ? Vec2(fast(random), fast(random)) : Vec2(speed(random), speed(random));
+      passed += contact_time(four[lane].r, four[lane].u) != kNever;
+      ++total;
+    }
+    expect_same_four(four, 4 * static_cast<std::size_t>(k));
+    if (::testing::Test::HasFailure()) return;
+  }
+  EXPECT_GT(passed, total / 20);
+  EXPECT_LT(passed, total / 2);
+}
+#endif
 
 }  // namespace
 }  // namespace fractal

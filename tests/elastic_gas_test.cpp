@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <tuple>
+#include <vector>
 
 #include "fractal/archive.hpp"
 #include "fractal/contact_time.hpp"
@@ -151,6 +153,38 @@ TEST(ElasticGas, AVeryFastDiskThroughASlowLatticeStaysExact) {
   ParticleState s = random_scene(100, 0.02, 4);
   s.velocity[37] = Vec2(0.3, 400.0);
   expect_every_collision_is_the_first(s, 1);
+}
+
+// The candidate filter four lanes wide (AVX, where the CPU has it) or two: the same run, bit
+// for bit, in a dilute gas (five-slot cells, the four-lane filter's) with crowded cells.
+TEST(ElasticGas, FourLaneAndTwoLaneFiltersRunTheSameGas) {
+  ParticleState s = random_scene(3000, 0.02, 11);
+  for (int k = 0; k < 40; ++k) s.position[k] = Vec2(1.0 + 1.2 * (k % 7), 1.0 + 1.2 * (k / 7));  // cells past five
+  const auto run = [&](bool four_lanes) {
+    SimulationOptions o;
+    o.log_merges = true;
+    o.four_lanes = four_lanes;
+    ElasticGas gas(s, o);
+    EXPECT_TRUE(gas.uses_cell_list());
+    EXPECT_EQ(gas.thermalize(4), StopReason::done);
+    gas.validate();
+    const SimulationCounters& c = gas.counters();
+    return std::make_tuple(gas.time(), gas.state(), gas.collisions(),
+                           std::vector<std::uint64_t>{c.events, c.stale_events, c.refreshes, c.predictions, c.candidate_pairs});
+  };
+  const auto [four_time, four_state, four_log, four_counts] = run(true);
+  const auto [two_time, two_state, two_log, two_counts] = run(false);
+  ASSERT_EQ(four_log.size(), two_log.size());
+  EXPECT_GT(four_log.size(), 6000u);
+  for (std::size_t k = 0; k < four_log.size(); ++k) {
+    ASSERT_EQ(four_log[k].time, two_log[k].time) << "collision " << k;
+    ASSERT_EQ(four_log[k].particle_i, two_log[k].particle_i) << "collision " << k;
+    ASSERT_EQ(four_log[k].particle_j, two_log[k].particle_j) << "collision " << k;
+  }
+  EXPECT_EQ(four_time, two_time);
+  EXPECT_EQ(four_state.position, two_state.position);
+  EXPECT_EQ(four_state.velocity, two_state.velocity);
+  EXPECT_EQ(four_counts, two_counts);
 }
 
 TEST(ElasticGas, ConservesEnergyAndMomentumAndBecomesMaxwellian) {

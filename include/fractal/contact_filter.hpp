@@ -12,6 +12,10 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#define FRACTAL_FOUR_LANES 1
+#endif
 
 namespace fractal {
 
@@ -55,5 +59,37 @@ inline Mask2 never_contact(Lanes2 rx, Lanes2 ry, Lanes2 ux, Lanes2 uy) {
 inline unsigned may_contact(Lanes2 rx, Lanes2 ry, Lanes2 ux, Lanes2 uy) {
   return ~lane_bits(never_contact(rx, ry, ux, uy)) & 3u;
 }
+
+#if defined(FRACTAL_FOUR_LANES)
+// The same test on four lanes at once, in AVX's 256-bit registers, for code built for AVX
+// with [[gnu::target("avx")]] and run only where four_lanes_available() (the default build is
+// baseline x86-64; AVX has no FMA, and the project builds with -ffp-contract=off, so every
+// lane rounds as contact_time() does).
+using Lanes4 = double __attribute__((vector_size(32)));
+[[gnu::target("avx")]] inline __m256d never_contact4(Lanes4 rx, Lanes4 ry, Lanes4 ux, Lanes4 uy) {
+  const Lanes4 b = rx * ux + ry * uy;
+  const Lanes4 c = (rx * rx + ry * ry) - 1.0;
+  const Lanes4 cross = rx * uy - ry * ux;
+  const Lanes4 discriminant = (ux * ux + uy * uy) - cross * cross;
+  const __m256d zero = _mm256_setzero_pd();
+  return _mm256_or_pd(_mm256_cmp_pd(zero, __m256d(b), _CMP_LE_OS),
+                      _mm256_and_pd(_mm256_cmp_pd(zero, __m256d(c), _CMP_LT_OS),
+                                    _mm256_cmp_pd(__m256d(discriminant), zero, _CMP_LT_OS)));
+}
+// Four doubles from memory (any alignment), and one double in every lane.
+[[gnu::target("avx")]] inline Lanes4 lanes4_from(const double* p) { return Lanes4(_mm256_loadu_pd(p)); }
+[[gnu::target("avx")]] inline Lanes4 lanes4_of(double v) { return Lanes4(_mm256_set1_pd(v)); }
+// may_contact() on four lanes: bits 0..3.
+[[gnu::target("avx")]] inline unsigned may_contact4(Lanes4 rx, Lanes4 ry, Lanes4 ux, Lanes4 uy) {
+  return ~static_cast<unsigned>(_mm256_movemask_pd(never_contact4(rx, ry, ux, uy))) & 15u;
+}
+// may_contact4() of four pairs given as arrays of four, for callers not built for AVX (a
+// function without the target cannot pass or take a Lanes4: its ABI differs).
+[[gnu::target("avx")]] inline unsigned may_contact4(const double* rx, const double* ry, const double* ux, const double* uy) {
+  return may_contact4(lanes4_from(rx), lanes4_from(ry), lanes4_from(ux), lanes4_from(uy));
+}
+// Whether this CPU (and its operating system) runs AVX code.
+inline bool four_lanes_available() { return __builtin_cpu_supports("avx"); }
+#endif
 
 }  // namespace fractal
