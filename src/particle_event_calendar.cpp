@@ -131,7 +131,7 @@ void ParticleEventCalendar::take_far() {
     std::pop_heap(far_.begin(), far_.end(), later);
     const Queued q = far_.back();
     far_.pop_back();
-    if (live(q)) place(q);
+    if (live(q)) place(q.event, q.generation, q.hint);
   }
 }
 

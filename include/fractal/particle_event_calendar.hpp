@@ -55,7 +55,7 @@ class alignas(64) ParticleEventCalendar {
       }
     }
     start_over(n, earliest, finite, finite > 0 ? sum / static_cast<double>(finite) - earliest : 0.0);
-    for (std::uint32_t p = 0; p < n; ++p) place({event_of(p), 0, 0});
+    for (std::uint32_t p = 0; p < n; ++p) place(event_of(p), 0, 0);
     settle();
   }
   void assign(const std::vector<Entry>& entries) {
@@ -79,9 +79,12 @@ class alignas(64) ParticleEventCalendar {
   // Replaces the event of e.owner (its old entry, wherever it is, becomes stale). The hint
   // is kept with the event and never read by the calendar: the caller's note of where the
   // event's data lie (the gas: the owner's cell), to prefetch while it waits its turn.
-  void update(const Entry& e, std::uint32_t hint = 0) {
+  // (By value, as place() takes its parts: a 16-byte event travels in two registers, while
+  // one read through a reference from the caller's separate stores of its parts could not be
+  // forwarded from them and waited for every older store to reach the cache.)
+  void update(const Entry e, std::uint32_t hint = 0) {
     const std::uint32_t g = ++generation_[e.owner];
-    place({e, g, hint});
+    place(e, g, hint);
     if (far_.size() > far_limit_) drop_stale_far();
     settle();
   }
@@ -210,7 +213,8 @@ class alignas(64) ParticleEventCalendar {
   static bool never(const Entry& e) {
     return e.partner == kNoPartner && e.time == std::numeric_limits<double>::infinity();
   }
-  void place(const Queued& q) {
+  void place(const Entry e, std::uint32_t generation, std::uint32_t hint) {
+    const Queued q{e, generation, hint};
     if (never(q.event)) return;  // implicit: the particle has no stored entry
     const double b = bucket_of(q.event.time);
     if (b <= static_cast<double>(current_)) {
