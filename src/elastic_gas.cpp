@@ -618,30 +618,58 @@ struct CellGasOf final : ElasticGas::CellGas {
     return (~lane_bits(both(never_contact(rx, ry, vx - va.x(), vy - va.y()), plain)) & 3u) << s;
   }
 #if defined(FRACTAL_FOUR_LANES)
-  // may_touch() of a five-slot cell with its first four slots in one go, on AVX: the same
-  // operations in the same order, four lanes wide (the dilute gas's filter cost half its
-  // instructions a cell).
-  [[gnu::target("avx"), gnu::always_inline]] inline std::uint32_t may_touch_four(const Cell& c, double now, const Vec2& x,
-                                                                              const Vec2& va) const {
+  // Four slots' paths, part by part, in AVX lanes.
+  struct FourPaths {
+    Lanes4 anchor_time, velocity_x, velocity_y, anchor_x, anchor_y;
+  };
+  // Slots 0-3 of a cell of five.
+  [[gnu::target("avx"), gnu::always_inline]] static inline FourPaths four_paths(const Cell& c) {
     static_assert(kSlots >= 4);
-    const Lanes4 dt = lanes4_of(now) - lanes4_from(c.anchor_time);
-    const Lanes4 vx = lanes4_from(c.velocity_x), vy = lanes4_from(c.velocity_y);
-    const Lanes4 rx = (lanes4_from(c.anchor_x) + vx * dt) - lanes4_of(x.x());
-    const Lanes4 ry = (lanes4_from(c.anchor_y) + vy * dt) - lanes4_of(x.y());
+    return {lanes4_from(c.anchor_time), lanes4_from(c.velocity_x), lanes4_from(c.velocity_y), lanes4_from(c.anchor_x),
+            lanes4_from(c.anchor_y)};
+  }
+  // Slots 0-1 of a and of b, cells of two.
+  [[gnu::target("avx"), gnu::always_inline]] static inline FourPaths four_paths(const Cell& a, const Cell& b) {
+    static_assert(kSlots == 2);
+    return {lanes4_from(a.anchor_time, b.anchor_time), lanes4_from(a.velocity_x, b.velocity_x),
+            lanes4_from(a.velocity_y, b.velocity_y), lanes4_from(a.anchor_x, b.anchor_x), lanes4_from(a.anchor_y, b.anchor_y)};
+  }
+  // may_touch_two()'s test on four slots in one go, on AVX: the same operations in the same
+  // order, four lanes wide. Bits 0-3 (not masked by any count).
+  [[gnu::target("avx"), gnu::always_inline]] inline std::uint32_t may_touch_lanes(const FourPaths& f, double now, const Vec2& x,
+                                                                               const Vec2& va) const {
+    const Lanes4 dt = lanes4_of(now) - f.anchor_time;
+    const Lanes4 rx = (f.anchor_x + f.velocity_x * dt) - lanes4_of(x.x());
+    const Lanes4 ry = (f.anchor_y + f.velocity_y * dt) - lanes4_of(x.y());
     const __m256d above = __m256d(lanes4_of(half_box)), below = __m256d(lanes4_of(-half_box));
     const __m256d plain = _mm256_and_pd(
         _mm256_and_pd(_mm256_cmp_pd(__m256d(rx), above, _CMP_LE_OS), _mm256_cmp_pd(below, __m256d(rx), _CMP_LE_OS)),
         _mm256_and_pd(_mm256_cmp_pd(__m256d(ry), above, _CMP_LE_OS), _mm256_cmp_pd(below, __m256d(ry), _CMP_LE_OS)));
-    const __m256d never = never_contact4(rx, ry, vx - lanes4_of(va.x()), vy - lanes4_of(va.y()));
-    std::uint32_t keep = ~static_cast<std::uint32_t>(_mm256_movemask_pd(_mm256_and_pd(never, plain))) & 15u;
-    for (std::uint32_t s = 4; s < c.count; s += 2) keep |= may_touch_two(c, s, now, x, va);
-    return keep & ((1u << c.count) - 1u);
+    const __m256d never = never_contact4(rx, ry, f.velocity_x - lanes4_of(va.x()), f.velocity_y - lanes4_of(va.y()));
+    return ~static_cast<std::uint32_t>(_mm256_movemask_pd(_mm256_and_pd(never, plain))) & 15u;
   }
-  // may_touch_four() for each of the given cells.
+  // may_touch() for each of the given cells, four slots at a time: a five-slot cell's first
+  // four (the dilute gas's filter cost half its instructions a cell), or two cells of two.
   template <std::size_t kCells>
   [[gnu::target("avx"), gnu::noinline]] void may_touch_four_cells(const std::uint32_t (&near)[kCells], double now, const Vec2& x,
                                                                   const Vec2& va, std::uint32_t (&pass)[kCells]) const {
-    for (std::size_t k = 0; k < kCells; ++k) pass[k] = may_touch_four(cells[near[k]], now, x, va);
+    if constexpr (kSlots >= 4) {
+      for (std::size_t k = 0; k < kCells; ++k) {
+        const Cell& c = cells[near[k]];
+        std::uint32_t keep = may_touch_lanes(four_paths(c), now, x, va);
+        for (std::uint32_t s = 4; s < c.count; s += 2) keep |= may_touch_two(c, s, now, x, va);
+        pass[k] = keep & ((1u << c.count) - 1u);
+      }
+    } else {
+      std::size_t k = 0;
+      for (; k + 1 < kCells; k += 2) {
+        const Cell &a = cells[near[k]], &b = cells[near[k + 1]];
+        const std::uint32_t keep = may_touch_lanes(four_paths(a, b), now, x, va);
+        pass[k] = keep & ((1u << a.count) - 1u);
+        pass[k + 1] = (keep >> 2) & ((1u << b.count) - 1u);
+      }
+      if (k < kCells) pass[k] = may_touch(cells[near[k]], now, x, va);
+    }
   }
 #endif
   // The slots that may_touch() tests in every cell: four of five (a dilute gas's cells hold
@@ -675,11 +703,9 @@ struct CellGasOf final : ElasticGas::CellGas {
       std::uint32_t passes[kCells];
       bool passed = false;
 #if defined(FRACTAL_FOUR_LANES)
-      if constexpr (kSlots >= 4) {
-        if (four_lanes) {
-          may_touch_four_cells(near, now, x, va, passes);
-          passed = true;
-        }
+      if (four_lanes) {
+        may_touch_four_cells(near, now, x, va, passes);
+        passed = true;
       }
 #endif
       if (!passed) {
@@ -1551,7 +1577,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   double box;
   double half_box;
   bool filtered;  // candidates go through may_touch() (below kCrowdedFraction)
-  bool four_lanes;  // ... and five-slot cells through may_touch_four() (on AVX)
+  bool four_lanes;  // ... four slots at a time, through may_touch_four_cells() (on AVX)
   std::uint32_t n;
   std::int64_t m;  // cells per axis
   std::int64_t tiles;  // tiles of kTile x kTile cells per axis (the last ones partly outside the box)

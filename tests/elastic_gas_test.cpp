@@ -156,10 +156,9 @@ TEST(ElasticGas, AVeryFastDiskThroughASlowLatticeStaysExact) {
 }
 
 // The candidate filter four lanes wide (AVX, where the CPU has it) or two: the same run, bit
-// for bit, in a dilute gas (five-slot cells, the four-lane filter's) with crowded cells.
-TEST(ElasticGas, FourLaneAndTwoLaneFiltersRunTheSameGas) {
-  ParticleState s = random_scene(3000, 0.02, 11);
-  for (int k = 0; k < 40; ++k) s.position[k] = Vec2(1.0 + 1.2 * (k % 7), 1.0 + 1.2 * (k / 7));  // cells past five
+// for bit, in a dilute gas (five-slot cells, four slots a lane group) with crowded cells, and
+// in a dense one (two-slot cells, two cells a lane group), whose cells overflow as it mixes.
+void expect_four_lanes_run_as_two(const ParticleState& s, std::size_t min_collisions) {
   const auto run = [&](bool four_lanes) {
     SimulationOptions o;
     o.log_merges = true;
@@ -175,7 +174,7 @@ TEST(ElasticGas, FourLaneAndTwoLaneFiltersRunTheSameGas) {
   const auto [four_time, four_state, four_log, four_counts] = run(true);
   const auto [two_time, two_state, two_log, two_counts] = run(false);
   ASSERT_EQ(four_log.size(), two_log.size());
-  EXPECT_GT(four_log.size(), 6000u);
+  EXPECT_GT(four_log.size(), min_collisions);
   for (std::size_t k = 0; k < four_log.size(); ++k) {
     ASSERT_EQ(four_log[k].time, two_log[k].time) << "collision " << k;
     ASSERT_EQ(four_log[k].particle_i, two_log[k].particle_i) << "collision " << k;
@@ -185,6 +184,13 @@ TEST(ElasticGas, FourLaneAndTwoLaneFiltersRunTheSameGas) {
   EXPECT_EQ(four_state.position, two_state.position);
   EXPECT_EQ(four_state.velocity, two_state.velocity);
   EXPECT_EQ(four_counts, two_counts);
+}
+
+TEST(ElasticGas, FourLaneAndTwoLaneFiltersRunTheSameGas) {
+  ParticleState dilute = random_scene(3000, 0.02, 11);
+  for (int k = 0; k < 40; ++k) dilute.position[k] = Vec2(1.0 + 1.2 * (k % 7), 1.0 + 1.2 * (k / 7));  // cells past five
+  expect_four_lanes_run_as_two(dilute, 6000);
+  expect_four_lanes_run_as_two(random_scene(2000, 0.3, 12), 4000);
 }
 
 TEST(ElasticGas, ConservesEnergyAndMomentumAndBecomesMaxwellian) {

@@ -79,6 +79,10 @@ using Lanes4 = double __attribute__((vector_size(32)));
 // Four doubles from memory (any alignment), and one double in every lane.
 [[gnu::target("avx")]] inline Lanes4 lanes4_from(const double* p) { return Lanes4(_mm256_loadu_pd(p)); }
 [[gnu::target("avx")]] inline Lanes4 lanes4_of(double v) { return Lanes4(_mm256_set1_pd(v)); }
+// Two doubles from low (lanes 0-1) and two from high (lanes 2-3).
+[[gnu::target("avx")]] inline Lanes4 lanes4_from(const double* low, const double* high) {
+  return Lanes4(_mm256_loadu2_m128d(high, low));
+}
 // may_contact() on four lanes: bits 0..3.
 [[gnu::target("avx")]] inline unsigned may_contact4(Lanes4 rx, Lanes4 ry, Lanes4 ux, Lanes4 uy) {
   return ~static_cast<unsigned>(_mm256_movemask_pd(never_contact4(rx, ry, ux, uy))) & 15u;
