@@ -203,6 +203,7 @@ struct ElasticGas::CellGas {
   virtual void save(ArchiveWriter& out) const = 0;
   virtual ElasticGas::StripRuns strip_runs() const = 0;
   virtual std::uint64_t crossings_since_collision() const = 0;
+  virtual std::uint32_t filter_lanes() const = 0;
 };
 
 namespace {
@@ -1628,6 +1629,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     return sum;
   }
   const std::vector<MergeRecord>& collision_log() const override { return log; }
+  std::uint32_t filter_lanes() const override { return !filtered ? 0 : four_lanes ? 4 : 2; }
 };
 
 // The gas for a box and particle count: from kDenseFraction on, in two-slot cells.
@@ -1698,6 +1700,8 @@ bool ElasticGas::uses_cell_list() const { return cells_ != nullptr; }
 double ElasticGas::kinetic_energy() const {
   return cells_ ? cells_->kinetic_energy() : general_->kinetic_energy();
 }
+
+std::uint32_t ElasticGas::filter_lanes() const { return cells_ ? cells_->filter_lanes() : 0; }
 
 const std::vector<MergeRecord>& ElasticGas::collisions() const {
   static const std::vector<MergeRecord> none;

@@ -150,6 +150,7 @@ void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progr
   r.thermalize_seconds += seconds_since(t0);
   r.thermal_counters = r.gas->counters();
   r.thermal_strips = r.gas->strip_runs();
+  r.gas_filter_lanes = r.gas->filter_lanes();
   r.thermal_parallel_seconds += r.gas->parallel_seconds();
   if (r.thermal_stop == StopReason::interrupted) return;
   if (r.thermal_stop != StopReason::done && !o.quiet) {
@@ -341,6 +342,7 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
         {"undone_rounds", r.thermal_strips.undone_rounds},
         {"round_events", r.thermal_strips.round_events},
         {"undone_events", r.thermal_strips.undone_events}}},
+      {"gas_filter_lanes", r.gas_filter_lanes},
       {"wall_seconds", {{"thermalize", r.thermalize_seconds}, {"aggregate", r.aggregate_seconds}, {"total", total_seconds},
                         {"parallel_prediction", parallel_seconds},
                         {"snapshots", r.snapshot_seconds}, {"observables", observables_seconds}}},

@@ -67,6 +67,7 @@ struct SceneRun {
   StopReason thermal_stop = StopReason::done;
   SimulationCounters thermal_counters;
   ElasticGas::StripRuns thermal_strips;  // this process's part of the elastic phase
+  std::uint32_t gas_filter_lanes = 0;     // ElasticGas::filter_lanes() (0: no gas ran in this process)
   double thermalize_seconds = 0.0;
   double aggregate_seconds = 0.0;
   double thermal_parallel_seconds = 0.0;
