@@ -7,6 +7,7 @@
 #include <random>
 
 #include "fractal/broad_phase.hpp"
+#include "fractal/contact_filter.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/elastic_gas.hpp"
 #include "fractal/event_queue.hpp"
@@ -34,6 +35,50 @@ void BM_ContactTime(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }
 BENCHMARK(BM_ContactTime);
+
+// The gas's candidate filter (which of a cell's candidates can touch at all): pairs of the
+// same random relative paths as BM_ContactTime, two lanes (SSE2) or, where the CPU runs AVX,
+// four at a time. Items: candidates tested.
+void BM_ContactFilter(benchmark::State& state) {
+  const bool four = state.range(0) == 4;
+#if defined(FRACTAL_FOUR_LANES)
+  if (four && !four_lanes_available()) {
+    state.SkipWithError("this CPU does not run AVX");
+    return;
+  }
+#else
+  if (four) {
+    state.SkipWithError("four lanes are built on x86-64 only");
+    return;
+  }
+#endif
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(-3, 3);
+  std::vector<double> rx(1024), ry(1024), ux(1024), uy(1024);
+  for (int i = 0; i < 1024; ++i) {
+    rx[i] = u(rng);
+    ry[i] = u(rng);
+    ux[i] = u(rng);
+    uy[i] = u(rng);
+  }
+  std::size_t i = 0;
+  unsigned bits = 0;
+  for (auto _ : state) {
+    const std::size_t k = i & 1023;
+#if defined(FRACTAL_FOUR_LANES)
+    if (four) {
+      bits += may_contact4(&rx[k], &ry[k], &ux[k], &uy[k]);
+    } else
+#endif
+    {
+      bits += may_contact(Lanes2{rx[k], rx[k + 1]}, Lanes2{ry[k], ry[k + 1]}, Lanes2{ux[k], ux[k + 1]}, Lanes2{uy[k], uy[k + 1]});
+    }
+    benchmark::DoNotOptimize(bits);
+    i += four ? 4 : 2;
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * (four ? 4 : 2));
+}
+BENCHMARK(BM_ContactFilter)->Arg(2)->Arg(4);
 
 // Two random-walk clusters of S particles each, approaching each other.
 void BM_NarrowPhase(benchmark::State& state) {
@@ -96,15 +141,19 @@ void BM_Aggregate(benchmark::State& state) {
 BENCHMARK(BM_Aggregate)->Arg(10000)->Unit(benchmark::kMillisecond);
 
 // The elastic phase: collisions per second of the hard-disk gas (thermalization to 10
-// collisions per particle) at N particles and packing fraction nu/10000, single thread.
+// collisions per particle) at N particles and packing fraction nu/10000, single thread, with
+// the candidate filter four lanes wide where the CPU runs AVX (third argument 4) or two (2).
 void BM_ElasticGas(benchmark::State& state) {
   const auto n = static_cast<std::size_t>(state.range(0));
   const double nu = static_cast<double>(state.range(1)) / 10000.0;
   ParticleState start = make_lattice(n, box_size_for(n, nu), Lattice::square);
   assign_random_velocities(start, 1);
+  SimulationOptions options;
+  options.four_lanes = state.range(2) == 4;
   std::uint64_t collisions = 0, events = 0;
   for (auto _ : state) {
-    ElasticGas gas(start);
+    ElasticGas gas(start, options);
+    state.counters["filter_lanes"] = gas.filter_lanes();
     gas.thermalize(10);
     collisions += gas.counters().elastic_collisions;
     events += gas.counters().events;
@@ -112,7 +161,8 @@ void BM_ElasticGas(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(collisions));
   state.counters["events_per_collision"] = static_cast<double>(events) / static_cast<double>(collisions);
 }
-BENCHMARK(BM_ElasticGas)->Args({10000, 78})->Args({10000, 3000})->Args({100000, 78})->Args({100000, 3000})
+BENCHMARK(BM_ElasticGas)->Args({10000, 78, 4})->Args({10000, 78, 2})->Args({10000, 3000, 4})->Args({10000, 3000, 2})
+    ->Args({100000, 78, 4})->Args({100000, 78, 2})->Args({100000, 3000, 4})->Args({100000, 3000, 2})
     ->Unit(benchmark::kMillisecond)->Iterations(1);
 
 // A window refresh in the broad phase: one cluster's swept box removed, re-inserted one

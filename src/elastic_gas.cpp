@@ -210,10 +210,10 @@ namespace {
 
 // The counters an event of the gas changes, as a lane saves them before each event it runs.
 struct GasCounts {
-  std::uint64_t events, stale_events, elastic_collisions, refreshes, predictions, candidate_pairs;
+  std::uint64_t events, stale_events, elastic_collisions, refreshes, predictions, candidate_pairs, node_pairs;
 };
 GasCounts gas_counts(const SimulationCounters& c) {
-  return {c.events, c.stale_events, c.elastic_collisions, c.refreshes, c.predictions, c.candidate_pairs};
+  return {c.events, c.stale_events, c.elastic_collisions, c.refreshes, c.predictions, c.candidate_pairs, c.node_pairs};
 }
 void set_gas_counts(SimulationCounters& c, const GasCounts& g) {
   c.events = g.events;
@@ -222,6 +222,7 @@ void set_gas_counts(SimulationCounters& c, const GasCounts& g) {
   c.refreshes = g.refreshes;
   c.predictions = g.predictions;
   c.candidate_pairs = g.candidate_pairs;
+  c.node_pairs = g.node_pairs;
 }
 void add_gas_counts(SimulationCounters& to, const SimulationCounters& c) {
   to.events += c.events;
@@ -230,6 +231,7 @@ void add_gas_counts(SimulationCounters& to, const SimulationCounters& c) {
   to.refreshes += c.refreshes;
   to.predictions += c.predictions;
   to.candidate_pairs += c.candidate_pairs;
+  to.node_pairs += c.node_pairs;
 }
 
 enum class EventKind : std::uint8_t { crossing, stale, collision };
@@ -604,19 +606,34 @@ struct CellGasOf final : ElasticGas::CellGas {
   // may_touch() for slots s and s + 1, as bits s and s + 1.
   [[gnu::always_inline]] inline std::uint32_t may_touch_two(const Cell& c, std::uint32_t s, double now, const Vec2& x,
                                                             const Vec2& va) const {
-    const Lanes2 above{half_box, half_box}, below{-half_box, -half_box};
     // Slots s and s + 1 (s twice for the last of an odd number).
     const auto two = [&](const double (&part)[kSlots]) {
       return s + 1 < kSlots ? Lanes2{part[s], part[s + 1]} : Lanes2{part[s], part[s]};
     };
-    const Lanes2 dt = now - two(c.anchor_time);
-    const Lanes2 vx = two(c.velocity_x), vy = two(c.velocity_y);
-    const Lanes2 rx = (two(c.anchor_x) + vx * dt) - x.x();
-    const Lanes2 ry = (two(c.anchor_y) + vy * dt) - x.y();
+    return may_touch_lanes2(two(c.anchor_time), two(c.velocity_x), two(c.velocity_y), two(c.anchor_x), two(c.anchor_y),
+                            now, x, va)
+           << s;
+  }
+  // Whether the particle of path b (one beyond its cell's slots) may touch: may_touch()'s test
+  // in one lane, so that the candidates passed to contact() are the same whatever particles
+  // the slots hold (they are in index order after a load).
+  [[gnu::always_inline]] inline bool may_touch_path(const Path& b, double now, const Vec2& x, const Vec2& va) const {
+    const auto one = [](double v) { return Lanes2{v, v}; };
+    return (may_touch_lanes2(one(b.anchor_time), one(b.velocity.x()), one(b.velocity.y()), one(b.anchor.x()),
+                             one(b.anchor.y()), now, x, va) &
+            1u) != 0;
+  }
+  // The test of two paths given part by part: bits 0 and 1.
+  [[gnu::always_inline]] inline std::uint32_t may_touch_lanes2(Lanes2 anchor_time, Lanes2 vx, Lanes2 vy, Lanes2 anchor_x,
+                                                               Lanes2 anchor_y, double now, const Vec2& x, const Vec2& va) const {
+    const Lanes2 above{half_box, half_box}, below{-half_box, -half_box};
+    const Lanes2 dt = now - anchor_time;
+    const Lanes2 rx = (anchor_x + vx * dt) - x.x();
+    const Lanes2 ry = (anchor_y + vy * dt) - x.y();
     const Mask2 plain = both(both(lanes_less_equal(rx, above), lanes_less_equal(below, rx)),
                              both(lanes_less_equal(ry, above), lanes_less_equal(below, ry)));
     // Left out: the lanes sure to miss whose image is the plain difference.
-    return (~lane_bits(both(never_contact(rx, ry, vx - va.x(), vy - va.y()), plain)) & 3u) << s;
+    return ~lane_bits(both(never_contact(rx, ry, vx - va.x(), vy - va.y()), plain)) & 3u;
   }
 #if defined(FRACTAL_FOUR_LANES)
   // Four slots' paths, part by part, in AVX lanes.
@@ -684,10 +701,11 @@ struct CellGasOf final : ElasticGas::CellGas {
   template <bool kListsSelf, std::size_t kCells>
   void offer_cells(Lane& w, std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
     for (std::size_t k = 0; k < kCells; ++k) prefetch_cell(near[k]);
-    std::uint64_t candidates = 0;
+    std::uint64_t candidates = 0, contacts = 0;
     const double now = w.now;
     const auto offer = [&](const Path& b) {
       if (kListsSelf && b.particle == i) return;
+      ++contacts;
       const double t = contact(now, i, x, b);
       if (t == kNever) return;
       if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
@@ -722,12 +740,14 @@ struct CellGasOf final : ElasticGas::CellGas {
         }
         for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) {
           ++candidates;
-          offer(path_of(q));
+          const Path b = path_of(q);
+          if (may_touch_path(b, now, x, va)) offer(b);
         }
       }
     }
     if (kListsSelf) --candidates;
     w.counters->candidate_pairs += candidates;
+    w.counters->node_pairs += contacts;  // the gas's narrow phase: contact times computed
   }
 
   // i against its whole 3x3 neighbourhood (its best contact saved by the caller).

@@ -65,6 +65,7 @@ void expect_same_run(const GasRun& got, const GasRun& want) {
   EXPECT_EQ(got.counters.refreshes, want.counters.refreshes);
   EXPECT_EQ(got.counters.predictions, want.counters.predictions);
   EXPECT_EQ(got.counters.candidate_pairs, want.counters.candidate_pairs);
+  EXPECT_EQ(got.counters.node_pairs, want.counters.node_pairs);  // contact times computed (undone ones taken back)
   EXPECT_EQ(got.crossings_since_collision, want.crossings_since_collision);  // what the stall check counts
   ASSERT_EQ(got.collisions.size(), want.collisions.size());
   for (std::size_t k = 0; k < want.collisions.size(); ++k) {

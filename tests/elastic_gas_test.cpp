@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "fractal/archive.hpp"
+#include "fractal/contact_filter.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/initial_state.hpp"
 
@@ -165,11 +166,21 @@ void expect_four_lanes_run_as_two(const ParticleState& s, std::size_t min_collis
     o.four_lanes = four_lanes;
     ElasticGas gas(s, o);
     EXPECT_TRUE(gas.uses_cell_list());
+    // Each run takes the path it names (four lanes only where the CPU runs AVX).
+#if defined(FRACTAL_FOUR_LANES)
+    EXPECT_EQ(gas.filter_lanes(), four_lanes && four_lanes_available() ? 4u : 2u);
+#else
+    EXPECT_EQ(gas.filter_lanes(), 2u);
+#endif
     EXPECT_EQ(gas.thermalize(4), StopReason::done);
     gas.validate();
+    // node_pairs: the contact times computed, the candidates that passed the filter.
     const SimulationCounters& c = gas.counters();
+    EXPECT_GT(c.node_pairs, 0u);
+    EXPECT_LT(c.node_pairs, c.candidate_pairs);
     return std::make_tuple(gas.time(), gas.state(), gas.collisions(),
-                           std::vector<std::uint64_t>{c.events, c.stale_events, c.refreshes, c.predictions, c.candidate_pairs});
+                           std::vector<std::uint64_t>{c.events, c.stale_events, c.refreshes, c.predictions, c.candidate_pairs,
+                                                      c.node_pairs});
   };
   const auto [four_time, four_state, four_log, four_counts] = run(true);
   const auto [two_time, two_state, two_log, two_counts] = run(false);

@@ -64,9 +64,10 @@ inline unsigned may_contact(Lanes2 rx, Lanes2 ry, Lanes2 ux, Lanes2 uy) {
 // The same test on four lanes at once, in AVX's 256-bit registers, for code built for AVX
 // with [[gnu::target("avx")]] and run only where four_lanes_available() (the default build is
 // baseline x86-64; AVX has no FMA, and the project builds with -ffp-contract=off, so every
-// lane rounds as contact_time() does).
+// lane rounds as contact_time() does). The helpers that take or give a Lanes4 are always
+// inlined, so that a caller not built for AVX (whose vector ABI differs) cannot compile.
 using Lanes4 = double __attribute__((vector_size(32)));
-[[gnu::target("avx")]] inline __m256d never_contact4(Lanes4 rx, Lanes4 ry, Lanes4 ux, Lanes4 uy) {
+[[gnu::target("avx"), gnu::always_inline]] inline __m256d never_contact4(Lanes4 rx, Lanes4 ry, Lanes4 ux, Lanes4 uy) {
   const Lanes4 b = rx * ux + ry * uy;
   const Lanes4 c = (rx * rx + ry * ry) - 1.0;
   const Lanes4 cross = rx * uy - ry * ux;
@@ -77,14 +78,14 @@ using Lanes4 = double __attribute__((vector_size(32)));
                                     _mm256_cmp_pd(__m256d(discriminant), zero, _CMP_LT_OS)));
 }
 // Four doubles from memory (any alignment), and one double in every lane.
-[[gnu::target("avx")]] inline Lanes4 lanes4_from(const double* p) { return Lanes4(_mm256_loadu_pd(p)); }
-[[gnu::target("avx")]] inline Lanes4 lanes4_of(double v) { return Lanes4(_mm256_set1_pd(v)); }
+[[gnu::target("avx"), gnu::always_inline]] inline Lanes4 lanes4_from(const double* p) { return Lanes4(_mm256_loadu_pd(p)); }
+[[gnu::target("avx"), gnu::always_inline]] inline Lanes4 lanes4_of(double v) { return Lanes4(_mm256_set1_pd(v)); }
 // Two doubles from low (lanes 0-1) and two from high (lanes 2-3).
-[[gnu::target("avx")]] inline Lanes4 lanes4_from(const double* low, const double* high) {
+[[gnu::target("avx"), gnu::always_inline]] inline Lanes4 lanes4_from(const double* low, const double* high) {
   return Lanes4(_mm256_loadu2_m128d(high, low));
 }
 // may_contact() on four lanes: bits 0..3.
-[[gnu::target("avx")]] inline unsigned may_contact4(Lanes4 rx, Lanes4 ry, Lanes4 ux, Lanes4 uy) {
+[[gnu::target("avx"), gnu::always_inline]] inline unsigned may_contact4(Lanes4 rx, Lanes4 ry, Lanes4 ux, Lanes4 uy) {
   return ~static_cast<unsigned>(_mm256_movemask_pd(never_contact4(rx, ry, ux, uy))) & 15u;
 }
 // may_contact4() of four pairs given as arrays of four, for callers not built for AVX (a
