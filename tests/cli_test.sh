@@ -85,6 +85,11 @@ case "$(lanes pages_on)/$(lanes crowded)" in
   4/0 | 2/0) pass "summary.json names the gas filter's lanes" ;;
   *) fail "gas_filter_lanes: dilute $(lanes pages_on), crowded $(lanes crowded)" ;;
 esac
+"$bin" simulate --particles 3000 --gas-filter-lanes 2 --quiet --log-merges --out "$work/two_lanes" > /dev/null
+[ "$(lanes two_lanes)" = 2 ] && cmp -s "$work/pages_on/merges.csv" "$work/two_lanes/merges.csv" &&
+  cmp -s "$work/pages_on/final.csv" "$work/two_lanes/final.csv" && pass "--gas-filter-lanes 2 changes no output" ||
+  fail "--gas-filter-lanes 2: lanes $(lanes two_lanes) or different outputs"
+expect_error "bad --gas-filter-lanes" simulate --particles 100 --gas-filter-lanes 3 --out "$work/e"
 
 # Bad input: status 2 and one line on stderr.
 printf 'x,y,vx,vy\n1,1,0,0\n1,nan,0,0\n' > "$work/nan.csv"

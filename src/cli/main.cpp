@@ -141,16 +141,23 @@ std::string check_aggregation_time(const std::string& text) {
   return "";
 }
 
-// Run limits and validation mode, for simulate and resume.
-void add_gas_strips(CLI::App* cmd, std::uint32_t& strips) {
+// How the elastic phase runs (never what it computes), for simulate and resume.
+void add_gas_strips(CLI::App* cmd, std::uint32_t& strips, std::uint32_t& filter_lanes) {
   cmd->add_option("--gas-strips", strips,
                   "Elastic phase in this many strips of the box, run in parallel, each at least 8 rows of cells (0: "
                   "one per thread, each at least 64 rows, so small boxes run serially; 1: serial). The run is the "
                   "same for any value")
       ->default_val(0)
       ->check(CLI::Range(0u, 64u));
+  cmd->add_option("--gas-filter-lanes", filter_lanes,
+                  "Candidates the elastic phase's filter tests at once: 4 where the CPU runs AVX (else 2), or 2 "
+                  "always, to time one against the other. The run is the same for either (summary.json: "
+                  "gas_filter_lanes)")
+      ->default_val(4)
+      ->check(CLI::IsMember({2u, 4u}));
 }
 
+// Run limits and validation mode, for simulate and resume.
 void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std::uint64_t& validate_every) {
   cmd->add_option("--max-time", max_time,
                   "Stop aggregation before the first event later than this time (outputs show the state then)")
@@ -215,7 +222,7 @@ struct SceneFlags {
       cmd->add_option("--threads", o.threads, "Worker threads for the parallel predictor (default: all hardware threads)")
           ->check(CLI::Range(1, 4096))
           ->default_str(std::to_string(hardware_threads));
-      add_gas_strips(cmd, o.gas_strips);
+      add_gas_strips(cmd, o.gas_strips, o.gas_filter_lanes);
     }
     cmd->add_flag("--log-merges", o.log_merges, "Also write merges.csv: time,particle_i,particle_j,cluster_size");
     add_limits(cmd, o.max_time, o.max_events, o.validate_every);
@@ -291,7 +298,7 @@ int main(int argc, char** argv) {
   resume_cmd->add_option("--threads", resume.threads, "Worker threads (default: all hardware threads)")
       ->check(CLI::Range(1, 4096))
       ->default_str(std::to_string(resume.threads));
-  add_gas_strips(resume_cmd, resume.gas_strips);
+  add_gas_strips(resume_cmd, resume.gas_strips, resume.gas_filter_lanes);
   add_checkpoint_every(resume_cmd, resume.checkpoint_every);
   add_limits(resume_cmd, resume.max_time, resume.max_events, resume.validate_every);
   resume_cmd->add_flag("-q,--quiet", resume.quiet, "No progress display on stderr");

@@ -122,6 +122,7 @@ SimulationOptions phase_options(const SimulateOptions& o, ProgressLine& progress
   options.progress = [&progress](const Progress& p) { progress.update(p); };
   options.max_events = o.max_events;
   options.gas_strips = o.gas_strips;
+  options.four_lanes = o.gas_filter_lanes == 4;
   options.validate_every = o.validate_every;
   options.interrupt = o.interrupt;
   options.between_events = checkpoint_hook(o, r);
@@ -442,6 +443,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   if (!overrides.out.empty()) o.out = overrides.out;
   o.threads = overrides.threads;
   o.gas_strips = overrides.gas_strips;
+  o.gas_filter_lanes = overrides.gas_filter_lanes;
   o.quiet = overrides.quiet;
   o.max_time = overrides.max_time;
   o.max_events = overrides.max_events;
