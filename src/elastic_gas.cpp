@@ -73,8 +73,6 @@ constexpr double kCellSpacings = 1.5;
 // -45 % at 0.78, no change at 0.078; bench/RESULTS.md, "Crowded gases in cells of one spacing").
 constexpr double kDenseFraction = 0.15;
 constexpr double kDenseCellSpacings = 1.0;
-// From this packing fraction on, candidates skip the filter (see CellGasOf::filtered).
-constexpr double kCrowdedFraction = 0.6;
 
 // Cells per side of a tile of the cell array (see cell_index).
 constexpr std::uint32_t kTile = 4;
@@ -171,9 +169,6 @@ bool four_lanes_here() {
 #endif
 }
 bool is_dense(double box, std::size_t particles) { return packed_to(kDenseFraction, box, particles); }
-// Whether a gas is packed so tightly that most of a prediction's candidates may touch, and
-// the candidate filter costs more than the contact times it saves (see CellGasOf::filtered).
-bool is_crowded(double box, std::size_t particles) { return packed_to(kCrowdedFraction, box, particles); }
 
 std::int64_t cells_per_axis_for(double box, std::size_t particles) {
   if (particles < 2 || !(box > 0.0)) return 0;
@@ -305,7 +300,6 @@ struct CellGasOf final : ElasticGas::CellGas {
       : options(std::move(opts)),
         box(initial.box_size),
         half_box(0.5 * initial.box_size),
-        filtered(!is_crowded(initial.box_size, initial.size())),
         four_lanes(options.four_lanes && four_lanes_here()),
         n(static_cast<std::uint32_t>(initial.size())),
         m(cells_per_axis),
@@ -586,11 +580,10 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // Cells send their slots through may_touch() first, and only those that pass through
   // contact(): most candidates cannot touch, and the branches of contact_time() mispredicted
-  // for about every other one (the one-thread dilute gas 7-13 % faster at N = 10^6). Below
-  // kCrowdedFraction that holds in the two-slot cells of a dense gas too (since the filter's
-  // masks went through SSE2: N = 10^6 one-strip segments -14 % at nu = 0.15, -9 % at 0.3,
-  // -4 % at 0.5, even at 0.65); from there on most pass, and the filter made nu = 0.78 9 %
-  // slower (bench/RESULTS.md). Whether this gas does: `filtered`.
+  // for about every other one (the one-thread dilute gas 7-13 % faster at N = 10^6). That
+  // holds in the two-slot cells of a dense gas too, even at nu = 0.78, where 35 % of the
+  // candidates pass (N = 10^6 one-strip segments -7 to -13 % since the four-lane filter; with
+  // the two-lane filter in cells of whole paths, 9 % slower; bench/RESULTS.md).
   // The slots of cell c whose particles may touch a particle at x with velocity va now, as
   // bits, two slots at a time (may_contact: the relative position and velocity made as
   // contact() makes them). A slot whose nearest image is not the plain difference is kept.
@@ -710,14 +703,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (t == kNever) return;
       if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
     };
-    if (kSlots <= 2 && !filtered) {  // (five-slot cells: always filtered, no branch)
-      for (std::size_t k = 0; k < kCells; ++k) {
-        for_each_in_cell(cells[near[k]], [&](const Path& b) {
-          ++candidates;
-          offer(b);
-        });
-      }
-    } else {
+    {
       const Vec2 va = disks[i].velocity;
       std::uint32_t passes[kCells];
       bool passed = false;
@@ -1597,8 +1583,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   SimulationOptions options;
   double box;
   double half_box;
-  bool filtered;  // candidates go through may_touch() (below kCrowdedFraction)
-  bool four_lanes;  // ... four slots at a time, through may_touch_four_cells() (on AVX)
+  bool four_lanes;  // candidates through may_touch_four_cells() (on AVX), else may_touch()
   std::uint32_t n;
   std::int64_t m;  // cells per axis
   std::int64_t tiles;  // tiles of kTile x kTile cells per axis (the last ones partly outside the box)
@@ -1649,7 +1634,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     return sum;
   }
   const std::vector<MergeRecord>& collision_log() const override { return log; }
-  std::uint32_t filter_lanes() const override { return !filtered ? 0 : four_lanes ? 4 : 2; }
+  std::uint32_t filter_lanes() const override { return four_lanes ? 4 : 2; }
 };
 
 // The gas for a box and particle count: from kDenseFraction on, in two-slot cells.

@@ -78,11 +78,11 @@ cmp -s "$work/pages_on/merges.csv" "$work/pages_off/merges.csv" && cmp -s "$work
   pass "huge pages change no output" || fail "huge pages change the outputs"
 FRACTAL_HUGE_PAGES=yes expect_error "bad FRACTAL_HUGE_PAGES" simulate --particles 100 --out "$work/e"
 
-# The elastic gas's filter width: 4 or 2 lanes in a dilute gas (by the CPU), none in a crowded one.
+# The elastic gas's filter width: 4 or 2 lanes (by the CPU), in a dilute gas and in a crowded one.
 lanes() { python3 -c "import json;print(json.load(open('$work/$1/summary.json'))['gas_filter_lanes'])"; }
 "$bin" simulate --particles 3000 --packing-fraction 0.7 --quiet --out "$work/crowded" > /dev/null
 case "$(lanes pages_on)/$(lanes crowded)" in
-  4/0 | 2/0) pass "summary.json names the gas filter's lanes" ;;
+  4/4 | 2/2) pass "summary.json names the gas filter's lanes" ;;
   *) fail "gas_filter_lanes: dilute $(lanes pages_on), crowded $(lanes crowded)" ;;
 esac
 "$bin" simulate --particles 3000 --gas-filter-lanes 2 --quiet --log-merges --out "$work/two_lanes" > /dev/null

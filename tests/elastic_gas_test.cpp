@@ -158,7 +158,7 @@ TEST(ElasticGas, AVeryFastDiskThroughASlowLatticeStaysExact) {
 
 // The candidate filter four lanes wide (AVX, where the CPU has it) or two: the same run, bit
 // for bit, in a dilute gas (five-slot cells, four slots a lane group) with crowded cells, and
-// in a dense one (two-slot cells, two cells a lane group), whose cells overflow as it mixes.
+// in dense ones (two-slot cells, two cells a lane group), whose cells overflow as they mix.
 void expect_four_lanes_run_as_two(const ParticleState& s, std::size_t min_collisions) {
   const auto run = [&](bool four_lanes) {
     SimulationOptions o;
@@ -202,6 +202,7 @@ TEST(ElasticGas, FourLaneAndTwoLaneFiltersRunTheSameGas) {
   for (int k = 0; k < 40; ++k) dilute.position[k] = Vec2(1.0 + 1.2 * (k % 7), 1.0 + 1.2 * (k / 7));  // cells past five
   expect_four_lanes_run_as_two(dilute, 6000);
   expect_four_lanes_run_as_two(random_scene(2000, 0.3, 12), 4000);
+  expect_four_lanes_run_as_two(random_scene(2000, 0.75, 13), 4000);
 }
 
 TEST(ElasticGas, ConservesEnergyAndMomentumAndBecomesMaxwellian) {

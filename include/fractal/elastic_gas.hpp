@@ -62,8 +62,7 @@ class ElasticGas {
   // and motion checks count them (the cell list only; 0 on the general engine).
   std::uint64_t crossings_since_collision() const;
   // How many candidates the cell list's filter tests at once: 4 (AVX), 2, or 0 where the
-  // candidates skip the filter (a crowded gas) or the general engine runs the gas. The same
-  // run either way; only its speed differs.
+  // general engine runs the gas. The same run either way; only its speed differs.
   std::uint32_t filter_lanes() const;
   // True when the cell list runs this gas (false: the general engine does).
   bool uses_cell_list() const;
