@@ -703,32 +703,30 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (t == kNever) return;
       if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
     };
-    {
-      const Vec2 va = disks[i].velocity;
-      std::uint32_t passes[kCells];
-      bool passed = false;
+    const Vec2 va = disks[i].velocity;
+    std::uint32_t passes[kCells];
+    bool passed = false;
 #if defined(FRACTAL_FOUR_LANES)
-      if (four_lanes) {
-        may_touch_four_cells(near, now, x, va, passes);
-        passed = true;
-      }
+    if (four_lanes) {
+      may_touch_four_cells(near, now, x, va, passes);
+      passed = true;
+    }
 #endif
-      if (!passed) {
-        for (std::size_t k = 0; k < kCells; ++k) passes[k] = may_touch(cells[near[k]], now, x, va);
+    if (!passed) {
+      for (std::size_t k = 0; k < kCells; ++k) passes[k] = may_touch(cells[near[k]], now, x, va);
+    }
+    for (std::size_t k = 0; k < kCells; ++k) {
+      const Cell& c = cells[near[k]];
+      candidates += c.count;
+      std::uint32_t pass = passes[k];
+      while (pass != 0) {
+        offer(c.slot(__builtin_ctz(pass)));
+        pass &= pass - 1;
       }
-      for (std::size_t k = 0; k < kCells; ++k) {
-        const Cell& c = cells[near[k]];
-        candidates += c.count;
-        std::uint32_t pass = passes[k];
-        while (pass != 0) {
-          offer(c.slot(__builtin_ctz(pass)));
-          pass &= pass - 1;
-        }
-        for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) {
-          ++candidates;
-          const Path b = path_of(q);
-          if (may_touch_path(b, now, x, va)) offer(b);
-        }
+      for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) {
+        ++candidates;
+        const Path b = path_of(q);
+        if (may_touch_path(b, now, x, va)) offer(b);
       }
     }
     if (kListsSelf) --candidates;
