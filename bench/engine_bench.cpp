@@ -41,17 +41,10 @@ BENCHMARK(BM_ContactTime);
 // four at a time. Items: candidates tested.
 void BM_ContactFilter(benchmark::State& state) {
   const bool four = state.range(0) == 4;
-#if defined(FRACTAL_FOUR_LANES)
   if (four && !four_lanes_available()) {
-    state.SkipWithError("this CPU does not run AVX");
+    state.SkipWithError("no four lanes here (built on x86-64 only, run where the CPU has AVX)");
     return;
   }
-#else
-  if (four) {
-    state.SkipWithError("four lanes are built on x86-64 only");
-    return;
-  }
-#endif
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> u(-3, 3);
   std::vector<double> rx(1024), ry(1024), ux(1024), uy(1024);

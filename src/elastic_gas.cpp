@@ -160,14 +160,6 @@ struct BestContact {
 bool packed_to(double fraction, double box, std::size_t particles) {
   return static_cast<double>(particles) * std::numbers::pi / 4.0 >= fraction * box * box;
 }
-// Whether this build and this CPU run the four-lane candidate filter.
-bool four_lanes_here() {
-#if defined(FRACTAL_FOUR_LANES)
-  return four_lanes_available();
-#else
-  return false;
-#endif
-}
 bool is_dense(double box, std::size_t particles) { return packed_to(kDenseFraction, box, particles); }
 
 std::int64_t cells_per_axis_for(double box, std::size_t particles) {
@@ -300,7 +292,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       : options(std::move(opts)),
         box(initial.box_size),
         half_box(0.5 * initial.box_size),
-        four_lanes(options.four_lanes && four_lanes_here()),
+        four_lanes(options.four_lanes && four_lanes_available()),
         n(static_cast<std::uint32_t>(initial.size())),
         m(cells_per_axis),
         tiles((cells_per_axis + kTile - 1) / kTile),

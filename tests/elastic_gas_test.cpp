@@ -167,11 +167,7 @@ void expect_four_lanes_run_as_two(const ParticleState& s, std::size_t min_collis
     ElasticGas gas(s, o);
     EXPECT_TRUE(gas.uses_cell_list());
     // Each run takes the path it names (four lanes only where the CPU runs AVX).
-#if defined(FRACTAL_FOUR_LANES)
     EXPECT_EQ(gas.filter_lanes(), four_lanes && four_lanes_available() ? 4u : 2u);
-#else
-    EXPECT_EQ(gas.filter_lanes(), 2u);
-#endif
     EXPECT_EQ(gas.thermalize(4), StopReason::done);
     gas.validate();
     // node_pairs: the contact times computed, the candidates that passed the filter.

@@ -95,6 +95,9 @@ using Lanes4 = double __attribute__((vector_size(32)));
 }
 // Whether this CPU (and its operating system) runs AVX code.
 inline bool four_lanes_available() { return __builtin_cpu_supports("avx"); }
+#else
+// Builds without the four-lane filter (not x86-64): never.
+inline bool four_lanes_available() { return false; }
 #endif
 
 }  // namespace fractal
