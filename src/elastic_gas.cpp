@@ -396,6 +396,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   void tabulate_parts() {
     column_parts.resize(static_cast<std::size_t>(m + 2 * kPartPad));
     row_parts.resize(column_parts.size());
+    part_count = column_parts.size();
     for (std::int64_t c = -kPartPad; c < m + kPartPad; ++c) {
       column_parts[static_cast<std::size_t>(c + kPartPad)] = column_part(wrapped(c));
       row_parts[static_cast<std::size_t>(c + kPartPad)] = row_part(wrapped(c));
@@ -404,7 +405,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   template <class Part>
   [[gnu::always_inline]] inline std::uint32_t part_of(const std::vector<std::uint32_t>& parts, std::int64_t c, Part part) const {
     const auto k = static_cast<std::uint64_t>(c + kPartPad);
-    return k < parts.size() ? parts[k] : part(wrapped(c));
+    return k < part_count ? parts[k] : part(wrapped(c));
   }
   [[gnu::always_inline]] inline std::uint32_t column_of(std::int64_t cx) const {
     return part_of(column_parts, cx, [this](std::uint32_t w) { return column_part(w); });
@@ -538,9 +539,14 @@ struct CellGasOf final : ElasticGas::CellGas {
     return (along_x ? d.velocity.x() : d.velocity.y()) > 0.0 ? 1 : -1;
   }
   // The row of three cells past cell (ix, iy) that a crossing entering it newly neighbours.
-  void row_beyond(std::int64_t ix, std::int64_t iy, bool along_x, int step, std::uint32_t (&beyond)[3]) const {
-    for (std::int64_t k = -1; k <= 1; ++k) {
-      beyond[k + 1] = along_x ? cell_index(ix + step, iy + k) : cell_index(ix + k, iy + step);
+  // (One part for the row's own line and three across it: four lookups, not six.)
+  [[gnu::always_inline]] inline void row_beyond(std::int64_t ix, std::int64_t iy, bool along_x, int step, std::uint32_t (&beyond)[3]) const {
+    if (along_x) {
+      const std::uint32_t column = column_of(ix + step);
+      for (std::int64_t k = -1; k <= 1; ++k) beyond[k + 1] = row_of(iy + k) + column;
+    } else {
+      const std::uint32_t row = row_of(iy + step);
+      for (std::int64_t k = -1; k <= 1; ++k) beyond[k + 1] = row + column_of(ix + k);
     }
   }
 
@@ -679,13 +685,13 @@ struct CellGasOf final : ElasticGas::CellGas {
   // 2.25 particles on average; 8 % hold more than four), or both of two.
   static constexpr std::uint32_t kFixedSlots = kSlots < 4 ? kSlots : 4;
 
-  // Offers every particle of the given cells to i's best contact. The cells' blocks are
-  // fetched together before any is read: at N = 10^6 each is a DRAM access. kListsSelf: the
+  // Offers every particle of the given cells to i's best contact. The callers have fetched
+  // the cells' blocks together before (at N = 10^6 each is a DRAM access): prefetch_for()
+  // from an event's hint, a collision's prefetch_neighbourhoods(), predict_all(). kListsSelf: the
   // cells include i's own, so that i itself is listed (once) and skipped (the row beyond a
   // crossing never does).
   template <bool kListsSelf, std::size_t kCells>
   void offer_cells(Lane& w, std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
-    for (std::size_t k = 0; k < kCells; ++k) prefetch_cell(near[k]);
     std::uint64_t candidates = 0, contacts = 0;
     const double now = w.now;
     const auto offer = [&](const Path& b) {
@@ -817,16 +823,23 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   // The earliest event of all strips.
-  const Entry& earliest() const {
-    const Entry* e = &queues[0].top();
+  // The strip whose calendar holds the earliest event.
+  std::uint32_t earliest_strip() const {
+    std::uint32_t first = 0;
     for (std::uint32_t s = 1; s < strips; ++s) {
-      if (queues[s].top().before(*e)) e = &queues[s].top();
+      if (queues[s].top().before(queues[first].top())) first = s;
     }
-    return *e;
+    return first;
   }
+  const Entry& earliest() const { return queues[earliest_strip()].top(); }
 
   void predict_all() override {
-    for (std::uint32_t p = 0; p < n; ++p) predict_neighbourhood(serial, p);
+    for (std::uint32_t p = 0; p < n; ++p) {
+      std::uint32_t near[9];  // (offer_cells() fetches nothing itself)
+      neighbourhood_of(disks[p], near);
+      for (const std::uint32_t c : near) prefetch_cell(c);
+      predict_neighbourhood(serial, p);
+    }
     rebuild_queue();
   }
 
@@ -862,11 +875,9 @@ struct CellGasOf final : ElasticGas::CellGas {
     const std::uint32_t entered = cell_index(ix, iy);
     std::uint32_t beyond[3];
     row_beyond(ix, iy, along_x, step, beyond);
-    // The five cells this crossing reads, fetched together: read one after another (the one
-    // it leaves, the one it enters, the row beyond) they were three DRAM round trips.
-    prefetch_cell(d.cell);
-    prefetch_cell(entered);
-    for (const std::uint32_t c : beyond) prefetch_cell(c);
+    // The five cells this crossing reads (the one it leaves, the one it enters, the row
+    // beyond) were fetched together before it ran, by prefetch_for() from the event's hint:
+    // fetching them here again cost 4 % of a dilute event's instructions.
     unlink(w, i);
     d.ix = ix;
     d.iy = iy;
@@ -1146,8 +1157,11 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
       // The earliest event serially, and those after it that are not interior.
       for (;;) {
-        const Entry e = earliest();
+        const ParticleEventCalendar& queue = queues[earliest_strip()];
+        const Entry e = queue.top();
         if (e.time == kNever) return StopReason::no_more_events;
+        std::uint32_t unguessed = kNone;  // (its cells, which the event itself does not fetch)
+        prefetch_for(queue, e, unguessed);
         if (const auto stop = serial_step(e)) return *stop;
         if (below_target == 0 || counters.events >= options.max_events) break;
         const Entry& next = earliest();
@@ -1588,6 +1602,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::uint32_t strips = 1;
   std::vector<ParticleEventCalendar> queues;
   std::vector<std::uint32_t> column_parts, row_parts;  // see tabulate_parts()
+  std::uint64_t part_count = 0;  // their size (kept apart: a lookup's bound without the vector's end)
   std::vector<std::uint8_t> strip_of_row, row_kind;  // per row of cells
   std::vector<std::uint8_t> holder;                  // per particle: the strip whose calendar has its event
   std::vector<Lane> lanes;
