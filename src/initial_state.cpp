@@ -66,12 +66,16 @@ ParticleState make_lattice(std::size_t n, double box, Lattice lattice) {
   const Layout layout = lattice == Lattice::square ? square_layout(n, box) : hexagonal_layout(n, box);
   if (n > 1 && layout.nearest < 1.0) {
     const double nu = packing_fraction(n, box);
-    std::string hint = lattice == Lattice::square && nu <= kHexagonalLatticeLimit
-                           ? "; a hexagonal lattice holds up to pi/(2 sqrt 3) = 0.9069: use --lattice hexagonal"
-                           : "; lower the packing fraction";
+    const std::string limit = lattice == Lattice::square
+                                  ? "; the square lattice holds up to pi/4 = 0.7854"
+                                  : "; a hexagonal lattice holds up to pi/(2 sqrt 3) = 0.9069 at best, less where its "
+                                    "rows do not fit the square box evenly";
+    const std::string hint = lattice == Lattice::square && nu <= kHexagonalLatticeLimit
+                                 ? ", a hexagonal one up to pi/(2 sqrt 3) = 0.9069: use --lattice hexagonal"
+                                 : ": lower the packing fraction (or enlarge the box)";
     throw InputError(std::string("a ") + to_string(lattice) + " lattice cannot hold " + std::to_string(n) +
                      " particles at packing fraction " + format_number(nu) + " without overlap (spacing " +
-                     format_number(layout.nearest) + " < 1); the square lattice holds up to pi/4 = 0.7854" + hint);
+                     format_number(layout.nearest) + " < 1)" + limit + hint);
   }
   ParticleState s;
   s.box_size = box;
@@ -143,6 +147,35 @@ std::vector<std::string_view> split(std::string_view line) {
   return fields;
 }
 
+// Rows to particles by an id column: the ids must be 0 ... N - 1, each once, in any order;
+// particle k is the row with id k (line_of follows, for the overlap message).
+void place_by_id(const std::string& path, const std::vector<std::uint64_t>& ids, std::vector<std::size_t>& line_of,
+                 ParticleState& s) {
+  const std::size_t n = s.size();
+  std::vector<std::size_t> row_of(n, n);
+  for (std::size_t r = 0; r < n; ++r) {
+    if (ids[r] >= n)
+      throw InputError(path + ":" + std::to_string(line_of[r]) + ": id " + std::to_string(ids[r]) + " beyond the " +
+                       std::to_string(n) + " rows (ids run from 0 to N - 1)");
+    if (row_of[ids[r]] != n)
+      throw InputError(path + ":" + std::to_string(line_of[r]) + ": id " + std::to_string(ids[r]) +
+                       " again (first on line " + std::to_string(line_of[row_of[ids[r]]]) + ")");
+    row_of[ids[r]] = r;
+  }
+  ParticleState placed;
+  placed.box_size = s.box_size;
+  placed.position.resize(n);
+  placed.velocity.resize(n);
+  std::vector<std::size_t> placed_lines(n);
+  for (std::size_t k = 0; k < n; ++k) {  // every id once among n rows: row_of is a permutation
+    placed.position[k] = s.position[row_of[k]];
+    placed.velocity[k] = s.velocity[row_of[k]];
+    placed_lines[k] = line_of[row_of[k]];
+  }
+  s = std::move(placed);
+  line_of = std::move(placed_lines);
+}
+
 }  // namespace
 
 ParticleState read_initial_csv(const std::string& path, double box) {
@@ -153,6 +186,7 @@ ParticleState read_initial_csv(const std::string& path, double box) {
   std::size_t line_number = 0;
   const char* names[4] = {"x", "y", "vx", "vy"};
   long column[4] = {-1, -1, -1, -1};
+  long id_column = -1;  // optional: each row's particle id (as fractal-ed writes initial.csv)
   std::size_t header_width = 0;
   while (std::getline(in, line)) {
     ++line_number;
@@ -163,6 +197,11 @@ ParticleState read_initial_csv(const std::string& path, double box) {
     const auto fields = split(line);
     header_width = fields.size();
     for (std::size_t f = 0; f < fields.size(); ++f) {
+      if (fields[f] == "id") {
+        if (id_column >= 0)
+          throw InputError(path + ":" + std::to_string(line_number) + ": header names column 'id' twice");
+        id_column = static_cast<long>(f);
+      }
       for (int k = 0; k < 4; ++k) {
         if (fields[f] != names[k]) continue;
         if (column[k] >= 0)
@@ -179,6 +218,7 @@ ParticleState read_initial_csv(const std::string& path, double box) {
   ParticleState s;
   s.box_size = box;
   std::vector<std::size_t> line_of;
+  std::vector<std::uint64_t> ids;
   while (std::getline(in, line)) {
     ++line_number;
     if (trim(line).empty()) continue;
@@ -203,12 +243,23 @@ ParticleState read_initial_csv(const std::string& path, double box) {
     if (std::abs(value[0]) > kMaxCoordinate * box || std::abs(value[1]) > kMaxCoordinate * box)
       throw InputError(path + ":" + std::to_string(line_number) + ": position more than " +
                        format_number(kMaxCoordinate) + " box sizes from the origin");
+    if (id_column >= 0) {
+      const std::string_view text = fields[static_cast<std::size_t>(id_column)];
+      std::uint64_t id = 0;
+      const char* end = text.data() + text.size();
+      const auto [ptr, ec] = std::from_chars(text.data(), end, id);
+      if (ec != std::errc() || ptr != end || text.empty())
+        throw InputError(path + ":" + std::to_string(line_number) + ": column 'id': '" + printable(text) +
+                         "' is not a whole number >= 0");
+      ids.push_back(id);
+    }
     s.position.push_back(wrap(Vec2(value[0], value[1]), box));
     s.velocity.emplace_back(value[2], value[3]);
     line_of.push_back(line_number);
   }
   if (in.bad()) throw InputError(path + ": read error");
   if (s.size() == 0) throw InputError(path + ": no particles (only a header)");
+  if (id_column >= 0) place_by_id(path, ids, line_of, s);
   if (const auto overlap = find_overlap(s)) {
     throw InputError(path + ":" + std::to_string(line_of[overlap->j]) + ": particle " + std::to_string(overlap->j) +
                      " overlaps particle " + std::to_string(overlap->i) + " (line " +

@@ -1,12 +1,15 @@
 // Buffered CSV writers with exact (round-trip) number formatting and atomic replacement.
 #include "fractal/output_files.hpp"
 
+#include <fcntl.h>
 #include <tbb/parallel_for.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string_view>
@@ -33,6 +36,17 @@ void ensure_output_directory(const std::string& directory) {
   if (ec) throw InputError("--out " + directory + ": cannot create directory: " + ec.message());
   if (::access(directory.c_str(), W_OK | X_OK) != 0)
     throw InputError("--out " + directory + ": directory is not writable");
+}
+
+void check_writable(const std::string& label, const std::string& path) {
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) throw InputError(label + " " + path + ": is a directory");
+  // The temporary that write_atomically() and write_checkpoint() would create, made and removed.
+  const std::string temporary = path + ".tmp." + std::to_string(::getpid());
+  const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0) throw InputError(label + " " + path + ": cannot be written: " + std::strerror(errno));
+  ::close(fd);
+  ::unlink(temporary.c_str());
 }
 
 void write_atomically(const std::string& path, const std::function<void(std::ostream&)>& write) {

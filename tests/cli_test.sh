@@ -64,6 +64,11 @@ cmp -s "$work/run/merges.csv" "$work/again/merges.csv" && pass "--initial reprod
 h1=$(python3 -c "import json;print(json.load(open('$work/run/summary.json'))['state_hash'])")
 h2=$(python3 -c "import json;print(json.load(open('$work/again/summary.json'))['state_hash'])")
 [ "$h1" = "$h2" ] && pass "--initial reproduces the hash" || fail "hash differs"
+# Its id column places the rows: the same file with its rows reversed is the same run.
+{ head -1 "$work/run/initial.csv"; tail -n +2 "$work/run/initial.csv" | tac; } > "$work/reversed.csv"
+"$bin" simulate --initial "$work/reversed.csv" --box-size "$box" --quiet --out "$work/reversed" > /dev/null
+h3=$(python3 -c "import json;print(json.load(open('$work/reversed/summary.json'))['state_hash'])")
+[ "$h1" = "$h3" ] && pass "--initial places rows by their ids" || fail "reversed rows: hash $h3, not $h1"
 
 # Huge pages: on by default (summary.json says so), off with FRACTAL_HUGE_PAGES=0 or when the
 # caller's GLIBC_TUNABLES sets glibc.malloc.hugetlb itself; the same outputs either way.
@@ -113,6 +118,23 @@ expect_error "more particles than memory holds" simulate --particles 4000000000 
 expect_error "negative thermalization count" simulate --thermalize-collisions -1 --out "$work/e"
 expect_error "zero box size" simulate --box-size 0 --out "$work/e"
 expect_error "no subcommand"
+expect_error "negative seed" simulate --particles 10 --seed -1 --out "$work/e"
+expect_error "seed beyond 64 bits" simulate --particles 10 --seed 18446744073709551616 --out "$work/e"
+expect_error "negative analyze seed" analyze "$work/e" --seed -3
+# A path the run cannot write is found before it starts, and an earlier run's outputs in the
+# same folder stay as they were (not a new initial.csv beside the old final.csv).
+"$bin" simulate --particles 300 --log-merges --quiet --out "$work/keep" > /dev/null
+cp -r "$work/keep" "$work/keep.before"
+expect_error "checkpoint in a missing folder" simulate --particles 300 --seed 7 --max-time 5 \
+  --checkpoint "$work/none/x.ckpt" --out "$work/keep"
+expect_error "checkpoint is a folder" simulate --particles 300 --seed 7 --max-time 5 --checkpoint "$work" --out "$work/keep"
+diff -r "$work/keep" "$work/keep.before" > /dev/null && pass "outputs untouched by a run refused for its checkpoint" ||
+  fail "a refused run changed the outputs in its folder"
+mkdir -p "$work/dirs/summary.json"
+expect_error "summary.json is a folder" simulate --particles 300 --out "$work/dirs"
+[ ! -e "$work/dirs/initial.csv" ] && pass "nothing written before the refusal" || fail "initial.csv written before the refusal"
+mkdir -p "$work/snapfile" && touch "$work/snapfile/snapshots"
+expect_error "snapshots is a file" simulate --particles 300 --snapshots-at-clusters 10 --out "$work/snapfile"
 "$bin" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e" 2>&1 | grep -q "nan.csv:3:" &&
   pass "NaN error names the line" || fail "NaN error names no line"
 
@@ -180,8 +202,13 @@ expect_error "non-numeric snapshot time" simulate --snapshots-at-times soon --ou
 # Limits and validation mode.
 "$bin" simulate --particles 2000 --thermalize-collisions 0 --max-time 5 --quiet --out "$work/limit" > /dev/null &&
   grep -q '"stop": "max_time"' "$work/limit/summary.json" && pass "--max-time stops the run" || fail "--max-time"
-"$bin" simulate --particles 2000 --max-events 1000 --quiet --out "$work/limit2" > /dev/null 2>&1 &&
+"$bin" simulate --particles 2000 --max-events 1000 --quiet --out "$work/limit2" > /dev/null 2> "$work/limit2.err" &&
   grep -q '"stop": "max_events"' "$work/limit2/summary.json" && pass "--max-events stops the run" || fail "--max-events"
+# --quiet hides the progress display, not the warnings.
+grep -q "warning: thermalization ended early (max_events)" "$work/limit2.err" &&
+  grep -q "warning: aggregation ended with" "$work/limit2.err" && [ "$(wc -l < "$work/limit2.err")" -eq 2 ] &&
+  pass "--quiet keeps the two warnings" || fail "--quiet warnings: $(cat "$work/limit2.err")"
+expect_error "negative max-events" simulate --max-events -1 --out "$work/e"
 "$bin" simulate --particles 500 --packing-fraction 0.2 --validate=10 --quiet --out "$work/valid" > /dev/null &&
   pass "--validate=10 run passes" || fail "--validate run"
 expect_error "zero validate interval" simulate --validate=0 --out "$work/e"

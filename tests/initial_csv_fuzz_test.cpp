@@ -320,7 +320,8 @@ class Fuzzer {
     std::vector<std::string> header = {"x", "y", "vx", "vy"};
     const std::size_t extra = chance(0.3) ? 1 + below(3) : 0;
     for (std::size_t k = 0; k < extra; ++k) {
-      header.push_back(pick(std::vector<std::string>{"id", "cluster", "X", "mass", "z", "note"}));
+      // (Not "id": an id column places the rows, initial_state_test checks it.)
+      header.push_back(pick(std::vector<std::string>{"cluster", "X", "mass", "z", "note"}));
     }
     std::shuffle(header.begin(), header.end(), rng_);
     const std::string eol = chance(0.2) ? "\r\n" : "\n";

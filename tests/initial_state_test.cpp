@@ -114,6 +114,28 @@ TEST_F(CsvTest, ErrorsNameTheLine) {
   EXPECT_NE(error_of("x,y,vx,vy\n").find("no particles"), std::string::npos);
 }
 
+TEST_F(CsvTest, AnIdColumnPlacesEachRow) {
+  const ParticleState s = read_initial_csv(write("id,x,y,vx,vy\n2,5,5,0,1\n0,1,1,0,0\n1,3,3,1,0\n"), 10.0);
+  ASSERT_EQ(s.size(), 3u);
+  EXPECT_EQ(s.position[0], Vec2(1, 1));
+  EXPECT_EQ(s.position[1], Vec2(3, 3));
+  EXPECT_EQ(s.velocity[1], Vec2(1, 0));
+  EXPECT_EQ(s.position[2], Vec2(5, 5));
+  EXPECT_EQ(s.velocity[2], Vec2(0, 1));
+}
+
+TEST_F(CsvTest, IdsMustRunFromZeroToNMinusOneOnce) {
+  EXPECT_NE(error_of("id,x,y,vx,vy\n0,1,1,0,0\n0,3,3,0,0\n").find(":3: id 0 again (first on line 2)"), std::string::npos);
+  EXPECT_NE(error_of("id,x,y,vx,vy\n0,1,1,0,0\n2,3,3,0,0\n").find(":3: id 2 beyond the 2 rows"), std::string::npos);
+  EXPECT_NE(error_of("id,x,y,vx,vy\n-1,1,1,0,0\n").find(":2: column 'id': '-1' is not a whole number"),
+            std::string::npos);
+  EXPECT_NE(error_of("id,x,y,vx,vy,id\n0,1,1,0,0,0\n").find("names column 'id' twice"), std::string::npos);
+  // The overlap message names the lines of the rows, wherever their ids put them.
+  EXPECT_NE(error_of("id,x,y,vx,vy\n1,1,1,0,0\n0,1.5,1,0,0\n").find(":2: particle 1 overlaps particle 0 (line 3)"),
+            std::string::npos)
+      << error_of("id,x,y,vx,vy\n1,1,1,0,0\n0,1.5,1,0,0\n");
+}
+
 TEST_F(CsvTest, OverlapAcrossTheBoundaryIsFound) {
   EXPECT_NE(error_of("x,y,vx,vy\n0.2,5,0,0\n9.9,5,0,0\n").find("overlaps"), std::string::npos);
 }

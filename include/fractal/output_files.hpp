@@ -15,6 +15,11 @@ namespace fractal {
 // Throws InputError naming the path if the directory cannot be created or written.
 void ensure_output_directory(const std::string& directory);
 
+// Throws InputError ("LABEL PATH: why") unless a file can be written at path as
+// write_atomically() writes one: path is not a directory, and its directory takes a new file.
+// (For the paths a run will write, checked before it starts instead of failing at its end.)
+void check_writable(const std::string& label, const std::string& path);
+
 // Writes `path` atomically through `write`; throws InputError on any failure (the target is
 // then untouched and the temporary removed).
 void write_atomically(const std::string& path, const std::function<void(std::ostream&)>& write);

@@ -7,11 +7,14 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <charconv>
 #include <cmath>
 #include <csignal>
+#include <cstdint>
 #include <cstdio>
 #include <memory>
 #include <stdexcept>
+#include <system_error>
 #include <string>
 #include <vector>
 
@@ -99,6 +102,19 @@ const CLI::Validator positive(
     },
     "POSITIVE");
 
+// A whole number from 0 to 2^64 - 1, without a sign (CLI11 2.1 reads "-1" into a uint64_t as
+// 2^64 - 1, and a larger number as 2^64 - 1 too).
+const CLI::Validator whole_64(
+    [](std::string& text) -> std::string {
+      std::uint64_t value = 0;
+      const char* const end = text.data() + text.size();
+      const auto [stop, error] = std::from_chars(text.data(), end, value);
+      if (error == std::errc::result_out_of_range) return "must be at most 2^64 - 1 = 18446744073709551615, not " + text;
+      if (error != std::errc{} || stop != end) return "'" + text + "' is not a whole number >= 0";
+      return "";
+    },
+    "UINT64");
+
 // "a,b,c" split at the commas, empty pieces kept (so that "1,,2" is an error, not "1,2").
 std::vector<std::string> split_commas(const std::string& text) {
   std::vector<std::string> pieces;
@@ -162,13 +178,18 @@ void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std:
   cmd->add_option("--max-time", max_time,
                   "Stop aggregation before the first event later than this time (outputs show the state then)")
       ->check(positive);
-  cmd->add_option("--max-events", max_events, "Stop each phase after this many events (popped, stale included)")
+  cmd->add_option("--max-events", max_events,
+                  "Stop each phase after this many events (popped, stale included): a thermalization stopped so is "
+                  "followed by the aggregation, itself stopped after as many")
+      ->check(whole_64)
       ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
   cmd->add_option("--validate", validate_every,
-                  "Validation mode: check invariants (no overlap between clusters, momentum, energy, "
-                  "bookkeeping, trees) every EVERY events (default 1000); a violation stops the run, status 3")
+                  "Validation mode, off unless given: check invariants (no overlap between clusters, momentum, "
+                  "energy, bookkeeping, trees) every EVERY events (1000 when given alone); a violation stops the "
+                  "run, status 3")
       ->expected(0, 1)
       ->default_str("1000")
+      ->check(whole_64)
       ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
 }
 
@@ -202,7 +223,8 @@ struct SceneFlags {
               ->check(positive);
     nu->excludes(box);
     cmd->add_option("--seed", o.seed, "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
-        ->default_val(1);
+        ->default_val(1)
+        ->check(whole_64);
     // By name: CLI11 2.1 prints a uint8_t enum's values as raw bytes.
     auto* lattice = cmd->add_option("--lattice", lattice_name,
                                     "Initial lattice: square (holds nu <= pi/4) or hexagonal (nu <= pi/(2 sqrt 3))")
@@ -212,7 +234,8 @@ struct SceneFlags {
                                        "Elastic phase: run until every particle has collided K times (0 skips it)")
                            ->default_val(10);
     initial = cmd->add_option("--initial", o.initial_file,
-                              "Start aggregation from a CSV file with header x,y,vx,vy (row = particle id), used "
+                              "Start aggregation from a CSV file with header x,y,vx,vy in any order (row k = particle k, "
+                              "or the row with id k where an id column is given, as in a run's initial.csv), used "
                               "exactly as given (no thermalization, no momentum removal); needs --box-size")
                   ->check(CLI::ExistingFile);
     initial->excludes(nu)->excludes(lattice)->excludes(thermalize)->excludes(particles);
@@ -226,7 +249,7 @@ struct SceneFlags {
     }
     cmd->add_flag("--log-merges", o.log_merges, "Also write merges.csv: time,particle_i,particle_j,cluster_size");
     add_limits(cmd, o.max_time, o.max_events, o.validate_every);
-    cmd->add_flag("-q,--quiet", o.quiet, "No progress display on stderr");
+    cmd->add_flag("-q,--quiet", o.quiet, "No progress display on stderr (warnings and errors still print)");
   }
 
   // Checks across flags; returns an error message or "".
@@ -290,7 +313,9 @@ int main(int argc, char** argv) {
   resume.threads = tbb::info::default_concurrency();
   CLI::App* resume_cmd = app.add_subcommand(
       "resume", "Continue a run from its checkpoint to the end: the final state hash equals that of the run "
-                "without interruption, for any --threads. Writes the outputs to the run's --out (or --out).");
+                "without interruption, for any --threads. Writes the outputs to the run's --out (or --out); "
+                "initial.csv only when the checkpoint was taken during thermalization (the run wrote it before "
+                "aggregation began).");
   resume_cmd->add_option("checkpoint", resume_file, "Checkpoint file written by simulate --checkpoint")
       ->required()
       ->check(CLI::ExistingFile);
@@ -301,7 +326,7 @@ int main(int argc, char** argv) {
   add_gas_strips(resume_cmd, resume.gas_strips, resume.gas_filter_lanes);
   add_checkpoint_every(resume_cmd, resume.checkpoint_every);
   add_limits(resume_cmd, resume.max_time, resume.max_events, resume.validate_every);
-  resume_cmd->add_flag("-q,--quiet", resume.quiet, "No progress display on stderr");
+  resume_cmd->add_flag("-q,--quiet", resume.quiet, "No progress display on stderr (warnings and errors still print)");
 
   SceneFlags speedup_flags;
   std::vector<int> threads_list{1, 2};
@@ -339,7 +364,8 @@ int main(int argc, char** argv) {
       ->default_val(fractal::cli::kDefaultCentres)
       ->check(CLI::Range(1u, 1000000u));
   analyze->add_option("--seed", analyze_seed, "Seed of the mt19937_64 that picks the centres")
-      ->default_val(fractal::cli::kDefaultCentreSeed);
+      ->default_val(fractal::cli::kDefaultCentreSeed)
+      ->check(whole_64);
 
   try {
     app.parse(argc, argv);

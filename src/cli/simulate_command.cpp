@@ -154,7 +154,7 @@ void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progr
   r.gas_filter_lanes = r.gas->filter_lanes();
   r.thermal_parallel_seconds += r.gas->parallel_seconds();
   if (r.thermal_stop == StopReason::interrupted) return;
-  if (r.thermal_stop != StopReason::done && !o.quiet) {
+  if (r.thermal_stop != StopReason::done) {  // (warnings print with --quiet too)
     std::fprintf(stderr, "fractal-ed: warning: thermalization ended early (%s): not every particle collided %u times\n",
                  to_string(r.thermal_stop), o.thermalize_collisions);
   }
@@ -209,7 +209,7 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
   r.stop = r.sim->aggregate();
   progress.finish_phase();
   r.aggregate_seconds = seconds_since(t1);
-  if (r.stop != StopReason::done && r.stop != StopReason::interrupted && !o.quiet) {
+  if (r.stop != StopReason::done && r.stop != StopReason::interrupted) {
     std::fprintf(stderr, "fractal-ed: warning: aggregation ended with %zu clusters left (%s)\n", r.sim->cluster_count(),
                  to_string(r.stop));
   }
@@ -280,7 +280,7 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
   }
   const SimulationCounters c = sim.counters();
   const SimulationCounters& t = r.thermal_counters;
-  if (sim.snapshots_left() != 0 && !o.quiet) {
+  if (sim.snapshots_left() != 0) {
     std::fprintf(stderr, "fractal-ed: warning: %zu requested snapshot%s not reached: the run ended at time %.6g with %zu "
                  "cluster%s (%s)\n", sim.snapshots_left(), sim.snapshots_left() == 1 ? " was" : "s were", sim.time(),
                  sim.cluster_count(), sim.cluster_count() == 1 ? "" : "s", to_string(r.stop));
@@ -379,9 +379,24 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
       static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
 }
 
+namespace {
+
+// Every path a run writes, checked before it starts: one that cannot take a file (a missing
+// directory, a directory in a file's place) would otherwise stop the run at its end, after it
+// had replaced some of the outputs of an earlier run in the same folder.
+void check_outputs(const SimulateOptions& o) {
+  ensure_output_directory(o.out);
+  for (const char* name : {"initial.csv", "final.csv", "timeseries.csv", "summary.json"}) check_writable("--out", o.out + "/" + name);
+  if (o.log_merges) check_writable("--out", o.out + "/merges.csv");
+  if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) ensure_output_directory(o.out + "/snapshots");
+  if (!o.checkpoint.empty()) check_writable("--checkpoint", o.checkpoint);
+}
+
+}  // namespace
+
 int run_simulate(const SimulateOptions& o) {
   const auto start = Clock::now();
-  ensure_output_directory(o.out);
+  check_outputs(o);
   const std::string dir = o.out + "/";
   ProgressLine progress(!o.quiet);
   SceneRun r = run_scene(o, progress, [&](const ParticleState& initial) {
@@ -451,7 +466,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   o.interrupt = overrides.interrupt;
   o.checkpoint = path;
   o.checkpoint_every = overrides.checkpoint_every;
-  ensure_output_directory(o.out);
+  check_outputs(o);
 
   ProgressLine progress(!o.quiet);
   r.resumed = true;
