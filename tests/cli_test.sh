@@ -121,6 +121,9 @@ expect_error "no subcommand"
 expect_error "negative seed" simulate --particles 10 --seed -1 --out "$work/e"
 expect_error "seed beyond 64 bits" simulate --particles 10 --seed 18446744073709551616 --out "$work/e"
 expect_error "negative analyze seed" analyze "$work/e" --seed -3
+expect_error "seed with --initial" simulate --initial "$work/nan.csv" --box-size 10 --seed 3 --out "$work/e"
+expect_error "empty thread count" speedup --particles 10 --threads-list 1,,2 --out "$work/e"
+expect_error "zero thread count" speedup --particles 10 --threads-list 0,2 --out "$work/e"
 # A path the run cannot write is found before it starts, and an earlier run's outputs in the
 # same folder stay as they were (not a new initial.csv beside the old final.csv).
 "$bin" simulate --particles 300 --log-merges --quiet --out "$work/keep" > /dev/null

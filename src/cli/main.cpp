@@ -148,6 +148,14 @@ std::string check_cluster_count(const std::string& text) {
   return "";
 }
 
+// A thread count: a whole number from 1 to 4096.
+std::string check_thread_count(const std::string& text) {
+  if (text.empty()) return "empty value in the list";
+  if (text.find_first_not_of("0123456789") != std::string::npos) return "'" + text + "' is not a positive whole number";
+  if (text.size() > 4 || std::stoi(text) == 0 || std::stoi(text) > 4096) return "thread counts run from 1 to 4096, not " + text;
+  return "";
+}
+
 // A time of the aggregation: finite and not negative.
 std::string check_aggregation_time(const std::string& text) {
   if (text.empty()) return "empty value in the list";
@@ -176,7 +184,8 @@ void add_gas_strips(CLI::App* cmd, std::uint32_t& strips, std::uint32_t& filter_
 // Run limits and validation mode, for simulate and resume.
 void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std::uint64_t& validate_every) {
   cmd->add_option("--max-time", max_time,
-                  "Stop aggregation before the first event later than this time (outputs show the state then)")
+                  "Stop aggregation before the first event later than this time, in units of d/v counted from the "
+                  "start of aggregation (outputs show the state then)")
       ->check(positive);
   cmd->add_option("--max-events", max_events,
                   "Stop each phase after this many events (popped, stale included): a thermalization stopped so is "
@@ -222,7 +231,8 @@ struct SceneFlags {
                           "Box side L in particle diameters, instead of --packing-fraction; required with --initial")
               ->check(positive);
     nu->excludes(box);
-    cmd->add_option("--seed", o.seed, "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
+    auto* seed = cmd->add_option("--seed", o.seed,
+                                 "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
         ->default_val(1)
         ->check(whole_64);
     // By name: CLI11 2.1 prints a uint8_t enum's values as raw bytes.
@@ -238,7 +248,7 @@ struct SceneFlags {
                               "or the row with id k where an id column is given, as in a run's initial.csv), used "
                               "exactly as given (no thermalization, no momentum removal); needs --box-size")
                   ->check(CLI::ExistingFile);
-    initial->excludes(nu)->excludes(lattice)->excludes(thermalize)->excludes(particles);
+    initial->excludes(nu)->excludes(lattice)->excludes(thermalize)->excludes(particles)->excludes(seed);
     if (with_threads) {
       const int hardware_threads = tbb::info::default_concurrency();
       o.threads = hardware_threads;
@@ -336,9 +346,9 @@ int main(int argc, char** argv) {
       "and write speedup.csv and speedup.png: wall time per phase, speedup and efficiency against the first "
       "count, and the fraction of wall time in parallel prediction (the Amdahl limit).");
   speedup_flags.add_to(speed, false);
-  speed->add_option("--threads-list", threads_list, "Thread counts to run, comma separated (first is the baseline)")
-      ->delimiter(',')
-      ->check(CLI::Range(1, 4096))
+  std::string threads_list_text;  // a checked list, converted after parsing
+  speed->add_option("--threads-list", threads_list_text, "Thread counts to run, comma separated (first is the baseline)")
+      ->check(list_of(check_thread_count, "T,T,..."))
       ->default_str("1,2");
   int speedup_repeat = 1;
   speed->add_option("--repeat", speedup_repeat,
@@ -420,6 +430,10 @@ int main(int argc, char** argv) {
     if (*analyze) return fractal::cli::run_analyze(analyze_dir, analyze_centres, analyze_seed);
     if (*speed) {
       if (const std::string error = speedup_flags.finish(); !error.empty()) return fail(error);
+      if (!threads_list_text.empty()) {
+        threads_list.clear();
+        for (const std::string& v : split_commas(threads_list_text)) threads_list.push_back(std::stoi(v));
+      }
       return fractal::cli::run_speedup(speedup_flags.options, threads_list, speedup_repeat);
     }
   } catch (const fractal::InputError& e) {
