@@ -864,13 +864,16 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // --- events --------------------------------------------------------------------------
 
-  [[gnu::always_inline]] inline void cross(Lane& w, std::uint32_t i) {
+  // (hint: the event's calendar hint, whose side is the one crosses_along_x() and
+  // crossing_step() would find from the same path, two divisions later; 0 or kNoHint for none.)
+  [[gnu::always_inline]] inline void cross(Lane& w, std::uint32_t i, std::uint32_t hint) {
     ++w.counters->refreshes;
     save_disk(w, i);
     save_best(w, i);
     Disk& d = disks[i];
-    const bool along_x = crosses_along_x(d);
-    const int step = crossing_step(d, along_x);
+    const std::uint32_t side = hint == kNoHint ? 0 : hint & 7;
+    const bool along_x = side != 0 ? side <= 2 : crosses_along_x(d);
+    const int step = side != 0 ? (side % 2 == 1 ? 1 : -1) : crossing_step(d, along_x);
     const std::int32_t ix = along_x ? d.ix + step : d.ix, iy = along_x ? d.iy : d.iy + step;
     const std::uint32_t entered = cell_index(ix, iy);
     std::uint32_t beyond[3];
@@ -936,11 +939,11 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   // Runs e in lane w (its time is the lane's now from here on).
-  [[gnu::always_inline]] inline EventKind process(Lane& w, const Entry& e) {
+  [[gnu::always_inline]] inline EventKind process(Lane& w, const Entry& e, std::uint32_t hint) {
     ++w.counters->events;
     w.now = e.time;
     if (e.partner == kNone) {
-      cross(w, e.owner);
+      cross(w, e.owner, hint);
       return EventKind::crossing;
     }
     if (disks[e.partner].collisions != best[e.owner].partner_collisions) {
@@ -1072,8 +1075,8 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // e in the serial loop, and its checks: after a crossing, the one every kMotionCheckEvery
   // crossings since the last collision and the stall limit.
-  [[gnu::always_inline]] inline std::optional<StopReason> serial_step(const Entry& e) {
-    const EventKind kind = process(serial, e);
+  [[gnu::always_inline]] inline std::optional<StopReason> serial_step(const Entry& e, std::uint32_t hint) {
+    const EventKind kind = process(serial, e, hint);
     now = e.time;
     below_target -= serial.reached;
     serial.reached = 0;
@@ -1109,7 +1112,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (options.progress && (counters.events + 1) % kProgressEvery == 0) {
         options.progress({"thermalize", e.time, n, counters.events + 1, counters.elastic_collisions});
       }
-      if (const auto stop = serial_step(e)) return *stop;
+      if (const auto stop = serial_step(e, queue.top_hint())) return *stop;
     }
     if (options.validate_every != 0) validate_now();
     return StopReason::done;
@@ -1162,7 +1165,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         if (e.time == kNever) return StopReason::no_more_events;
         std::uint32_t unguessed = kNone;  // (its cells, which the event itself does not fetch)
         prefetch_for(queue, e, unguessed);
-        if (const auto stop = serial_step(e)) return *stop;
+        if (const auto stop = serial_step(e, queue.top_hint())) return *stop;
         if (below_target == 0 || counters.events >= options.max_events) break;
         const Entry& next = earliest();
         if (next.time == kNever || interior(next, holder[next.owner])) break;
@@ -1199,7 +1202,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       w.records.push_back({e, gas_counts(w.own_counters), static_cast<std::uint32_t>(w.undo_disks.size()),
                            static_cast<std::uint32_t>(w.undo_best.size()), static_cast<std::uint32_t>(w.undo_cells.size()),
                            static_cast<std::uint32_t>(w.own_log.size()), EventKind::crossing, 0});
-      const EventKind kind = process(w, e);
+      const EventKind kind = process(w, e, queue.top_hint());
       w.records.back().kind = kind;
       w.records.back().reached = static_cast<std::uint8_t>(w.reached);
       w.round_reached += w.reached;
