@@ -124,6 +124,8 @@ expect_error "negative analyze seed" analyze "$work/e" --seed -3
 expect_error "seed with --initial" simulate --initial "$work/nan.csv" --box-size 10 --seed 3 --out "$work/e"
 expect_error "empty thread count" speedup --particles 10 --threads-list 1,,2 --out "$work/e"
 expect_error "zero thread count" speedup --particles 10 --threads-list 0,2 --out "$work/e"
+mkdir -p "$work/spdir/speedup.csv"
+expect_error "speedup.csv is a folder" speedup --particles 10 --threads-list 1,2 --out "$work/spdir"
 # A path the run cannot write is found before it starts, and an earlier run's outputs in the
 # same folder stay as they were (not a new initial.csv beside the old final.csv).
 "$bin" simulate --particles 300 --log-merges --quiet --out "$work/keep" > /dev/null
@@ -248,6 +250,11 @@ h1=$(python3 -c "import json;print(json.load(open('$work/whole/summary.json'))['
 h2=$(python3 -c "import json;print(json.load(open('$work/cut/summary.json'))['state_hash'])")
 [ "$h1" = "$h2" ] && pass "resume reproduces the uninterrupted hash" || fail "resume hash $h2 != $h1"
 grep -q '"resumed": true' "$work/cut/summary.json" && pass "summary says resumed" || fail "resumed flag"
+# A resume whose --max-time lies before the checkpoint's time runs nothing, and says so.
+"$bin" simulate --particles 300 --max-time 20 --checkpoint "$work/t20.ckpt" --quiet --out "$work/t20" > /dev/null 2>&1
+"$bin" resume "$work/t20.ckpt" --max-time 1 --quiet --out "$work/t20b" > /dev/null 2> "$work/t20b.err" &&
+  grep -q "warning: the checkpoint is at time 20, past --max-time 1" "$work/t20b.err" &&
+  pass "resume before the checkpoint's time warns" || fail "resume --max-time before the checkpoint: $(cat "$work/t20b.err")"
 # Snapshots survive a stop and resume: the resumed run writes the ones not yet taken, the
 # same files as a run without a break, and summary.json lists all of them.
 "$bin" simulate --particles 3000 --thermalize-collisions 0 --quiet --snapshots-at-clusters 2000,100,2 \

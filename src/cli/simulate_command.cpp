@@ -503,6 +503,10 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
     throw InputError(path + ": malformed checkpoint state: " + e.what());
   }
   if (r.sim->particle_count() != r.particles) throw InputError(path + ": checkpoint context and state disagree");
+  if (r.sim->time() > o.max_time) {
+    std::fprintf(stderr, "fractal-ed: warning: the checkpoint is at time %.6g, past --max-time %.6g: nothing is run, "
+                 "the outputs show the checkpoint's state\n", r.sim->time(), o.max_time);
+  }
   const auto t0 = Clock::now();
   r.stop = r.sim->aggregate();
   progress.finish_phase();

@@ -30,6 +30,7 @@ struct Row {
 
 int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_list, int repeat) {
   ensure_output_directory(scene.out);
+  check_writable("--out", scene.out + "/speedup.csv");  // before the runs, not after them
   // rows[k]: the fastest run of threads_list[k]. Rounds alternate forward and backward
   // through the list, so that a drift of the machine's speed over the rounds falls on every
   // thread count alike.
