@@ -880,7 +880,14 @@ struct CellGasOf final : ElasticGas::CellGas {
     row_beyond(ix, iy, along_x, step, beyond);
     // The five cells this crossing reads (the one it leaves, the one it enters, the row
     // beyond) were fetched together before it ran, by prefetch_for() from the event's hint:
-    // fetching them here again cost 4 % of a dilute event's instructions.
+    // fetching them here again cost 4 % of a dilute event's instructions. Only an event
+    // without a side in its hint (the first after assign(), or boxes too large for hints)
+    // fetches them here.
+    if (side == 0) {
+      prefetch_cell(d.cell);
+      prefetch_cell(entered);
+      for (const std::uint32_t c : beyond) prefetch_cell(c);
+    }
     unlink(w, i);
     d.ix = ix;
     d.iy = iy;

@@ -147,20 +147,22 @@ std::vector<std::string_view> split(std::string_view line) {
   return fields;
 }
 
-// Rows to particles by an id column: the ids must be 0 ... N - 1, each once, in any order;
-// particle k is the row with id k (line_of follows, for the overlap message).
-void place_by_id(const std::string& path, const std::vector<std::uint64_t>& ids, std::vector<std::size_t>& line_of,
-                 ParticleState& s) {
+// Rows to particles by an id column: where the ids are 0 ... N - 1, each once, in any order,
+// particle k is the row with id k (line_of follows, for the overlap message) and "" is
+// returned; otherwise the rows stay in file order and the first id that is not is described.
+std::string place_by_id(const std::vector<std::string_view>& ids, std::vector<std::size_t>& line_of, ParticleState& s) {
   const std::size_t n = s.size();
   std::vector<std::size_t> row_of(n, n);
   for (std::size_t r = 0; r < n; ++r) {
-    if (ids[r] >= n)
-      throw InputError(path + ":" + std::to_string(line_of[r]) + ": id " + std::to_string(ids[r]) + " beyond the " +
-                       std::to_string(n) + " rows (ids run from 0 to N - 1)");
-    if (row_of[ids[r]] != n)
-      throw InputError(path + ":" + std::to_string(line_of[r]) + ": id " + std::to_string(ids[r]) +
-                       " again (first on line " + std::to_string(line_of[row_of[ids[r]]]) + ")");
-    row_of[ids[r]] = r;
+    const std::string_view text = ids[r];
+    std::uint64_t id = 0;
+    const char* end = text.data() + text.size();
+    const auto [ptr, ec] = std::from_chars(text.data(), end, id);
+    const std::string where = "line " + std::to_string(line_of[r]) + ": id '" + printable(text) + "'";
+    if (ec != std::errc() || ptr != end || text.empty()) return where + " is not a whole number";
+    if (id >= n) return where + " is beyond N - 1 = " + std::to_string(n - 1);
+    if (row_of[id] != n) return where + " again (first on line " + std::to_string(line_of[row_of[id]]) + ")";
+    row_of[id] = r;
   }
   ParticleState placed;
   placed.box_size = s.box_size;
@@ -174,11 +176,12 @@ void place_by_id(const std::string& path, const std::vector<std::uint64_t>& ids,
   }
   s = std::move(placed);
   line_of = std::move(placed_lines);
+  return "";
 }
 
 }  // namespace
 
-ParticleState read_initial_csv(const std::string& path, double box) {
+ParticleState read_initial_csv(const std::string& path, double box, std::string* warning) {
   if (!(box > 0.0) || !std::isfinite(box)) throw InputError(path + ": --box-size must be positive and finite");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open for reading");
@@ -218,7 +221,7 @@ ParticleState read_initial_csv(const std::string& path, double box) {
   ParticleState s;
   s.box_size = box;
   std::vector<std::size_t> line_of;
-  std::vector<std::uint64_t> ids;
+  std::vector<std::string> id_texts;  // (the lines' buffers do not outlive their loop)
   while (std::getline(in, line)) {
     ++line_number;
     if (trim(line).empty()) continue;
@@ -243,23 +246,20 @@ ParticleState read_initial_csv(const std::string& path, double box) {
     if (std::abs(value[0]) > kMaxCoordinate * box || std::abs(value[1]) > kMaxCoordinate * box)
       throw InputError(path + ":" + std::to_string(line_number) + ": position more than " +
                        format_number(kMaxCoordinate) + " box sizes from the origin");
-    if (id_column >= 0) {
-      const std::string_view text = fields[static_cast<std::size_t>(id_column)];
-      std::uint64_t id = 0;
-      const char* end = text.data() + text.size();
-      const auto [ptr, ec] = std::from_chars(text.data(), end, id);
-      if (ec != std::errc() || ptr != end || text.empty())
-        throw InputError(path + ":" + std::to_string(line_number) + ": column 'id': '" + printable(text) +
-                         "' is not a whole number >= 0");
-      ids.push_back(id);
-    }
+    if (id_column >= 0) id_texts.emplace_back(fields[static_cast<std::size_t>(id_column)]);
     s.position.push_back(wrap(Vec2(value[0], value[1]), box));
     s.velocity.emplace_back(value[2], value[3]);
     line_of.push_back(line_number);
   }
   if (in.bad()) throw InputError(path + ": read error");
   if (s.size() == 0) throw InputError(path + ": no particles (only a header)");
-  if (id_column >= 0) place_by_id(path, ids, line_of, s);
+  if (id_column >= 0) {
+    const std::vector<std::string_view> ids(id_texts.begin(), id_texts.end());
+    if (const std::string problem = place_by_id(ids, line_of, s); !problem.empty() && warning != nullptr) {
+      *warning = path + ": its id column does not list 0 ... N - 1 once each (" + problem +
+                 "), so it is ignored and row k is particle k";
+    }
+  }
   if (const auto overlap = find_overlap(s)) {
     throw InputError(path + ":" + std::to_string(line_of[overlap->j]) + ": particle " + std::to_string(overlap->j) +
                      " overlaps particle " + std::to_string(overlap->i) + " (line " +

@@ -69,6 +69,16 @@ h2=$(python3 -c "import json;print(json.load(open('$work/again/summary.json'))['
 "$bin" simulate --initial "$work/reversed.csv" --box-size "$box" --quiet --out "$work/reversed" > /dev/null
 h3=$(python3 -c "import json;print(json.load(open('$work/reversed/summary.json'))['state_hash'])")
 [ "$h1" = "$h3" ] && pass "--initial places rows by their ids" || fail "reversed rows: hash $h3, not $h1"
+# Ids that are not 0 ... N-1 (here 1-based) are ignored, with a warning: the file's row order.
+python3 -c "
+import csv,sys
+rows=list(csv.reader(open('$work/run/initial.csv')))
+w=csv.writer(open('$work/onebased.csv','w'),lineterminator='\\n'); w.writerow(rows[0])
+for r in rows[1:]: w.writerow([str(int(r[0])+1)]+r[1:])"
+"$bin" simulate --initial "$work/onebased.csv" --box-size "$box" --out "$work/onebased" > /dev/null 2> "$work/onebased.err"
+h4=$(python3 -c "import json;print(json.load(open('$work/onebased/summary.json'))['state_hash'])")
+[ "$h1" = "$h4" ] && grep -q "warning: .*id column does not list 0 ... N - 1" "$work/onebased.err" &&
+  pass "1-based ids: row order, with a warning" || fail "1-based ids: hash $h4, $(cat "$work/onebased.err")"
 
 # Huge pages: on by default (summary.json says so), off with FRACTAL_HUGE_PAGES=0 or when the
 # caller's GLIBC_TUNABLES sets glibc.malloc.hugetlb itself; the same outputs either way.
@@ -120,8 +130,13 @@ expect_error "zero box size" simulate --box-size 0 --out "$work/e"
 expect_error "no subcommand"
 expect_error "negative seed" simulate --particles 10 --seed -1 --out "$work/e"
 expect_error "seed beyond 64 bits" simulate --particles 10 --seed 18446744073709551616 --out "$work/e"
+# A leading zero is not octal: --seed 010 is seed 10.
+"$bin" simulate --particles 50 --seed 010 --quiet --out "$work/s010" > /dev/null
+"$bin" simulate --particles 50 --seed 10 --quiet --out "$work/s10" > /dev/null
+cmp -s "$work/s010/final.csv" "$work/s10/final.csv" && grep -q '"seed": 10,' "$work/s010/summary.json" &&
+  pass "--seed 010 is seed 10" || fail "--seed 010 is not seed 10"
 expect_error "negative analyze seed" analyze "$work/e" --seed -3
-expect_error "seed with --initial" simulate --initial "$work/nan.csv" --box-size 10 --seed 3 --out "$work/e"
+expect_error "seed with --initial" simulate --initial "$work/run/initial.csv" --box-size "$box" --seed 3 --out "$work/e"
 expect_error "empty thread count" speedup --particles 10 --threads-list 1,,2 --out "$work/e"
 expect_error "zero thread count" speedup --particles 10 --threads-list 0,2 --out "$work/e"
 mkdir -p "$work/spdir/speedup.csv"
@@ -135,6 +150,9 @@ expect_error "checkpoint in a missing folder" simulate --particles 300 --seed 7 
 expect_error "checkpoint is a folder" simulate --particles 300 --seed 7 --max-time 5 --checkpoint "$work" --out "$work/keep"
 diff -r "$work/keep" "$work/keep.before" > /dev/null && pass "outputs untouched by a run refused for its checkpoint" ||
   fail "a refused run changed the outputs in its folder"
+expect_error "checkpoint in a missing folder, new --out" simulate --particles 300 --snapshots-at-clusters 10 \
+  --checkpoint "$work/none/x.ckpt" --out "$work/fresh"
+[ ! -e "$work/fresh" ] && pass "a refused run creates no folder" || fail "a refused run created --out"
 mkdir -p "$work/dirs/summary.json"
 expect_error "summary.json is a folder" simulate --particles 300 --out "$work/dirs"
 [ ! -e "$work/dirs/initial.csv" ] && pass "nothing written before the refusal" || fail "initial.csv written before the refusal"

@@ -124,16 +124,30 @@ TEST_F(CsvTest, AnIdColumnPlacesEachRow) {
   EXPECT_EQ(s.velocity[2], Vec2(0, 1));
 }
 
-TEST_F(CsvTest, IdsMustRunFromZeroToNMinusOneOnce) {
-  EXPECT_NE(error_of("id,x,y,vx,vy\n0,1,1,0,0\n0,3,3,0,0\n").find(":3: id 0 again (first on line 2)"), std::string::npos);
-  EXPECT_NE(error_of("id,x,y,vx,vy\n0,1,1,0,0\n2,3,3,0,0\n").find(":3: id 2 beyond the 2 rows"), std::string::npos);
-  EXPECT_NE(error_of("id,x,y,vx,vy\n-1,1,1,0,0\n").find(":2: column 'id': '-1' is not a whole number"),
-            std::string::npos);
+// Another id column (1-based, repeated, labels) is ignored, rows in file order, and the
+// warning names the first id that is not 0 ... N - 1 once each.
+TEST_F(CsvTest, AnyOtherIdColumnIsIgnoredWithAWarning) {
+  const auto read = [&](const std::string& text, std::string& warning) { return read_initial_csv(write(text), 10.0, &warning); };
+  std::string warning;
+  ParticleState s = read("id,x,y,vx,vy\n1,5,5,0,0\n2,1,1,0,0\n", warning);
+  EXPECT_EQ(s.position[0], Vec2(5, 5));
+  EXPECT_NE(warning.find("line 3: id '2' is beyond N - 1 = 1"), std::string::npos) << warning;
+  warning.clear();
+  s = read("id,x,y,vx,vy\n0,5,5,0,0\n0,1,1,0,0\n", warning);
+  EXPECT_EQ(s.position[1], Vec2(1, 1));
+  EXPECT_NE(warning.find("line 3: id '0' again (first on line 2)"), std::string::npos) << warning;
+  warning.clear();
+  s = read("id,x,y,vx,vy\nb,5,5,0,0\na,1,1,0,0\n", warning);
+  EXPECT_EQ(s.position[0], Vec2(5, 5));
+  EXPECT_NE(warning.find("line 2: id 'b' is not a whole number"), std::string::npos) << warning;
+  EXPECT_NE(warning.find("ignored"), std::string::npos) << warning;
+  warning.clear();
+  read("id,x,y,vx,vy\n1,5,5,0,0\n0,1,1,0,0\n", warning);
+  EXPECT_EQ(warning, "");
   EXPECT_NE(error_of("id,x,y,vx,vy,id\n0,1,1,0,0,0\n").find("names column 'id' twice"), std::string::npos);
   // The overlap message names the lines of the rows, wherever their ids put them.
   EXPECT_NE(error_of("id,x,y,vx,vy\n1,1,1,0,0\n0,1.5,1,0,0\n").find(":2: particle 1 overlaps particle 0 (line 3)"),
-            std::string::npos)
-      << error_of("id,x,y,vx,vy\n1,1,1,0,0\n0,1.5,1,0,0\n");
+            std::string::npos);
 }
 
 TEST_F(CsvTest, OverlapAcrossTheBoundaryIsFound) {

@@ -33,11 +33,11 @@ ParticleState make_lattice(std::size_t particles, double box_size, Lattice latti
 void assign_random_velocities(ParticleState& state, std::uint64_t seed);
 
 // Reads `x,y,vx,vy` rows (header required, columns in any order, extra columns ignored).
-// Row k is particle k, unless the header has an `id` column (as initial.csv has): then the
-// ids must be 0 ... N - 1, each once, in any order, and particle k is the row with id k.
+// Row k is particle k, unless the header has an `id` column (as initial.csv has) that lists
+// 0 ... N - 1 once each, in any order: then particle k is the row with id k. Any other id
+// column (1-based, labels) is ignored, and *warning (when given) says why.
 // Positions outside [0, L) are wrapped. Throws InputError naming the file and line for a
-// missing column, a non-numeric, NaN or infinite value, an id missing, repeated or out of
-// range, or overlapping particles.
-ParticleState read_initial_csv(const std::string& path, double box_size);
+// missing column, a non-numeric, NaN or infinite value, or overlapping particles.
+ParticleState read_initial_csv(const std::string& path, double box_size, std::string* warning = nullptr);
 
 }  // namespace fractal

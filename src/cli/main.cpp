@@ -102,15 +102,19 @@ const CLI::Validator positive(
     },
     "POSITIVE");
 
-// A whole number from 0 to 2^64 - 1, without a sign (CLI11 2.1 reads "-1" into a uint64_t as
-// 2^64 - 1, and a larger number as 2^64 - 1 too).
+// A whole decimal number from 0 to 2^64 - 1, rewritten without a sign or leading zeros
+// (CLI11 2.1 reads "-1" into a uint64_t as 2^64 - 1, a larger number as 2^64 - 1 too, and
+// "010" as octal 8). A transform, so that CLI11 converts the rewritten text.
 const CLI::Validator whole_64(
     [](std::string& text) -> std::string {
       std::uint64_t value = 0;
+      const std::size_t skip = !text.empty() && text[0] == '+' ? 1 : 0;
+      const char* const begin = text.data() + skip;
       const char* const end = text.data() + text.size();
-      const auto [stop, error] = std::from_chars(text.data(), end, value);
+      const auto [stop, error] = std::from_chars(begin, end, value);
       if (error == std::errc::result_out_of_range) return "must be at most 2^64 - 1 = 18446744073709551615, not " + text;
-      if (error != std::errc{} || stop != end) return "'" + text + "' is not a whole number >= 0";
+      if (error != std::errc{} || stop != end || begin == end) return "'" + text + "' is not a whole number >= 0";
+      text = std::to_string(value);
       return "";
     },
     "UINT64");
@@ -190,7 +194,7 @@ void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std:
   cmd->add_option("--max-events", max_events,
                   "Stop each phase after this many events (popped, stale included): a thermalization stopped so is "
                   "followed by the aggregation, itself stopped after as many")
-      ->check(whole_64)
+      ->transform(whole_64)
       ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
   cmd->add_option("--validate", validate_every,
                   "Validation mode, off unless given: check invariants (no overlap between clusters, momentum, "
@@ -198,7 +202,7 @@ void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std:
                   "run, status 3")
       ->expected(0, 1)
       ->default_str("1000")
-      ->check(whole_64)
+      ->transform(whole_64)
       ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
 }
 
@@ -234,7 +238,7 @@ struct SceneFlags {
     auto* seed = cmd->add_option("--seed", o.seed,
                                  "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
         ->default_val(1)
-        ->check(whole_64);
+        ->transform(whole_64);
     // By name: CLI11 2.1 prints a uint8_t enum's values as raw bytes.
     auto* lattice = cmd->add_option("--lattice", lattice_name,
                                     "Initial lattice: square (holds nu <= pi/4) or hexagonal (nu <= pi/(2 sqrt 3))")
@@ -244,9 +248,10 @@ struct SceneFlags {
                                        "Elastic phase: run until every particle has collided K times (0 skips it)")
                            ->default_val(10);
     initial = cmd->add_option("--initial", o.initial_file,
-                              "Start aggregation from a CSV file with header x,y,vx,vy in any order (row k = particle k, "
-                              "or the row with id k where an id column is given, as in a run's initial.csv), used "
-                              "exactly as given (no thermalization, no momentum removal); needs --box-size")
+                              "Start aggregation from a CSV file with header x,y,vx,vy in any order (row k = particle k; "
+                              "or the row with id k where an id column lists 0 ... N-1 once each, as a run's "
+                              "initial.csv does; another id column is ignored, with a warning), used exactly as "
+                              "given (no thermalization, no momentum removal); needs --box-size")
                   ->check(CLI::ExistingFile);
     initial->excludes(nu)->excludes(lattice)->excludes(thermalize)->excludes(particles)->excludes(seed);
     if (with_threads) {
@@ -375,7 +380,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1u, 1000000u));
   analyze->add_option("--seed", analyze_seed, "Seed of the mt19937_64 that picks the centres")
       ->default_val(fractal::cli::kDefaultCentreSeed)
-      ->check(whole_64);
+      ->transform(whole_64);
 
   try {
     app.parse(argc, argv);

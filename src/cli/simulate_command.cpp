@@ -8,7 +8,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <memory>
+#include <system_error>
 #include <nlohmann/json.hpp>
 
 #include "fractal/archive.hpp"
@@ -171,7 +173,9 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   SceneRun r;
   // 1. Initial state, 2. thermalization.
   if (!o.initial_file.empty()) {
-    r.initial = read_initial_csv(o.initial_file, *o.box_size);
+    std::string warning;
+    r.initial = read_initial_csv(o.initial_file, *o.box_size, &warning);
+    if (!warning.empty()) std::fprintf(stderr, "fractal-ed: warning: %s\n", warning.c_str());
   } else {
     const double box = o.box_size ? *o.box_size : box_size_for(o.particles, o.packing_fraction.value_or(0.0078));
     check_memory(o.particles);
@@ -384,19 +388,27 @@ namespace {
 // Every path a run writes, checked before it starts: one that cannot take a file (a missing
 // directory, a directory in a file's place) would otherwise stop the run at its end, after it
 // had replaced some of the outputs of an earlier run in the same folder.
-void check_outputs(const SimulateOptions& o) {
+// The checkpoint first, so that a refused run creates no folder. (A resume rewrites its
+// checkpoint only if it stops early, so it is not refused for one it cannot rewrite: its
+// caller passes check_checkpoint = false.)
+void check_outputs(const SimulateOptions& o, bool check_checkpoint) {
+  if (check_checkpoint && !o.checkpoint.empty()) check_writable("--checkpoint", o.checkpoint);
+  const std::string snapshots = o.out + "/snapshots";
+  std::error_code ec;
+  if ((!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) && std::filesystem::exists(snapshots, ec) &&
+      !std::filesystem::is_directory(snapshots, ec)) {
+    throw InputError("--out " + snapshots + ": exists and is not a directory");
+  }
   ensure_output_directory(o.out);
   for (const char* name : {"initial.csv", "final.csv", "timeseries.csv", "summary.json"}) check_writable("--out", o.out + "/" + name);
   if (o.log_merges) check_writable("--out", o.out + "/merges.csv");
-  if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) ensure_output_directory(o.out + "/snapshots");
-  if (!o.checkpoint.empty()) check_writable("--checkpoint", o.checkpoint);
 }
 
 }  // namespace
 
 int run_simulate(const SimulateOptions& o) {
   const auto start = Clock::now();
-  check_outputs(o);
+  check_outputs(o, true);
   const std::string dir = o.out + "/";
   ProgressLine progress(!o.quiet);
   SceneRun r = run_scene(o, progress, [&](const ParticleState& initial) {
@@ -466,7 +478,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   o.interrupt = overrides.interrupt;
   o.checkpoint = path;
   o.checkpoint_every = overrides.checkpoint_every;
-  check_outputs(o);
+  check_outputs(o, false);
 
   ProgressLine progress(!o.quiet);
   r.resumed = true;
