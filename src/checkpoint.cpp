@@ -12,6 +12,7 @@
 #include <iterator>
 
 #include "fractal/archive.hpp"
+#include "fractal/output_files.hpp"
 #include "fractal/initial_state.hpp"
 
 namespace fractal {
@@ -44,7 +45,7 @@ void write_checkpoint(const std::string& path, const Checkpoint& checkpoint) {
   const std::uint64_t length = body.size();
   const std::uint64_t checksum = XXH3_64bits(body.data(), body.size());
 
-  const std::string temporary = path + ".tmp." + std::to_string(::getpid());
+  const std::string temporary = temporary_path(path);
   const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   if (fd < 0) throw InputError(path + ": cannot create checkpoint: " + std::strerror(errno));
   try {

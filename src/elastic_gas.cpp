@@ -822,8 +822,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     return static_cast<std::uint32_t>(cell_coordinate(wrap(d.anchor.y() + d.velocity.y() * (t - d.anchor_time), box))) == r;
   }
 
-  // The earliest event of all strips.
-  // The strip whose calendar holds the earliest event.
+  // The strip whose calendar holds the earliest event of all strips.
   std::uint32_t earliest_strip() const {
     std::uint32_t first = 0;
     for (std::uint32_t s = 1; s < strips; ++s) {
@@ -872,8 +871,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     save_best(w, i);
     Disk& d = disks[i];
     const std::uint32_t side = hint == kNoHint ? 0 : hint & 7;
-    const bool along_x = side != 0 ? side <= 2 : crosses_along_x(d);
-    const int step = side != 0 ? (side % 2 == 1 ? 1 : -1) : crossing_step(d, along_x);
+    const bool along_x = side != 0 ? side_along_x(side) : crosses_along_x(d);
+    const int step = side != 0 ? side_step(side) : crossing_step(d, along_x);
     const std::int32_t ix = along_x ? d.ix + step : d.ix, iy = along_x ? d.iy : d.iy + step;
     const std::uint32_t entered = cell_index(ix, iy);
     std::uint32_t beyond[3];
@@ -995,6 +994,9 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::uint32_t crossing_side(const Disk& d, bool along_x) const {
     return (along_x ? 1 : 3) + (crossing_step(d, along_x) > 0 ? 0 : 1);
   }
+  // A hint's side (1-4) back as crosses_along_x() and crossing_step() give it.
+  static bool side_along_x(std::uint32_t side) { return side <= 2; }
+  static int side_step(std::uint32_t side) { return side % 2 == 1 ? 1 : -1; }
   // The owner's cell that a hint names (a calendar's hint of 0 names cell (0, 0): any value
   // is safe, a prefetch reads nothing).
   [[gnu::always_inline]] inline void prefetch_hinted_cell(std::uint32_t hint) const {
@@ -1022,8 +1024,8 @@ struct CellGasOf final : ElasticGas::CellGas {
       prefetch_hinted_cell(hint);
       return;
     }
-    const bool along_x = side <= 2;
-    const int step = side % 2 == 1 ? 1 : -1;
+    const bool along_x = side_along_x(side);
+    const int step = side_step(side);
     const std::int64_t ix = along_x ? x + step : x, iy = along_x ? y : y + step;
     std::uint32_t beyond[3];
     row_beyond(ix, iy, along_x, step, beyond);

@@ -150,7 +150,7 @@ std::vector<std::string_view> split(std::string_view line) {
 // Rows to particles by an id column: where the ids are 0 ... N - 1, each once, in any order,
 // particle k is the row with id k (line_of follows, for the overlap message) and "" is
 // returned; otherwise the rows stay in file order and the first id that is not is described.
-std::string place_by_id(const std::vector<std::string_view>& ids, std::vector<std::size_t>& line_of, ParticleState& s) {
+std::string place_by_id(const std::vector<std::string>& ids, std::vector<std::size_t>& line_of, ParticleState& s) {
   const std::size_t n = s.size();
   std::vector<std::size_t> row_of(n, n);
   for (std::size_t r = 0; r < n; ++r) {
@@ -221,7 +221,7 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
   ParticleState s;
   s.box_size = box;
   std::vector<std::size_t> line_of;
-  std::vector<std::string> id_texts;  // (the lines' buffers do not outlive their loop)
+  std::vector<std::string> ids;  // the id column's texts, read once all rows are in
   while (std::getline(in, line)) {
     ++line_number;
     if (trim(line).empty()) continue;
@@ -246,7 +246,7 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
     if (std::abs(value[0]) > kMaxCoordinate * box || std::abs(value[1]) > kMaxCoordinate * box)
       throw InputError(path + ":" + std::to_string(line_number) + ": position more than " +
                        format_number(kMaxCoordinate) + " box sizes from the origin");
-    if (id_column >= 0) id_texts.emplace_back(fields[static_cast<std::size_t>(id_column)]);
+    if (id_column >= 0) ids.emplace_back(fields[static_cast<std::size_t>(id_column)]);
     s.position.push_back(wrap(Vec2(value[0], value[1]), box));
     s.velocity.emplace_back(value[2], value[3]);
     line_of.push_back(line_number);
@@ -254,7 +254,6 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
   if (in.bad()) throw InputError(path + ": read error");
   if (s.size() == 0) throw InputError(path + ": no particles (only a header)");
   if (id_column >= 0) {
-    const std::vector<std::string_view> ids(id_texts.begin(), id_texts.end());
     if (const std::string problem = place_by_id(ids, line_of, s); !problem.empty() && warning != nullptr) {
       *warning = path + ": its id column does not list 0 ... N - 1 once each (" + problem +
                  "), so it is ignored and row k is particle k";

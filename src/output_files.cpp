@@ -28,10 +28,17 @@ constexpr std::size_t kWriteBuffer = std::size_t{1} << 20;
 constexpr std::size_t kRowsPerBlock = 4096;
 constexpr std::size_t kBlocksPerWave = 16;  // about 6 MB of text at most
 
-void ensure_output_directory(const std::string& directory) {
+std::string temporary_path(const std::string& path) { return path + ".tmp." + std::to_string(::getpid()); }
+
+void check_directory_path(const std::string& directory) {
   std::error_code ec;
   if (fs::exists(directory, ec) && !fs::is_directory(directory, ec))
     throw InputError("--out " + directory + ": exists and is not a directory");
+}
+
+void ensure_output_directory(const std::string& directory) {
+  check_directory_path(directory);
+  std::error_code ec;
   fs::create_directories(directory, ec);
   if (ec) throw InputError("--out " + directory + ": cannot create directory: " + ec.message());
   if (::access(directory.c_str(), W_OK | X_OK) != 0)
@@ -42,7 +49,7 @@ void check_writable(const std::string& label, const std::string& path) {
   std::error_code ec;
   if (fs::is_directory(path, ec)) throw InputError(label + " " + path + ": is a directory");
   // The temporary that write_atomically() and write_checkpoint() would create, made and removed.
-  const std::string temporary = path + ".tmp." + std::to_string(::getpid());
+  const std::string temporary = temporary_path(path);
   const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   if (fd < 0) throw InputError(label + " " + path + ": cannot be written: " + std::strerror(errno));
   ::close(fd);
@@ -50,7 +57,7 @@ void check_writable(const std::string& label, const std::string& path) {
 }
 
 void write_atomically(const std::string& path, const std::function<void(std::ostream&)>& write) {
-  const std::string temporary = path + ".tmp." + std::to_string(::getpid());
+  const std::string temporary = temporary_path(path);
   {
     // A 1 MiB buffer instead of the stream's 8 KiB: an N = 10^6 initial.csv (80 MB) took
     // 16 000 write calls, each a trap into this VM's kernel (bench/RESULTS.md).

@@ -12,6 +12,12 @@
 
 namespace fractal {
 
+// The name a file is written under before it is renamed to path (this process's own).
+std::string temporary_path(const std::string& path);
+
+// Throws InputError naming the path if something other than a directory has that name.
+void check_directory_path(const std::string& directory);
+
 // Throws InputError naming the path if the directory cannot be created or written.
 void ensure_output_directory(const std::string& directory);
 

@@ -142,23 +142,19 @@ CLI::Validator list_of(std::string (*check)(const std::string&), const char* nam
       name);
 }
 
-// A number of clusters: a whole number from 1 to 2^32 - 1.
-std::string check_cluster_count(const std::string& text) {
+// A count in a list: a whole number from 1 to `most` ("" or the problem, naming `what`).
+std::string check_count(const std::string& text, std::uint64_t most, const char* what) {
   if (text.empty()) return "empty value in the list";
   if (text.find_first_not_of("0123456789") != std::string::npos) return "'" + text + "' is not a positive whole number";
-  if (text.size() > 10 || std::stoull(text) > UINT32_MAX || std::stoull(text) == 0) {
-    return "cluster counts run from 1 to 4294967295, not " + text;
+  if (text.size() > 10 || std::stoull(text) > most || std::stoull(text) == 0) {
+    return std::string(what) + " run from 1 to " + std::to_string(most) + ", not " + text;
   }
   return "";
 }
+// A number of clusters (1 to 2^32 - 1) and a thread count (1 to 4096).
+std::string check_cluster_count(const std::string& text) { return check_count(text, UINT32_MAX, "cluster counts"); }
 
-// A thread count: a whole number from 1 to 4096.
-std::string check_thread_count(const std::string& text) {
-  if (text.empty()) return "empty value in the list";
-  if (text.find_first_not_of("0123456789") != std::string::npos) return "'" + text + "' is not a positive whole number";
-  if (text.size() > 4 || std::stoi(text) == 0 || std::stoi(text) > 4096) return "thread counts run from 1 to 4096, not " + text;
-  return "";
-}
+std::string check_thread_count(const std::string& text) { return check_count(text, 4096, "thread counts"); }
 
 // A time of the aggregation: finite and not negative.
 std::string check_aggregation_time(const std::string& text) {

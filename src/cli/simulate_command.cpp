@@ -8,9 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <filesystem>
 #include <memory>
-#include <system_error>
 #include <nlohmann/json.hpp>
 
 #include "fractal/archive.hpp"
@@ -393,12 +391,7 @@ namespace {
 // caller passes check_checkpoint = false.)
 void check_outputs(const SimulateOptions& o, bool check_checkpoint) {
   if (check_checkpoint && !o.checkpoint.empty()) check_writable("--checkpoint", o.checkpoint);
-  const std::string snapshots = o.out + "/snapshots";
-  std::error_code ec;
-  if ((!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) && std::filesystem::exists(snapshots, ec) &&
-      !std::filesystem::is_directory(snapshots, ec)) {
-    throw InputError("--out " + snapshots + ": exists and is not a directory");
-  }
+  if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) check_directory_path(o.out + "/snapshots");
   ensure_output_directory(o.out);
   for (const char* name : {"initial.csv", "final.csv", "timeseries.csv", "summary.json"}) check_writable("--out", o.out + "/" + name);
   if (o.log_merges) check_writable("--out", o.out + "/merges.csv");
