@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
+#include <tbb/task_arena.h>
 
 #include <cstdio>
 #include <cstring>
@@ -14,6 +15,7 @@
 #include "fractal/archive.hpp"
 #include "fractal/initial_state.hpp"
 #include "fractal/simulation.hpp"
+#include "campaign.hpp"
 
 namespace fractal {
 namespace {
@@ -49,6 +51,66 @@ TEST(SaveLoad, ContinuingFromAnyStopGivesTheSameRun) {
                 whole.time_series()[i].weight_average_cluster_size);
     }
     rest->validate();  // includes the sum of S^2 derived on load
+  }
+}
+
+// A campaign (tests/campaign.hpp): random aggregations of 300 to 5000 particles at packing
+// fractions from 0.005 to 0.7 (square or hexagonal lattice), each stopped one to three times
+// at random events, saved and loaded with another thread count (1 to 8) and near-list size:
+// the run that goes on through the breaks ends as the run without them, every merge bit for
+// bit, the time series and the state hash.
+TEST(SaveLoad, RandomCampaign) {
+  const testing_campaign::Campaign c = testing_campaign::campaign();
+  for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
+    SCOPED_TRACE(testing_campaign::replay(seed));
+    testing_campaign::CampaignRng rng(seed, 0xc4ec'4b01'07ULL);
+    const auto n = static_cast<std::size_t>(rng.log_uniform(300.0, 5000.0));
+    double nu = rng.log_uniform(0.005, 0.7);
+    const Lattice lattice = rng.chance(0.5) ? Lattice::hexagonal : Lattice::square;
+    ParticleState start = testing_campaign::fitting_lattice(n, nu, lattice);
+    assign_random_velocities(start, rng.bits());
+    const auto breaks = static_cast<int>(rng.between(1, 3));
+    SCOPED_TRACE("N " + std::to_string(n) + ", nu " + std::to_string(nu) + ", " + to_string(lattice) + ", " +
+                 std::to_string(breaks) + " breaks");
+    SimulationOptions options;
+    options.log_merges = true;
+    std::unique_ptr<Simulation> whole;
+    tbb::task_arena(1).execute([&] {
+      whole = std::make_unique<Simulation>(start, CollisionRule::sticking, options);
+      ASSERT_EQ(whole->aggregate(), StopReason::done);
+    });
+    const std::uint64_t events = whole->counters().events;
+    std::unique_ptr<Simulation> run = std::make_unique<Simulation>(start, CollisionRule::sticking, options);
+    std::uint64_t stop_at = 0;
+    for (int k = 0; k <= breaks; ++k) {
+      SimulationOptions leg = options;
+      leg.near_list_size = static_cast<std::uint32_t>(rng.between(0, 64));
+      stop_at = k == breaks ? UINT64_MAX : stop_at + rng.between(1, (events - stop_at) / 2 + 1);
+      leg.max_events = stop_at;
+      const int threads = 1 << rng.between(0, 3);
+      const std::string bytes = run->save();
+      tbb::task_arena(threads).execute([&] {
+        run = Simulation::load(bytes, leg);
+        ASSERT_EQ(run->aggregate(), k == breaks ? StopReason::done : StopReason::max_events)
+            << "leg " << k << " on " << threads << " threads to event " << stop_at;
+      });
+      if (HasFatalFailure()) return;
+    }
+    run->validate();
+    ASSERT_EQ(run->state_hash(), whole->state_hash());
+    ASSERT_EQ(run->merges().size(), whole->merges().size());
+    for (std::size_t k = 0; k < whole->merges().size(); ++k) {
+      const MergeRecord &a = run->merges()[k], &b = whole->merges()[k];
+      ASSERT_TRUE(std::memcmp(&a.time, &b.time, sizeof a.time) == 0 && a.particle_i == b.particle_i &&
+                  a.particle_j == b.particle_j && a.cluster_size == b.cluster_size)
+          << "merge " << k;
+    }
+    ASSERT_EQ(run->time_series().size(), whole->time_series().size());
+    for (std::size_t k = 0; k < whole->time_series().size(); ++k) {
+      ASSERT_EQ(run->time_series()[k].time, whole->time_series()[k].time) << "sample " << k;
+      ASSERT_EQ(run->time_series()[k].weight_average_cluster_size, whole->time_series()[k].weight_average_cluster_size)
+          << "sample " << k;
+    }
   }
 }
 

@@ -12,6 +12,7 @@
 
 #include "fractal/elastic_gas.hpp"
 #include "fractal/initial_state.hpp"
+#include "campaign.hpp"
 
 namespace fractal {
 namespace {
@@ -243,6 +244,43 @@ TEST(ElasticGasStrips, DefaultStripsNeedSixtyFourRowsEach) {
   EXPECT_EQ(strips(40000, 0.0078, 0, 2, 2), 2u);
   EXPECT_EQ(strips(10000, 0.78, 0, 2), 1u);     // 100 rows
   EXPECT_EQ(strips(19600, 0.78, 0, 4), 2u);     // 140 rows
+}
+
+// A campaign of random gases in strips (tests/campaign.hpp): 1500 to 30000 disks at packing
+// fractions from 0.005 to 0.85 (or the nearest below that the lattice holds; square or
+// hexagonal lattice), some with a band of disks running fast across the rest, run by 2 to 12 strips on 1, 2, 4 or 8 threads, to a random
+// collision target or cut by max_events: each must be the serial run bit for bit.
+TEST(ElasticGasStrips, RandomCampaign) {
+  const testing_campaign::Campaign c = testing_campaign::campaign();
+  for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
+    testing_campaign::CampaignRng rng(seed, 0x57'121b'5ULL);
+    const auto n = static_cast<std::size_t>(rng.log_uniform(1500.0, 30000.0));
+    double nu = rng.log_uniform(0.005, 0.85);
+    const Lattice lattice = nu >= kSquareLatticeLimit || rng.chance(0.3) ? Lattice::hexagonal : Lattice::square;
+    SCOPED_TRACE(testing_campaign::replay(seed));
+    ParticleState start = testing_campaign::fitting_lattice(n, nu, lattice);
+    assign_random_velocities(start, rng.bits());
+    const bool band = rng.chance(0.25);
+    if (band) {  // a band of rows moving fast along x or y across the rest
+      const double lo = rng.uniform(0.0, 0.9) * start.box_size, width = rng.uniform(0.02, 0.1) * start.box_size;
+      const Vec2 push = rng.chance(0.5) ? Vec2(rng.log_uniform(3.0, 300.0), 0.0) : Vec2(0.0, rng.log_uniform(3.0, 300.0));
+      for (std::size_t p = 0; p < n; ++p) {
+        if (start.position[p].y() >= lo && start.position[p].y() < lo + width) start.velocity[p] += push;
+      }
+    }
+    const auto strips = static_cast<std::uint32_t>(rng.between(2, 12));
+    const int threads = 1 << rng.between(0, 3);
+    const auto target = static_cast<std::uint32_t>(rng.between(1, 3));
+    const std::uint64_t max_events = rng.chance(0.3) ? rng.between(1, 20 * n) : UINT64_MAX;
+    SCOPED_TRACE("N " + std::to_string(n) + ", nu " + std::to_string(nu) + ", " +
+                 to_string(lattice) + (band ? ", a fast band" : "") + ", strips " + std::to_string(strips) + ", threads " +
+                 std::to_string(threads) + ", target " + std::to_string(target) +
+                 (max_events != UINT64_MAX ? ", max_events " + std::to_string(max_events) : std::string()));
+    const GasRun serial = run(start, 1, 1, target, max_events);
+    const GasRun got = run(start, strips, threads, target, max_events);
+    expect_same_run(got, serial);
+    if (HasFailure()) return;
+  }
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 #include "fractal/contact_filter.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/initial_state.hpp"
+#include "campaign.hpp"
 
 namespace fractal {
 namespace {
@@ -51,7 +52,9 @@ NextCollision all_pairs_next(const ParticleState& s, const std::vector<std::uint
 // Steps the gas one event at a time (save, load with max_events one higher) and checks every
 // collision against the brute-force search from the state just before it: each step is
 // exact, so chaos (which soon separates two differently rounded runs) plays no part.
-void expect_every_collision_is_the_first(const ParticleState& start, std::uint32_t collisions) {
+// (At most `checked` collisions, when given.)
+void expect_every_collision_is_the_first(const ParticleState& start, std::uint32_t collisions,
+                                         std::size_t checked = SIZE_MAX) {
   SimulationOptions log;
   log.log_merges = true;
   std::string saved = ElasticGas(start, log).save();
@@ -79,21 +82,23 @@ void expect_every_collision_is_the_first(const ParticleState& start, std::uint32
       ASSERT_EQ(stop, StopReason::done);
       return;
     }
+    if (gas->collisions().size() >= checked) return;
     saved = gas->save();
   }
 }
 
 // A scene whose cells overflow: the gas checked after every event (the cells' copies of
 // the paths included), and every collision checked against the all-pairs search.
-void expect_valid_and_exact(const ParticleState& s) {
+void expect_valid_and_exact(const ParticleState& s, std::uint32_t validated = 3, std::uint32_t collisions = 2,
+                            std::size_t checked = SIZE_MAX) {
   {
     SimulationOptions check;
     check.validate_every = 1;
     ElasticGas gas(s, check);
     ASSERT_TRUE(gas.uses_cell_list());
-    EXPECT_EQ(gas.thermalize(3), StopReason::done);
+    EXPECT_EQ(gas.thermalize(validated), StopReason::done);
   }
-  expect_every_collision_is_the_first(s, 2);
+  expect_every_collision_is_the_first(s, collisions, checked);
 }
 
 TEST(ElasticGas, EveryCollisionIsTheFirstOfAnAllPairsSearch) {
@@ -334,6 +339,37 @@ TEST(ElasticGas, ExactlySimultaneousCollisionsAreAllApplied) {
   const ParticleState after = gas.state();
   EXPECT_EQ(after.velocity[0], Vec2(-0.5, 0.0));
   EXPECT_EQ(after.velocity[1], Vec2(0.5, 0.0));
+}
+
+// A campaign of random gases (tests/campaign.hpp): 60 to 400 disks at packing fractions from
+// 0.005 to 0.85 (or the nearest below that the lattice holds) on a square or hexagonal
+// lattice, or the same gas after a first thermalization (disks anywhere, cells crowded as
+// chance makes them), some with one disk 10 to 1000 times faster than the rest. Each is
+// validated after every event until every disk has collided twice, then its first 150
+// collisions are checked against the all-pairs search.
+TEST(ElasticGas, RandomCampaign) {
+  const testing_campaign::Campaign c = testing_campaign::campaign();
+  for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
+    testing_campaign::CampaignRng rng(seed, 0x9a5'ca3e'a16eULL);
+    const auto n = static_cast<std::size_t>(rng.between(60, 400));
+    double nu = rng.log_uniform(0.005, 0.85);
+    const Lattice lattice = nu >= kSquareLatticeLimit || rng.chance(0.5) ? Lattice::hexagonal : Lattice::square;
+    const bool mixed = rng.chance(0.5);
+    const bool fast = rng.chance(0.2);
+    SCOPED_TRACE(testing_campaign::replay(seed));
+    ParticleState s = testing_campaign::fitting_lattice(n, nu, lattice);
+    assign_random_velocities(s, rng.bits());
+    if (mixed) {
+      ElasticGas first(std::move(s));
+      ASSERT_EQ(first.thermalize(1), StopReason::done);
+      s = first.state();
+    }
+    if (fast) s.velocity[rng.between(0, n - 1)] *= rng.log_uniform(10.0, 1000.0);
+    SCOPED_TRACE("N " + std::to_string(n) + ", nu " + std::to_string(nu) + ", " +
+                 to_string(lattice) + (mixed ? ", mixed first" : "") + (fast ? ", one fast disk" : ""));
+    expect_valid_and_exact(s, 2, 1, 150);
+    if (HasFatalFailure()) return;
+  }
 }
 
 }  // namespace

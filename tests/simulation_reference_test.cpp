@@ -2,11 +2,13 @@
 // contact pairs in the same order, the same cluster sizes, times equal to 1e-9 relative.
 // Scenes are seeded (std::mt19937_64 with our own uniform conversion), so failures replay.
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <iterator>
 #include <ostream>
 #include <random>
@@ -19,6 +21,7 @@
 #include "fractal/particle_state.hpp"
 #include "fractal/simulation.hpp"
 #include "fractal/vec.hpp"
+#include "campaign.hpp"
 #include "reference/brute_force.hpp"
 
 namespace fractal {
@@ -137,8 +140,7 @@ struct EngineRun {
   StopReason reason = StopReason::done;
 };
 
-EngineRun run_engine(const ParticleState& initial) {
-  SimulationOptions options;
+EngineRun run_engine(const ParticleState& initial, SimulationOptions options = {}) {
   options.log_merges = true;
   options.max_events = 50'000'000;  // a runaway engine fails the test instead of hanging it
   Simulation simulation(initial, CollisionRule::sticking, options);
@@ -611,6 +613,82 @@ TEST(EngineMatchesReferenceOn, StopsAfterTheLastPossibleMerge) {
   const EngineRun engine = run_engine(scene);
   EXPECT_TRUE(same_merge_log(reference.merges, engine.merges));
   EXPECT_EQ(engine.reason, StopReason::no_more_events) << to_string(engine.reason);
+}
+
+
+// ---------------------------------------------------------------------------------------
+// Engine against the reference: a campaign of random scenes (tests/campaign.hpp)
+
+// Scenes from 10 to 300 particles at packing fractions from 0.005 to 0.55, placed at random
+// or on a jittered lattice, some with the whole scene drifting, some with a share of the
+// particles all moving alike; each run by the engine on one thread and on 2, 4 or 8, with
+// near lists for clusters from 2 to 64 particles or none. The logs must equal the
+// reference's (as above) and each other bit for bit.
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+TEST(EngineMatchesReferenceOn, RandomCampaign) {
+  const testing_campaign::Campaign c = testing_campaign::campaign();
+  std::uint64_t gave_up = 0;
+  for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
+    SCOPED_TRACE(testing_campaign::replay(seed));
+    testing_campaign::CampaignRng rng(seed, 0x5eed'0f'ae'fe'ec'00ULL);
+    double packing = rng.log_uniform(0.005, 0.55);
+    const auto particles = static_cast<std::size_t>(rng.between(10, rng.chance(0.2) ? 300 : 120));
+    const bool lattice = packing > 0.35 || (packing > 0.15 && rng.chance(0.5));
+    if (lattice) {  // lattice_scene needs a spacing of 1.01 on its ceil(sqrt N) sites a row
+      const double m = std::ceil(std::sqrt(static_cast<double>(particles)));
+      packing = std::min(packing, static_cast<double>(particles) * 3.14159265358979323846 / (4.0 * 1.05 * 1.05 * m * m));
+    }
+    const std::uint64_t scene_seed = rng.bits();
+    ParticleState scene = lattice ? lattice_scene(particles, packing, scene_seed) : random_scene(particles, packing, scene_seed);
+    if (rng.chance(0.25)) {
+      const Vec2 drift(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0));
+      for (Vec2& v : scene.velocity) v += drift;
+    }
+    const bool shared = rng.chance(0.2);
+    if (shared) {  // a share of the particles all with one velocity: pairs that never approach
+      const double share = rng.uniform(0.1, 0.7);
+      const Vec2 common = scene.velocity[0];
+      for (Vec2& v : scene.velocity) {
+        if (rng.chance(share)) v = common;
+      }
+    }
+    const int threads = 1 << rng.between(1, 3);
+    SimulationOptions options;
+    options.near_list_size = rng.chance(0.2) ? 0 : static_cast<std::uint32_t>(rng.between(2, 64));
+    options.near_list_skin = rng.uniform(0.05, 1.0);
+    SCOPED_TRACE("N " + std::to_string(particles) + ", packing " +
+                 std::to_string(packing) + (lattice ? ", lattice" : ", random") + ", threads " +
+                 std::to_string(threads) + ", near lists " + std::to_string(options.near_list_size) +
+                 (shared ? ", shared velocities" : ""));
+    ASSERT_GT(min_pair_distance(scene), kMinSeparation);
+    const BruteForceResult reference = brute_force_run(scene);
+    if (reference.stop == BruteForceStop::gave_up) {  // no verdict to compare with (never seen so far)
+      ++gave_up;
+      continue;
+    }
+    EngineRun serial, parallel;
+    tbb::task_arena(1).execute([&] { serial = run_engine(scene, options); });
+    tbb::task_arena(threads).execute([&] { parallel = run_engine(scene, options); });
+    ASSERT_TRUE(same_merge_log(reference.merges, serial.merges));
+    if (reference.stop == BruteForceStop::one_cluster) {
+      ASSERT_EQ(serial.reason, StopReason::done) << to_string(serial.reason);
+    }
+    ASSERT_EQ(parallel.reason, serial.reason);
+    ASSERT_EQ(parallel.merges.size(), serial.merges.size());
+    for (std::size_t k = 0; k < serial.merges.size(); ++k) {
+      const MergeRecord& a = serial.merges[k];
+      const MergeRecord& b = parallel.merges[k];
+      ASSERT_TRUE(same_bits(a.time, b.time) && a.particle_i == b.particle_i && a.particle_j == b.particle_j &&
+                  a.cluster_size == b.cluster_size)
+          << "merge " << k << " differs on " << threads << " threads";
+    }
+  }
+  std::printf("campaign: %llu scenes from seed %llu, %llu without a reference verdict\n",
+              static_cast<unsigned long long>(c.scenes), static_cast<unsigned long long>(c.first_seed),
+              static_cast<unsigned long long>(gave_up));
+  // Scenes the reference gave up on prove nothing; most of the campaign must be checked.
+  EXPECT_LE(gave_up * 10, c.scenes) << gave_up << " of " << c.scenes << " scenes without a reference verdict";
 }
 
 }  // namespace

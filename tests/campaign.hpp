@@ -1,0 +1,78 @@
+// Randomized campaigns beside the fixed scenes of the exactness tests: each campaign test
+// draws its scenes (sizes, packing fractions, layouts, strips, threads) from a seed, so that a
+// long run over many seeds can look for the rare scene that the fixed ones miss.
+//   FRACTAL_CAMPAIGN=K        scenes per campaign test (default 2: CI runs the code too)
+//   FRACTAL_CAMPAIGN_SEED=S   the first scene's seed (default 1); scene k has seed S + k
+// A failing scene is reported with the two variables that replay it alone, and ends the test.
+#pragma once
+
+#include <cstdint>
+#include <cmath>
+#include <cstdlib>
+#include <random>
+#include <string>
+
+#include "fractal/initial_state.hpp"
+#include "fractal/particle_state.hpp"
+
+namespace fractal::testing_campaign {
+
+struct Campaign {
+  std::uint64_t scenes = 2;
+  std::uint64_t first_seed = 1;
+};
+
+inline std::uint64_t campaign_variable(const char* name, std::uint64_t fallback) {
+  const char* text = std::getenv(name);
+  if (text == nullptr || *text == '\0') return fallback;
+  char* end = nullptr;
+  const std::uint64_t value = std::strtoull(text, &end, 0);
+  return *end == '\0' ? value : fallback;
+}
+
+inline Campaign campaign() {
+  Campaign c;
+  c.scenes = campaign_variable("FRACTAL_CAMPAIGN", c.scenes);
+  c.first_seed = campaign_variable("FRACTAL_CAMPAIGN_SEED", c.first_seed);
+  return c;
+}
+
+// What replays scene `seed` alone (for SCOPED_TRACE).
+inline std::string replay(std::uint64_t seed) {
+  return "replay: FRACTAL_CAMPAIGN=1 FRACTAL_CAMPAIGN_SEED=" + std::to_string(seed);
+}
+
+// Draws from one scene's seed (mt19937_64, our own conversions: the same scenes everywhere).
+// `salt` keeps the campaigns of different tests apart for the same seed.
+class CampaignRng {
+ public:
+  CampaignRng(std::uint64_t seed, std::uint64_t salt) : engine_(seed * 0x9e37'79b9'7f4a'7c15ULL ^ salt) {}
+  std::uint64_t bits() { return engine_(); }
+  double uniform() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
+  double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
+  // log-uniform in [lo, hi): as many scenes per decade.
+  double log_uniform(double lo, double hi) { return lo * std::pow(hi / lo, uniform()); }
+  // An integer in [lo, hi].
+  std::uint64_t between(std::uint64_t lo, std::uint64_t hi) {
+    return lo + static_cast<std::uint64_t>(uniform() * static_cast<double>(hi - lo + 1));
+  }
+  bool chance(double p) { return uniform() < p; }
+
+ private:
+  std::mt19937_64 engine_;
+};
+
+// N disks on the lattice at packing fraction nu, or at the nearest fraction below it that the
+// lattice holds (2 % steps; a lattice whose rows N does not fill holds less than its limit);
+// nu becomes the fraction used.
+inline ParticleState fitting_lattice(std::size_t n, double& nu, Lattice lattice) {
+  for (;; nu *= 0.98) {
+    try {
+      return make_lattice(n, box_size_for(n, nu), lattice);
+    } catch (const InputError&) {
+      if (nu < 0.01) throw;
+    }
+  }
+}
+
+}  // namespace fractal::testing_campaign
