@@ -871,9 +871,11 @@ struct Simulation::Engine {
   }
 
   void record_sample(double t) {
-    series.push_back({t, static_cast<std::uint32_t>(live), static_cast<double>(n) / static_cast<double>(live),
-                      static_cast<double>(size_squared_sum) / static_cast<double>(n),
-                      kinetic / static_cast<double>(n)});
+    series.push_back({.time = t,
+                      .clusters = static_cast<std::uint32_t>(live),
+                      .mean_cluster_size = static_cast<double>(n) / static_cast<double>(live),
+                      .weight_average_cluster_size = static_cast<double>(size_squared_sum) / static_cast<double>(n),
+                      .kinetic_energy_per_particle = kinetic / static_cast<double>(n)});
   }
 
   // Snapshot values in the order they are reached: cluster counts descending (clamped to N,

@@ -10,9 +10,11 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <memory>
 #include <unistd.h>
 
 #include "fractal/archive.hpp"
+#include "fractal/elastic_gas.hpp"
 #include "fractal/initial_state.hpp"
 #include "fractal/simulation.hpp"
 #include "campaign.hpp"
@@ -137,6 +139,46 @@ TEST(SaveLoad, AContinuedRunTakesOnlyTheSnapshotsStillAhead) {
   std::vector<std::size_t> joined = first_counts;
   joined.insert(joined.end(), rest_counts.begin(), rest_counts.end());
   EXPECT_EQ(joined, whole_counts);
+}
+
+// Saved bytes are the run's alone, not what the heap held before: a save writes records as
+// raw bytes, and bytes no field names (padding) would carry the old contents of the memory
+// (as MergeRecord's and TimeSample's last four did, flagged by valgrind in checkpoints).
+// The heap is filled with a pattern first, then the same runs are saved again.
+void dirty_the_heap() {
+  std::vector<std::unique_ptr<char[]>> blocks;
+  for (std::size_t size = 16; size <= (std::size_t{1} << 22); size *= 2) {
+    for (int k = 0; k < 8; ++k) {
+      blocks.emplace_back(new char[size]);
+      std::memset(blocks.back().get(), 0xa5, size);
+      asm volatile("" : : "r"(blocks.back().get()) : "memory");  // the stores must happen
+    }
+  }
+}
+
+std::vector<std::string> saves_of_runs() {
+  std::vector<std::string> saves;
+  for (const double nu : {0.01, 0.3}) {
+    SimulationOptions options;
+    options.log_merges = true;
+    options.max_events = 4000;
+    ElasticGas gas(scene(2000, nu), options);
+    gas.thermalize(2);
+    saves.push_back(gas.save());
+    options.max_events = 1500;
+    Simulation sticking(gas.state(), CollisionRule::sticking, options);
+    sticking.aggregate();
+    saves.push_back(sticking.save());
+  }
+  return saves;
+}
+
+TEST(SaveLoad, SavedBytesDoNotDependOnWhatTheHeapHeld) {
+  const std::vector<std::string> clean = saves_of_runs();
+  dirty_the_heap();
+  const std::vector<std::string> dirty = saves_of_runs();
+  ASSERT_EQ(clean.size(), dirty.size());
+  for (std::size_t k = 0; k < clean.size(); ++k) EXPECT_TRUE(clean[k] == dirty[k]) << "save " << k;
 }
 
 TEST(SaveLoad, AnotherStateFormatIsNamed) {

@@ -107,7 +107,10 @@ TEST(ParticlesCsv, ManyRowsComeOutInOrderExactly) {
 
 TEST(TimeSeriesCsv, HasTheWeightAverageColumn) {
   std::ostringstream out;
-  write_time_series_csv(out, {{0.0, 4, 1.0, 1.0, 0.125}, {2.5, 2, 2.0, 2.5, 0.0625}});
+  write_time_series_csv(out, {{.time = 0.0, .clusters = 4, .mean_cluster_size = 1.0, .weight_average_cluster_size = 1.0,
+                              .kinetic_energy_per_particle = 0.125},
+                             {.time = 2.5, .clusters = 2, .mean_cluster_size = 2.0, .weight_average_cluster_size = 2.5,
+                              .kinetic_energy_per_particle = 0.0625}});
   EXPECT_EQ(out.str(),
             "time,clusters,mean_cluster_size,weight_average_cluster_size,kinetic_energy_per_particle\n"
             "0,4,1,1,0.125\n2.5,2,2,2.5,0.0625\n");

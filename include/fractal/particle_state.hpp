@@ -24,7 +24,11 @@ struct MergeRecord {
   std::uint32_t particle_i = 0;
   std::uint32_t particle_j = 0;
   std::uint32_t cluster_size = 0;
+  // What would be padding, named so that it is always 0: checkpoints save records as raw
+  // bytes, and a file should hold no byte that was never written (valgrind flagged them).
+  std::uint32_t unused = 0;
 };
+static_assert(sizeof(MergeRecord) == 24);
 
 inline double packing_fraction(std::size_t particles, double box_size) {
   return static_cast<double>(particles) * 3.14159265358979323846 / (4.0 * box_size * box_size);

@@ -50,10 +50,12 @@ struct SimulationCounters {
 struct TimeSample {
   double time = 0.0;
   std::uint32_t clusters = 0;
+  std::uint32_t unused = 0;  // what would be padding, always 0 (as MergeRecord::unused)
   double mean_cluster_size = 0.0;            // number average N / M
   double weight_average_cluster_size = 0.0;  // sum S^2 / sum S over clusters (sum S = N)
   double kinetic_energy_per_particle = 0.0;
 };
+static_assert(sizeof(TimeSample) == 40);
 
 // A configuration taken during aggregation for SimulationOptions::snapshot: the state at
 // `time`, after every event at or before it.
