@@ -34,7 +34,7 @@ struct GasRun {
 };
 
 GasRun run(const ParticleState& start, std::uint32_t strips, int threads, std::uint32_t target,
-        std::uint64_t max_events = UINT64_MAX) {
+        std::uint64_t max_events = UINT64_MAX, std::uint64_t validate_every = 0) {
   GasRun r;
   tbb::task_arena arena(threads);
   arena.execute([&] {
@@ -42,6 +42,7 @@ GasRun run(const ParticleState& start, std::uint32_t strips, int threads, std::u
     options.gas_strips = strips;
     options.log_merges = true;
     options.max_events = max_events;
+    options.validate_every = validate_every;
     ElasticGas gas(start, options);
     EXPECT_TRUE(gas.uses_cell_list());
     r.stop = gas.thermalize(target);
@@ -248,8 +249,9 @@ TEST(ElasticGasStrips, DefaultStripsNeedSixtyFourRowsEach) {
 
 // A campaign of random gases in strips (tests/campaign.hpp): 1500 to 30000 disks at packing
 // fractions from 0.005 to 0.85 (or the nearest below that the lattice holds; square or
-// hexagonal lattice), some with a band of disks running fast across the rest, run by 2 to 12 strips on 1, 2, 4 or 8 threads, to a random
-// collision target or cut by max_events: each must be the serial run bit for bit.
+// hexagonal lattice), some with a band of disks running fast across the rest, run by 2 to 12
+// strips on 1, 2, 4 or 8 threads, to a random collision target or cut by max_events, both
+// validated every N/8 to 2N events: each must be the serial run bit for bit.
 TEST(ElasticGasStrips, RandomCampaign) {
   const testing_campaign::Campaign c = testing_campaign::campaign();
   for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
@@ -272,12 +274,13 @@ TEST(ElasticGasStrips, RandomCampaign) {
     const int threads = 1 << rng.between(0, 3);
     const auto target = static_cast<std::uint32_t>(rng.between(1, 3));
     const std::uint64_t max_events = rng.chance(0.3) ? rng.between(1, 20 * n) : UINT64_MAX;
+    const std::uint64_t validate_every = rng.between(n / 8 + 1, 2 * n);  // O(N) a validation
     SCOPED_TRACE("N " + std::to_string(n) + ", nu " + std::to_string(nu) + ", " +
                  to_string(lattice) + (band ? ", a fast band" : "") + ", strips " + std::to_string(strips) + ", threads " +
                  std::to_string(threads) + ", target " + std::to_string(target) +
                  (max_events != UINT64_MAX ? ", max_events " + std::to_string(max_events) : std::string()));
-    const GasRun serial = run(start, 1, 1, target, max_events);
-    const GasRun got = run(start, strips, threads, target, max_events);
+    const GasRun serial = run(start, 1, 1, target, max_events, validate_every);
+    const GasRun got = run(start, strips, threads, target, max_events, validate_every);
     expect_same_run(got, serial);
     if (HasFailure()) return;
   }

@@ -640,7 +640,8 @@ TEST(EngineMatchesReferenceOn, RandomCampaign) {
       packing = std::min(packing, static_cast<double>(particles) * 3.14159265358979323846 / (4.0 * 1.05 * 1.05 * m * m));
     }
     const std::uint64_t scene_seed = rng.bits();
-    ParticleState scene = lattice ? lattice_scene(particles, packing, scene_seed) : random_scene(particles, packing, scene_seed);
+    ParticleState scene =
+        lattice ? lattice_scene(particles, packing, scene_seed) : random_scene(particles, packing, scene_seed);
     if (rng.chance(0.25)) {
       const Vec2 drift(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0));
       for (Vec2& v : scene.velocity) v += drift;
