@@ -118,6 +118,7 @@ struct Simulation::Engine {
     std::uint32_t size;
     std::uint32_t root;
     std::uint32_t version;
+    std::uint32_t unused = 0;  // what would be padding, always 0 (as MergeRecord::unused)
   };
   static_assert(sizeof(Motion) == 64);
 

@@ -3,12 +3,20 @@
 // long run over many seeds can look for the rare scene that the fixed ones miss.
 //   FRACTAL_CAMPAIGN=K        scenes per campaign test (default 2: CI runs the code too)
 //   FRACTAL_CAMPAIGN_SEED=S   the first scene's seed (default 1); scene k has seed S + k
-// A failing scene is reported with the two variables that replay it alone, and ends the test.
+// A failing scene is reported with the two variables that replay it alone, and ends the test
+// (a scene that throws too: run_scene() catches it). A value that is not a decimal whole
+// number stops the test with an error.
 #pragma once
 
 #include <cstdint>
+#include <gtest/gtest.h>
+
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
+#include <stdexcept>
+#include <system_error>
 #include <random>
 #include <string>
 
@@ -25,9 +33,13 @@ struct Campaign {
 inline std::uint64_t campaign_variable(const char* name, std::uint64_t fallback) {
   const char* text = std::getenv(name);
   if (text == nullptr || *text == '\0') return fallback;
-  char* end = nullptr;
-  const std::uint64_t value = std::strtoull(text, &end, 0);
-  return *end == '\0' ? value : fallback;
+  std::uint64_t value = 0;
+  const char* end = text + std::strlen(text);
+  const auto [stop, error] = std::from_chars(text, end, value, 10);
+  if (error != std::errc() || stop != end) {
+    throw std::invalid_argument(std::string(name) + " must be a decimal whole number below 2^64, not '" + text + "'");
+  }
+  return value;
 }
 
 inline Campaign campaign() {
@@ -42,7 +54,25 @@ inline std::string replay(std::uint64_t seed) {
   return "replay: FRACTAL_CAMPAIGN=1 FRACTAL_CAMPAIGN_SEED=" + std::to_string(seed);
 }
 
-// Draws from one scene's seed (mt19937_64, our own conversions: the same scenes everywhere).
+// Runs scene(seed) for each of the campaign's scenes, in order, until one fails. A scene
+// that throws fails with its replay line (SCOPED_TRACE is gone by the time an exception
+// leaves the test body).
+template <class Scene>
+void run_scenes(const Campaign& c, Scene&& scene) {
+  for (std::uint64_t k = 0; k < c.scenes; ++k) {
+    const std::uint64_t seed = c.first_seed + k;  // (wraps past 2^64 - 1, as seeds may)
+    SCOPED_TRACE(replay(seed));
+    try {
+      scene(seed);
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << replay(seed) << ": " << e.what();
+    }
+    if (::testing::Test::HasFailure()) return;
+  }
+}
+
+// Draws from one scene's seed (mt19937_64, our own conversions: the same scenes wherever the
+// C library's pow() rounds alike, which log_uniform() uses).
 // `salt` keeps the campaigns of different tests apart for the same seed.
 class CampaignRng {
  public:

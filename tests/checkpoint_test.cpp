@@ -4,7 +4,6 @@
 
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
-#include <tbb/task_arena.h>
 
 #include <cstdio>
 #include <cstring>
@@ -58,13 +57,15 @@ TEST(SaveLoad, ContinuingFromAnyStopGivesTheSameRun) {
 
 // A campaign (tests/campaign.hpp): random aggregations of 300 to 5000 particles at packing
 // fractions from 0.005 to 0.7 (square or hexagonal lattice), each stopped one to three times
-// at random events, saved and loaded with another thread count (1 to 8) and near-list size:
-// the run that goes on through the breaks ends as the run without them, every merge bit for
-// bit, the time series and the state hash.
+// at random events, saved and loaded under a thread limit drawn for each leg (1, 2, 4 or 8;
+// with more than one the engine's predictions take their parallel path, as --threads sets
+// it) and a near-list size drawn for each leg: the run that goes on through the breaks ends
+// as the serial run without them (a limit of one thread), every merge bit for bit, the time
+// series and the state hash.
 TEST(SaveLoad, RandomCampaign) {
   const testing_campaign::Campaign c = testing_campaign::campaign();
-  for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
-    SCOPED_TRACE(testing_campaign::replay(seed));
+  std::uint64_t parallel_scenes = 0;
+  testing_campaign::run_scenes(c, [&](std::uint64_t seed) {
     testing_campaign::CampaignRng rng(seed, 0xc4ec'4b01'07ULL);
     const auto n = static_cast<std::size_t>(rng.log_uniform(300.0, 5000.0));
     double nu = rng.log_uniform(0.005, 0.7);
@@ -77,10 +78,12 @@ TEST(SaveLoad, RandomCampaign) {
     SimulationOptions options;
     options.log_merges = true;
     std::unique_ptr<Simulation> whole;
-    tbb::task_arena(1).execute([&] {
+    {
+      const tbb::global_control serial(tbb::global_control::max_allowed_parallelism, 1);
       whole = std::make_unique<Simulation>(start, CollisionRule::sticking, options);
       ASSERT_EQ(whole->aggregate(), StopReason::done);
-    });
+      ASSERT_EQ(whole->counters().parallel_predictions, 0u);
+    }
     const std::uint64_t events = whole->counters().events;
     std::unique_ptr<Simulation> run = std::make_unique<Simulation>(start, CollisionRule::sticking, options);
     std::uint64_t stop_at = 0;
@@ -89,15 +92,14 @@ TEST(SaveLoad, RandomCampaign) {
       leg.near_list_size = static_cast<std::uint32_t>(rng.between(0, 64));
       stop_at = k == breaks ? UINT64_MAX : stop_at + rng.between(1, (events - stop_at) / 2 + 1);
       leg.max_events = stop_at;
-      const int threads = 1 << rng.between(0, 3);
+      const auto threads = static_cast<std::size_t>(1) << rng.between(0, 3);
       const std::string bytes = run->save();
-      tbb::task_arena(threads).execute([&] {
-        run = Simulation::load(bytes, leg);
-        ASSERT_EQ(run->aggregate(), k == breaks ? StopReason::done : StopReason::max_events)
-            << "leg " << k << " on " << threads << " threads to event " << stop_at;
-      });
-      if (HasFatalFailure()) return;
+      const tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+      run = Simulation::load(bytes, leg);
+      ASSERT_EQ(run->aggregate(), k == breaks ? StopReason::done : StopReason::max_events)
+          << "leg " << k << " on " << threads << " threads to event " << stop_at;
     }
+    if (run->counters().parallel_predictions > 0) ++parallel_scenes;
     run->validate();
     ASSERT_EQ(run->state_hash(), whole->state_hash());
     ASSERT_EQ(run->merges().size(), whole->merges().size());
@@ -113,7 +115,10 @@ TEST(SaveLoad, RandomCampaign) {
       ASSERT_EQ(run->time_series()[k].weight_average_cluster_size, whole->time_series()[k].weight_average_cluster_size)
           << "sample " << k;
     }
-  }
+  });
+  std::printf("campaign: %llu scenes from seed %llu, %llu with parallel predictions\n",
+              static_cast<unsigned long long>(c.scenes), static_cast<unsigned long long>(c.first_seed),
+              static_cast<unsigned long long>(parallel_scenes));
 }
 
 TEST(SaveLoad, AContinuedRunTakesOnlyTheSnapshotsStillAhead) {
@@ -143,8 +148,10 @@ TEST(SaveLoad, AContinuedRunTakesOnlyTheSnapshotsStillAhead) {
 
 // Saved bytes are the run's alone, not what the heap held before: a save writes records as
 // raw bytes, and bytes no field names (padding) would carry the old contents of the memory
-// (as MergeRecord's and TimeSample's last four did, flagged by valgrind in checkpoints).
-// The heap is filled with a pattern first, then the same runs are saved again.
+// (as MergeRecord's last four and TimeSample's bytes 12-15 did, flagged by valgrind in
+// checkpoints). The heap is filled with a pattern first, then the same runs are saved again.
+// (This thread's heap only; under AddressSanitizer, which fills new blocks itself, it may
+// pass whatever the padding holds: valgrind is the thorough check.)
 void dirty_the_heap() {
   std::vector<std::unique_ptr<char[]>> blocks;
   for (std::size_t size = 16; size <= (std::size_t{1} << 22); size *= 2) {

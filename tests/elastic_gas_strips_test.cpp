@@ -249,17 +249,16 @@ TEST(ElasticGasStrips, DefaultStripsNeedSixtyFourRowsEach) {
 
 // A campaign of random gases in strips (tests/campaign.hpp): 1500 to 30000 disks at packing
 // fractions from 0.005 to 0.85 (or the nearest below that the lattice holds; square or
-// hexagonal lattice), some with a band of disks running fast across the rest, run by 2 to 12
-// strips on 1, 2, 4 or 8 threads, to a random collision target or cut by max_events, both
-// validated every N/8 to 2N events: each must be the serial run bit for bit.
+// hexagonal lattice), some with a band of disks running fast across the rest, run in 2 to 12
+// strips as asked (fewer where the rows run short, never one) in a task arena of 1, 2, 4 or
+// 8 threads, to a random collision target or cut by max_events, both validated every N/8 to
+// 2N events: each must be the serial run bit for bit.
 TEST(ElasticGasStrips, RandomCampaign) {
-  const testing_campaign::Campaign c = testing_campaign::campaign();
-  for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
+  testing_campaign::run_scenes(testing_campaign::campaign(), [](std::uint64_t seed) {
     testing_campaign::CampaignRng rng(seed, 0x57'121b'5ULL);
     const auto n = static_cast<std::size_t>(rng.log_uniform(1500.0, 30000.0));
     double nu = rng.log_uniform(0.005, 0.85);
     const Lattice lattice = nu >= kSquareLatticeLimit || rng.chance(0.3) ? Lattice::hexagonal : Lattice::square;
-    SCOPED_TRACE(testing_campaign::replay(seed));
     ParticleState start = testing_campaign::fitting_lattice(n, nu, lattice);
     assign_random_velocities(start, rng.bits());
     const bool band = rng.chance(0.25);
@@ -281,9 +280,11 @@ TEST(ElasticGasStrips, RandomCampaign) {
                  (max_events != UINT64_MAX ? ", max_events " + std::to_string(max_events) : std::string()));
     const GasRun serial = run(start, 1, 1, target, max_events, validate_every);
     const GasRun got = run(start, strips, threads, target, max_events, validate_every);
+    // Fewer strips than asked where the rows run short (8 rows a strip), never fewer than 2.
+    EXPECT_GE(got.strips.strips, 2u) << "strips used";
+    EXPECT_LE(got.strips.strips, strips) << "strips used";
     expect_same_run(got, serial);
-    if (HasFailure()) return;
-  }
+  });
 }
 
 }  // namespace

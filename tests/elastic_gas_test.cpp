@@ -348,15 +348,13 @@ TEST(ElasticGas, ExactlySimultaneousCollisionsAreAllApplied) {
 // validated after every event until every disk has collided twice, then its first 150
 // collisions are checked against the all-pairs search.
 TEST(ElasticGas, RandomCampaign) {
-  const testing_campaign::Campaign c = testing_campaign::campaign();
-  for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
+  testing_campaign::run_scenes(testing_campaign::campaign(), [](std::uint64_t seed) {
     testing_campaign::CampaignRng rng(seed, 0x9a5'ca3e'a16eULL);
     const auto n = static_cast<std::size_t>(rng.between(60, 400));
     double nu = rng.log_uniform(0.005, 0.85);
     const Lattice lattice = nu >= kSquareLatticeLimit || rng.chance(0.5) ? Lattice::hexagonal : Lattice::square;
     const bool mixed = rng.chance(0.5);
     const bool fast = rng.chance(0.2);
-    SCOPED_TRACE(testing_campaign::replay(seed));
     ParticleState s = testing_campaign::fitting_lattice(n, nu, lattice);
     assign_random_velocities(s, rng.bits());
     if (mixed) {
@@ -368,8 +366,7 @@ TEST(ElasticGas, RandomCampaign) {
     SCOPED_TRACE("N " + std::to_string(n) + ", nu " + std::to_string(nu) + ", " +
                  to_string(lattice) + (mixed ? ", mixed first" : "") + (fast ? ", one fast disk" : ""));
     expect_valid_and_exact(s, 2, 1, 150);
-    if (HasFatalFailure()) return;
-  }
+  });
 }
 
 }  // namespace

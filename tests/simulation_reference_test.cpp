@@ -2,13 +2,11 @@
 // contact pairs in the same order, the same cluster sizes, times equal to 1e-9 relative.
 // Scenes are seeded (std::mt19937_64 with our own uniform conversion), so failures replay.
 #include <gtest/gtest.h>
-#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
-#include <cstring>
 #include <iterator>
 #include <ostream>
 #include <random>
@@ -621,16 +619,13 @@ TEST(EngineMatchesReferenceOn, StopsAfterTheLastPossibleMerge) {
 
 // Scenes from 10 to 300 particles at packing fractions from 0.005 to 0.55, placed at random
 // or on a jittered lattice, some with the whole scene drifting, some with a share of the
-// particles all moving alike; each run by the engine on one thread and on 2, 4 or 8, with
-// near lists for clusters from 2 to 64 particles or none. The logs must equal the
-// reference's (as above) and each other bit for bit.
-bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
-
+// particles all moving alike, with near lists for clusters from 2 to 64 particles or none:
+// the merge log must equal the reference's (as above). (Thread counts are the SaveLoad
+// campaign's: at these sizes the engine's predictions never run in parallel.)
 TEST(EngineMatchesReferenceOn, RandomCampaign) {
   const testing_campaign::Campaign c = testing_campaign::campaign();
   std::uint64_t gave_up = 0;
-  for (std::uint64_t seed = c.first_seed; seed < c.first_seed + c.scenes; ++seed) {
-    SCOPED_TRACE(testing_campaign::replay(seed));
+  testing_campaign::run_scenes(c, [&](std::uint64_t seed) {
     testing_campaign::CampaignRng rng(seed, 0x5eed'0f'ae'fe'ec'00ULL);
     double packing = rng.log_uniform(0.005, 0.55);
     const auto particles = static_cast<std::size_t>(rng.between(10, rng.chance(0.2) ? 300 : 120));
@@ -654,37 +649,25 @@ TEST(EngineMatchesReferenceOn, RandomCampaign) {
         if (rng.chance(share)) v = common;
       }
     }
-    const int threads = 1 << rng.between(1, 3);
+    rng.between(1, 3);  // (was a thread count: kept, so that seeds give the scenes of bench/RESULTS.md)
     SimulationOptions options;
     options.near_list_size = rng.chance(0.2) ? 0 : static_cast<std::uint32_t>(rng.between(2, 64));
     options.near_list_skin = rng.uniform(0.05, 1.0);
-    SCOPED_TRACE("N " + std::to_string(particles) + ", packing " +
-                 std::to_string(packing) + (lattice ? ", lattice" : ", random") + ", threads " +
-                 std::to_string(threads) + ", near lists " + std::to_string(options.near_list_size) +
+    SCOPED_TRACE("N " + std::to_string(particles) + ", packing " + std::to_string(packing) +
+                 (lattice ? ", lattice" : ", random") + ", near lists " + std::to_string(options.near_list_size) +
                  (shared ? ", shared velocities" : ""));
     ASSERT_GT(min_pair_distance(scene), kMinSeparation);
     const BruteForceResult reference = brute_force_run(scene);
     if (reference.stop == BruteForceStop::gave_up) {  // no verdict to compare with (never seen so far)
       ++gave_up;
-      continue;
+      return;
     }
-    EngineRun serial, parallel;
-    tbb::task_arena(1).execute([&] { serial = run_engine(scene, options); });
-    tbb::task_arena(threads).execute([&] { parallel = run_engine(scene, options); });
-    ASSERT_TRUE(same_merge_log(reference.merges, serial.merges));
+    const EngineRun engine = run_engine(scene, options);
+    ASSERT_TRUE(same_merge_log(reference.merges, engine.merges));
     if (reference.stop == BruteForceStop::one_cluster) {
-      ASSERT_EQ(serial.reason, StopReason::done) << to_string(serial.reason);
+      ASSERT_EQ(engine.reason, StopReason::done) << to_string(engine.reason);
     }
-    ASSERT_EQ(parallel.reason, serial.reason);
-    ASSERT_EQ(parallel.merges.size(), serial.merges.size());
-    for (std::size_t k = 0; k < serial.merges.size(); ++k) {
-      const MergeRecord& a = serial.merges[k];
-      const MergeRecord& b = parallel.merges[k];
-      ASSERT_TRUE(same_bits(a.time, b.time) && a.particle_i == b.particle_i && a.particle_j == b.particle_j &&
-                  a.cluster_size == b.cluster_size)
-          << "merge " << k << " differs on " << threads << " threads";
-    }
-  }
+  });
   std::printf("campaign: %llu scenes from seed %llu, %llu without a reference verdict\n",
               static_cast<unsigned long long>(c.scenes), static_cast<unsigned long long>(c.first_seed),
               static_cast<unsigned long long>(gave_up));
