@@ -4,21 +4,21 @@
 //   FRACTAL_CAMPAIGN=K        scenes per campaign test (default 2: CI runs the code too)
 //   FRACTAL_CAMPAIGN_SEED=S   the first scene's seed (default 1); scene k has seed S + k
 // A failing scene is reported with the two variables that replay it alone, and ends the test
-// (a scene that throws too: run_scene() catches it). A value that is not a decimal whole
+// (a scene that throws too: run_scenes() catches it). A value that is not a decimal whole
 // number stops the test with an error.
 #pragma once
 
-#include <cstdint>
 #include <gtest/gtest.h>
 
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
-#include <stdexcept>
-#include <system_error>
 #include <random>
+#include <stdexcept>
 #include <string>
+#include <system_error>
 
 #include "fractal/initial_state.hpp"
 #include "fractal/particle_state.hpp"
