@@ -1307,13 +1307,15 @@ struct CellGasOf final : ElasticGas::CellGas {
     for (const Lane& w : lanes) {
       if (w.head.before(cut)) cut = w.head;
     }
+    bool undone = false;
     for (Lane& w : lanes) {
       // A lane's records are in key order (it runs its events in order).
       const auto kept_end = std::partition_point(w.records.begin(), w.records.end(), [&](const Record& r) { return r.key.before(cut); });
       const auto k = static_cast<std::size_t>(kept_end - w.records.begin());
-      if (k < w.records.size()) ++undone_rounds;
+      undone = undone || k < w.records.size();
       cut_back(w, k);
     }
+    if (undone) ++undone_rounds;  // a round, however many of its strips were undone
     std::vector<std::size_t>& at = merge_at;
     std::optional<StopReason> stop;
     bool check_motion = false;

@@ -109,6 +109,20 @@ void assign_random_velocities(ParticleState& state, std::uint64_t seed) {
   for (Vec2& v : state.velocity) v -= mean;
 }
 
+std::string escape_control_bytes(std::string_view text) {
+  std::string out;
+  for (const unsigned char c : text) {
+    if (c < 0x20 || c == 0x7f) {
+      char escaped[5];
+      std::snprintf(escaped, sizeof escaped, "\\x%02x", c);
+      out += escaped;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  return out;
+}
+
 namespace {
 
 std::string_view trim(std::string_view s) {
@@ -118,20 +132,14 @@ std::string_view trim(std::string_view s) {
 }
 
 constexpr double kMaxSpeed = 1e100;
+// Below this (other than 0), a speed's square underflows: a relative path that moves without
+// a finite contact time, whose periodic images the narrow phase cannot count.
+constexpr double kMinSpeed = 1e-100;
 constexpr double kMaxCoordinate = 1e9;
 
 // A field as it may appear in a one-line message: control bytes escaped, at most 40 bytes.
 std::string printable(std::string_view text) {
-  std::string out;
-  for (const unsigned char c : text.substr(0, 40)) {
-    if (c < 0x20 || c == 0x7f) {
-      char escaped[5];
-      std::snprintf(escaped, sizeof escaped, "\\x%02x", c);
-      out += escaped;
-    } else {
-      out += static_cast<char>(c);
-    }
-  }
+  const std::string out = escape_control_bytes(text.substr(0, 40));
   return text.size() > 40 ? out + "..." : out;
 }
 
@@ -193,6 +201,7 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
   std::size_t header_width = 0;
   while (std::getline(in, line)) {
     ++line_number;
+    if (line_number == 1 && line.starts_with("\xEF\xBB\xBF")) line.erase(0, 3);  // a UTF-8 byte order mark
     if (!trim(line).empty()) break;
   }
   if (trim(line).empty()) throw InputError(path + ": empty file (expected a header x,y,vx,vy)");
@@ -222,6 +231,7 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
   s.box_size = box;
   std::vector<std::size_t> line_of;
   std::vector<std::string> ids;  // the id column's texts, read once all rows are in
+  std::size_t wrapped = 0, first_wrapped_line = 0;  // positions outside [0, L), wrapped into the box
   while (std::getline(in, line)) {
     ++line_number;
     if (trim(line).empty()) continue;
@@ -233,7 +243,9 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
     for (int k = 0; k < 4; ++k) {
       const std::string_view text = fields[static_cast<std::size_t>(column[k])];
       const char* end = text.data() + text.size();
-      const auto [ptr, ec] = std::from_chars(text.data(), end, value[k]);
+      // A leading '+' as in "+0.1" (which from_chars refuses), but not "+-1".
+      const char* begin = text.data() + (text.size() > 1 && text[0] == '+' && text[1] != '-' ? 1 : 0);
+      const auto [ptr, ec] = std::from_chars(begin, end, value[k]);
       if (ec != std::errc() || ptr != end || text.empty())
         throw InputError(path + ":" + std::to_string(line_number) + ": column '" + names[k] + "': '" + printable(text) +
                          (ec == std::errc::result_out_of_range ? "' is out of range" : "' is not a number"));
@@ -243,22 +255,37 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
     // Beyond these, squared speeds overflow and positions lose every digit below the box.
     if (std::abs(value[2]) > kMaxSpeed || std::abs(value[3]) > kMaxSpeed)
       throw InputError(path + ":" + std::to_string(line_number) + ": speed component above " + format_number(kMaxSpeed));
+    for (const double v : {value[2], value[3]}) {
+      if (v != 0.0 && std::abs(v) < kMinSpeed)
+        throw InputError(path + ":" + std::to_string(line_number) + ": speed component " + format_number(v) +
+                         " below " + format_number(kMinSpeed) + " (other than 0)");
+    }
     if (std::abs(value[0]) > kMaxCoordinate * box || std::abs(value[1]) > kMaxCoordinate * box)
       throw InputError(path + ":" + std::to_string(line_number) + ": position more than " +
                        format_number(kMaxCoordinate) + " box sizes from the origin");
     if (id_column >= 0) ids.emplace_back(fields[static_cast<std::size_t>(id_column)]);
-    s.position.push_back(wrap(Vec2(value[0], value[1]), box));
+    const Vec2 position(value[0], value[1]);
+    s.position.push_back(wrap(position, box));
+    if (!(position.x() >= 0.0 && position.x() < box && position.y() >= 0.0 && position.y() < box) && wrapped++ == 0)
+      first_wrapped_line = line_number;
     s.velocity.emplace_back(value[2], value[3]);
     line_of.push_back(line_number);
   }
   if (in.bad()) throw InputError(path + ": read error");
   if (s.size() == 0) throw InputError(path + ": no particles (only a header)");
+  std::string warnings;
+  if (wrapped > 0) {
+    warnings = path + ": " + std::to_string(wrapped) + " position" + (wrapped == 1 ? "" : "s") +
+               " outside [0, L) wrapped into the periodic box (the first on line " + std::to_string(first_wrapped_line) +
+               ")";
+  }
   if (id_column >= 0) {
-    if (const std::string problem = place_by_id(ids, line_of, s); !problem.empty() && warning != nullptr) {
-      *warning = path + ": its id column does not list 0 ... N - 1 once each (" + problem +
-                 "), so it is ignored and row k is particle k";
+    if (const std::string problem = place_by_id(ids, line_of, s); !problem.empty()) {
+      warnings += (warnings.empty() ? "" : "; ") + path + ": its id column does not list 0 ... N - 1 once each (" +
+                  problem + "), so it is ignored and row k is particle k";
     }
   }
+  if (warning != nullptr) *warning = warnings;
   if (const auto overlap = find_overlap(s)) {
     throw InputError(path + ":" + std::to_string(line_of[overlap->j]) + ": particle " + std::to_string(overlap->j) +
                      " overlaps particle " + std::to_string(overlap->i) + " (line " +

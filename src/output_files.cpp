@@ -56,28 +56,58 @@ void check_writable(const std::string& label, const std::string& path) {
   ::unlink(temporary.c_str());
 }
 
-void write_atomically(const std::string& path, const std::function<void(std::ostream&)>& write) {
+namespace {
+
+// Writes path's temporary through `write`; throws InputError (the temporary removed) on failure.
+void write_temporary(const std::string& path, const std::function<void(std::ostream&)>& write) {
   const std::string temporary = temporary_path(path);
-  {
-    // A 1 MiB buffer instead of the stream's 8 KiB: an N = 10^6 initial.csv (80 MB) took
-    // 16 000 write calls, each a trap into this VM's kernel (bench/RESULTS.md).
-    std::vector<char> buffer(kWriteBuffer);
-    std::ofstream out;
-    out.rdbuf()->pubsetbuf(buffer.data(), static_cast<std::streamsize>(buffer.size()));
-    out.open(temporary, std::ios::binary | std::ios::trunc);
-    if (!out) throw InputError(path + ": cannot open for writing");
-    write(out);
-    out.flush();
-    if (!out) {
-      std::remove(temporary.c_str());
-      throw InputError(path + ": write failed (disk full?)");
-    }
+  // A 1 MiB buffer instead of the stream's 8 KiB: an N = 10^6 initial.csv (80 MB) took
+  // 16 000 write calls, each a trap into this VM's kernel (bench/RESULTS.md).
+  std::vector<char> buffer(kWriteBuffer);
+  std::ofstream out;
+  out.rdbuf()->pubsetbuf(buffer.data(), static_cast<std::streamsize>(buffer.size()));
+  out.open(temporary, std::ios::binary | std::ios::trunc);
+  if (!out) throw InputError(path + ": cannot open for writing");
+  write(out);
+  out.flush();
+  if (!out) {
+    std::remove(temporary.c_str());
+    throw InputError(path + ": write failed (disk full?)");
   }
+}
+
+// Renames path's temporary over path; throws InputError (the temporary removed) on failure.
+void rename_into_place(const std::string& path) {
+  const std::string temporary = temporary_path(path);
   std::error_code ec;
   fs::rename(temporary, path, ec);
   if (ec) {
     std::remove(temporary.c_str());
     throw InputError(path + ": cannot rename into place: " + ec.message());
+  }
+}
+
+}  // namespace
+
+void write_atomically(const std::string& path, const std::function<void(std::ostream&)>& write) {
+  write_temporary(path, write);
+  rename_into_place(path);
+}
+
+StagedFiles::~StagedFiles() {
+  for (const std::string& path : paths_) std::remove(temporary_path(path).c_str());
+}
+
+void StagedFiles::write(const std::string& path, const std::function<void(std::ostream&)>& write) {
+  write_temporary(path, write);
+  if (std::find(paths_.begin(), paths_.end(), path) == paths_.end()) paths_.push_back(path);
+}
+
+void StagedFiles::commit() {
+  while (!paths_.empty()) {
+    const std::string path = paths_.front();
+    paths_.erase(paths_.begin());
+    rename_into_place(path);
   }
 }
 

@@ -36,6 +36,13 @@ cp "$work/run/analysis.json" "$work/first.json"
 cmp -s "$work/run/analysis.json" "$work/first.json" && pass "analysis.json repeats byte for byte" ||
   fail "analysis.json differs between runs"
 
+# An output it cannot write is found before it writes the other: the earlier pair stays.
+cp -r "$work/run" "$work/blocked" && rm "$work/blocked/analysis.json" && mkdir "$work/blocked/analysis.json"
+cp "$work/blocked/mass_radius.csv" "$work/mass_radius.before"
+expect_error "analysis.json is a folder" analyze "$work/blocked" --centres 3 --seed 5
+cmp -s "$work/blocked/mass_radius.csv" "$work/mass_radius.before" && pass "mass_radius.csv kept when analysis.json cannot be" ||
+  fail "mass_radius.csv replaced by a failing analyze"
+
 # With the default --centres and --seed, analyze recomputes from the files exactly what simulate
 # put under "observables" in summary.json, the mass-radius fits of the snapshots included.
 "$bin" simulate --particles 3000 --packing-fraction 0.0078 --quiet --threads 1 --snapshots-at-clusters 100,20 \

@@ -128,6 +128,14 @@ expect_error "more particles than memory holds" simulate --particles 4000000000 
 expect_error "negative thermalization count" simulate --thermalize-collisions -1 --out "$work/e"
 expect_error "zero box size" simulate --box-size 0 --out "$work/e"
 expect_error "no subcommand"
+"$bin" simulat --particles 10 2>&1 | grep -q "unknown command 'simulat'" && pass "a mistyped command is named" ||
+  fail "a mistyped command: $("$bin" simulat --particles 10 2>&1)"
+expect_error "empty --out" simulate --particles 10 --out ""
+expect_error "empty --checkpoint" simulate --particles 10 --checkpoint "" --out "$work/e"
+expect_error "hexadecimal packing fraction" simulate --particles 10 --packing-fraction 0x0.1p0 --out "$work/e"
+expect_error "hexadecimal snapshot time" simulate --particles 10 --snapshots-at-times 0x10 --out "$work/e"
+expect_error "a newline in a path is one line" simulate --particles 10 --out "$work/a_file/a
+b"
 expect_error "negative seed" simulate --particles 10 --seed -1 --out "$work/e"
 expect_error "seed beyond 64 bits" simulate --particles 10 --seed 18446744073709551616 --out "$work/e"
 # A leading zero is not octal: --seed 010 is seed 10.
@@ -160,6 +168,43 @@ mkdir -p "$work/snapfile" && touch "$work/snapfile/snapshots"
 expect_error "snapshots is a file" simulate --particles 300 --snapshots-at-clusters 10 --out "$work/snapfile"
 "$bin" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/e" 2>&1 | grep -q "nan.csv:3:" &&
   pass "NaN error names the line" || fail "NaN error names no line"
+# A snapshot's own file name taken by a folder is found before the run starts too (once N is
+# known), and the earlier run in the folder stays whole.
+"$bin" simulate --particles 300 --snapshots-at-clusters 5000,10 --quiet --out "$work/snapkeep" > /dev/null
+rm "$work/snapkeep/snapshots/clusters_000010.csv" && mkdir "$work/snapkeep/snapshots/clusters_000010.csv"
+cp -r "$work/snapkeep" "$work/snapkeep.before"
+expect_error "a snapshot's file is a folder" simulate --particles 300 --seed 7 --snapshots-at-clusters 5000,10 \
+  --out "$work/snapkeep"
+rm -rf "$work/snapkeep/snapshots/clusters_000300.xyz" && mkdir "$work/snapkeep/snapshots/clusters_000300.xyz"
+expect_error "the start's snapshot (a value >= N) is a folder" simulate --particles 300 --seed 7 \
+  --snapshots-at-clusters 5000 --out "$work/snapkeep"
+rmdir "$work/snapkeep/snapshots/clusters_000300.xyz" && cp "$work/snapkeep.before/snapshots/clusters_000300.xyz" \
+  "$work/snapkeep/snapshots/"
+diff -r "$work/snapkeep" "$work/snapkeep.before" > /dev/null && pass "outputs untouched by a run refused for a snapshot" ||
+  fail "a run refused for a snapshot changed the folder"
+# The checkpoint may be none of the run's files, nor its --initial.
+cp "$work/run/initial.csv" "$work/mine.csv"
+expect_error "checkpoint is the --initial file" simulate --initial "$work/mine.csv" --box-size "$box" --max-events 100 \
+  --checkpoint "$work/mine.csv" --out "$work/cki"
+cmp -s "$work/mine.csv" "$work/run/initial.csv" && pass "the --initial file is kept" || fail "the --initial file was overwritten"
+mkdir -p "$work/ckf" "$work/cks/snapshots"
+expect_error "checkpoint is final.csv" simulate --particles 300 --max-events 100 --checkpoint "$work/ckf/final.csv" \
+  --out "$work/ckf"
+expect_error "checkpoint is a snapshot" simulate --particles 300 --max-events 100 --snapshots-at-clusters 10 \
+  --checkpoint "$work/cks/./snapshots/clusters_000010.xyz" --out "$work/cks"
+expect_error "checkpoint-every without a checkpoint" simulate --particles 300 --checkpoint-every 5 --out "$work/e"
+expect_error "speedup writes no merges.csv" speedup --particles 300 --log-merges --out "$work/e"
+# A run refused for its input leaves no folder of its own behind.
+expect_error "NaN in initial, new --out" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/nanout"
+[ ! -e "$work/nanout" ] && pass "a run refused for its --initial creates no folder" || fail "a refused run left --out"
+printf 'x,y,vx,vy\n1,1,1e-300,0\n3,3,0,0\n' > "$work/tiny.csv"
+expect_error "a speed whose square underflows" simulate --initial "$work/tiny.csv" --box-size 10 --out "$work/e"
+# Whole numbers are decimal everywhere, and their errors say what is wanted.
+"$bin" simulate --particles 010 --quiet --out "$work/n010" > /dev/null && grep -q '"particles": 10,' "$work/n010/summary.json" &&
+  pass "--particles 010 is 10 particles" || fail "--particles 010"
+expect_error "hex particles" simulate --particles 0x10 --out "$work/e"
+"$bin" simulate --particles 1e3 --out "$work/e" 2>&1 | grep -q "must be a whole number from 1 to" &&
+  pass "--particles 1e3 says a whole number is wanted" || fail "--particles 1e3 message"
 
 # Snapshots: the configuration when 400 (the start), 100 and 2 clusters are left and at t = 5,
 # in extended XYZ and CSV, listed in summary.json at the times of the merges that made them.
@@ -236,11 +281,15 @@ expect_error "negative max-events" simulate --max-events -1 --out "$work/e"
   pass "--validate=10 run passes" || fail "--validate run"
 expect_error "zero validate interval" simulate --validate=0 --out "$work/e"
 
+# Whether a run into folder $1 has begun its aggregation: its initial.csv is being written
+# (staged beside its name until the run ends) or in place.
+aggregating() { compgen -G "$1/initial.csv.tmp.*" > /dev/null || [ -s "$1/initial.csv" ]; }
+
 # SIGINT during aggregation: status 130, one line, the state so far written.
 "$bin" simulate --particles 400000 --thermalize-collisions 0 --quiet --out "$work/int" > /dev/null 2> "$work/int.err" &
 pid=$!
-for _ in $(seq 1 100); do [ -s "$work/int/initial.csv" ] && break; sleep 0.1; done
-sleep 0.3
+for _ in $(seq 1 100); do aggregating "$work/int" && break; sleep 0.1; done
+sleep 0.8
 kill -INT "$pid"
 wait "$pid"
 status=$?
@@ -256,8 +305,8 @@ fi
 "$bin" simulate --particles 300000 --thermalize-collisions 0 --quiet --threads 1 --checkpoint "$work/run.ckpt" \
   --out "$work/cut" > /dev/null 2> "$work/cut.err" &
 pid=$!
-for _ in $(seq 1 100); do [ -s "$work/cut/initial.csv" ] && break; sleep 0.1; done
-sleep 0.3
+for _ in $(seq 1 100); do aggregating "$work/cut" && break; sleep 0.1; done
+sleep 0.8
 kill -INT "$pid"
 wait "$pid"
 status=$?
@@ -333,6 +382,14 @@ expect_error "bad threads list" speedup --threads-list 1,0 --out "$work/e"
   [ "$(grep -c "round" "$work/speed3.err")" -eq 6 ] && tail -1 "$work/speed3/speedup.csv" | grep -q ',3$' &&
   grep -q "fastest of 3 runs" "$work/speed3.out" && pass "speedup --repeat 3" || fail "speedup --repeat 3"
 expect_error "bad repeat" speedup --repeat 0 --out "$work/e"
+# The plot script gets --out as it is, through no shell: quotes and $(...) are only a name.
+odd="$work/sp'\$(touch $work/PWNED)'"
+"$bin" speedup --particles 200 --packing-fraction 0.05 --quiet --out "$odd" > /dev/null 2> "$work/odd.err" &&
+  [ -s "$odd/speedup.png" ] && [ ! -e "$work/PWNED" ] && [ ! -s "$work/odd.err" ] &&
+  pass "speedup --out with quotes and \$(...) draws its plot and runs nothing" ||
+  fail "speedup --out with quotes: $(cat "$work/odd.err")"
+mkdir -p "$work/pngdir/speedup.png"
+expect_error "speedup.png is a folder" speedup --particles 10 --out "$work/pngdir"
 
 # --help documents every flag, in plain text.
 help=$("$bin" simulate --help)
@@ -340,6 +397,9 @@ LC_ALL=C grep -q '[[:cntrl:]]' <<< "$(tr -d '\n\t' <<< "$help")" && fail "help h
 "$bin" simulate --lattice HEXAGONAL --particles 50 --packing-fraction 0.5 --thermalize-collisions 0 --quiet \
   --out "$work/hex" > /dev/null && grep -q '"lattice": "hexagonal"' "$work/hex/summary.json" &&
   pass "--lattice HEXAGONAL accepted" || fail "--lattice HEXAGONAL"
+grep -q -- "--validate \[=EVERY\]" <<< "$help" && pass "help shows --validate [=EVERY], not a default" ||
+  fail "help of --validate"
+grep -q "18446744073709551615" <<< "$help" && fail "help prints 2^64 - 1 in digits" || pass "help has no 20-digit ranges"
 for flag in --max-time --max-events --validate --snapshots-at-clusters --snapshots-at-times; do
   grep -q -- "$flag" <<< "$help" && pass "help shows $flag" || fail "help lacks $flag"
 done

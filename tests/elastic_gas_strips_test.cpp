@@ -112,6 +112,7 @@ TEST(ElasticGasStrips, UndoneRoundsAreExact) {
   const GasRun serial = run(start, 1, 1, 2);
   const GasRun got = run(start, 4, 1, 2);
   EXPECT_GT(got.strips.undone_rounds, 0u);
+  EXPECT_LE(got.strips.undone_rounds, got.strips.rounds);  // rounds, not strips undone
   EXPECT_GT(got.strips.undone_events, 0u);
   expect_same_run(got, serial);
 }

@@ -102,10 +102,10 @@ std::vector<std::string_view> split_fields(std::string_view line) {
 
 bool is_digit(char c) { return c >= '0' && c <= '9'; }
 
-// A decimal number as the format allows it: -?(d+(.d*)?|.d+)([eE][+-]?d+)?
+// A decimal number as the format allows it: [+-]?(d+(.d*)?|.d+)([eE][+-]?d+)?
 bool decimal_syntax(std::string_view s) {
   std::size_t i = 0;
-  if (i < s.size() && s[i] == '-') ++i;
+  if (i < s.size() && (s[i] == '-' || s[i] == '+')) ++i;
   std::size_t digits = 0;
   while (i < s.size() && is_digit(s[i])) ++i, ++digits;
   if (i < s.size() && s[i] == '.') {
@@ -148,6 +148,7 @@ std::vector<std::string_view> split_lines(std::string_view text) {
 
 Expectation expect_of(std::string_view text, double box) {
   Expectation e;
+  if (text.starts_with("\xEF\xBB\xBF")) text.remove_prefix(3);  // a UTF-8 byte order mark
   const auto lines = split_lines(text);
   std::size_t h = 0;
   while (h < lines.size() && trim(lines[h]).empty()) ++h;
@@ -202,10 +203,12 @@ Expectation expect_of(std::string_view text, double box) {
         if (verdict == Verdict::accept) verdict = Verdict::either;
       }
     }
-    // The documented limits: |v| <= 1e100 (squared speeds must not overflow) and positions
-    // within 1e9 box sizes of the origin (beyond, wrapping loses every digit).
+    // The documented limits: 1e-100 <= |v| <= 1e100 or v = 0 (squared speeds must neither
+    // overflow nor underflow) and positions within 1e9 box sizes of the origin (beyond,
+    // wrapping loses every digit).
+    const auto bad_speed = [](double v) { return std::abs(v) > 1e100 || (v != 0.0 && std::abs(v) < 1e-100); };
     if (verdict != Verdict::reject &&
-        (std::abs(value[2]) > 1e100 || std::abs(value[3]) > 1e100 || std::abs(value[0]) > 1e9 * box ||
+        (bad_speed(value[2]) || bad_speed(value[3]) || std::abs(value[0]) > 1e9 * box ||
          std::abs(value[1]) > 1e9 * box)) {
       verdict = Verdict::reject;
       if (certain_line) e.error_line = l + 1;
@@ -283,8 +286,7 @@ class Fuzzer {
     switch (below(12)) {
       case 0: return 0.0;
       case 1: return -0.0;
-      case 2: return pick(std::vector<double>{1e100, -1e100, 9.9e99, 4.9406564584124654e-324,
-                                              -2.2250738585072014e-308, 1e-300});
+      case 2: return pick(std::vector<double>{1e100, -1e100, 9.9e99, 1e-100, -1e-100, 1.0000000000000001e-100});
       default: return uniform(-0.5, 0.5);
     }
   }
@@ -654,7 +656,10 @@ TEST_F(InitialCsvFuzz, Regressions) {
       {"CR inside a field", "x,y,vx,vy\n1\r2,1,0,0\n", false},
       {"spaces around fields", "x , y , vx , vy\n 1 ,\t1\t, 0 , 0 \n", true},
       {"hex float", "x,y,vx,vy\n0x1p3,1,0,0\n", false},
-      {"leading plus", "x,y,vx,vy\n+1,1,0,0\n", false},
+      {"leading plus", "x,y,vx,vy\n+1,1,+.5,+0\n", true},
+      {"plus and minus", "x,y,vx,vy\n+-1,1,0,0\n", false},
+      {"two pluses", "x,y,vx,vy\n++1,1,0,0\n", false},
+      {"lone plus", "x,y,vx,vy\n+,1,0,0\n", false},
       {"bare exponent", "x,y,vx,vy\n1e,1,0,0\n", false},
       {"lone minus", "x,y,vx,vy\n-,1,0,0\n", false},
       {"empty field", "x,y,vx,vy\n,1,0,0\n", false},
@@ -669,13 +674,16 @@ TEST_F(InitialCsvFuzz, Regressions) {
       {"speed at the limit", "x,y,vx,vy\n1,1,1e100,-1e100\n", true},
       {"huge position is rejected", "x,y,vx,vy\n1e308,-1e308,0,0\n", false},
       {"far position wraps into the box", "x,y,vx,vy\n1e9,-1e9,0,0\n", true},
-      {"subnormal velocity", "x,y,vx,vy\n1,1,1e-320,4.9e-324\n", true},
+      {"subnormal velocity (its square underflows)", "x,y,vx,vy\n1,1,1e-320,0\n", false},
+      {"speed at the lower limit", "x,y,vx,vy\n1,1,1e-100,-1e-100\n", true},
+      {"speed just below the lower limit", "x,y,vx,vy\n1,1,0,9.9e-101\n", false},
       {"tiny negative position wraps to 0, not L", "x,y,vx,vy\n-1e-320,-1e-17,0,0\n", true},
       {"position exactly L", "x,y,vx,vy\n10,10,0,0\n", true},
       {"negative zero", "x,y,vx,vy\n-0,-0.0,-0,0\n", true},
       {"unicode minus", "x,y,vx,vy\n\xe2\x88\x92" "1,1,0,0\n", false},
       {"fullwidth digit", "x,y,vx,vy\n\xef\xbc\x91,1,0,0\n", false},
-      {"UTF-8 BOM before the header", "\xef\xbb\xbfx,y,vx,vy\n1,1,0,0\n", std::nullopt},
+      {"UTF-8 BOM before the header", "\xef\xbb\xbfx,y,vx,vy\n1,1,0,0\n", true},
+      {"UTF-8 BOM after blank lines is no BOM", "\n\xef\xbb\xbfx,y,vx,vy\n1,1,0,0\n", false},
       {"unicode in an ignored column", "x,y,vx,vy,name\n1,1,0,0,\xc3\xa9t\xc3\xa9\n", true},
       {"header names are case sensitive", "X,Y,VX,VY\n1,1,0,0\n", false},
       {"quoted header", "\"x\",\"y\",\"vx\",\"vy\"\n1,1,0,0\n", false},

@@ -114,6 +114,40 @@ TEST_F(CsvTest, ErrorsNameTheLine) {
   EXPECT_NE(error_of("x,y,vx,vy\n").find("no particles"), std::string::npos);
 }
 
+// A nonzero speed component whose square underflows is refused (a run with one hung in the
+// narrow phase, counting periodic images); 1e-100 itself is read.
+TEST_F(CsvTest, RefusesSpeedsWhoseSquareUnderflows) {
+  const std::string tiny = error_of("x,y,vx,vy\n1,1,1e-300,0\n3,3,0,0\n");
+  EXPECT_NE(tiny.find(":2: speed component 1e-300 below 1e-100 (other than 0)"), std::string::npos) << tiny;
+  EXPECT_NE(error_of("x,y,vx,vy\n1,1,0,0\n3,3,0,-1e-200\n").find(":3: speed component"), std::string::npos);
+  const ParticleState s = read_initial_csv(write("x,y,vx,vy\n1,1,1e-100,0\n3,3,0,-0\n"), 10.0);
+  EXPECT_EQ(s.velocity[0], Vec2(1e-100, 0));
+}
+
+// What spreadsheets write: a byte order mark before the header, '+' before a number.
+TEST_F(CsvTest, ReadsAByteOrderMarkAndPlusSigns) {
+  const ParticleState s = read_initial_csv(write("\xEF\xBB\xBFx,y,vx,vy\n+1,2,+0.5,-0.5\n"), 10.0);
+  ASSERT_EQ(s.size(), 1u);
+  EXPECT_EQ(s.position[0], Vec2(1, 2));
+  EXPECT_EQ(s.velocity[0], Vec2(0.5, -0.5));
+  EXPECT_NE(error_of("x,y,vx,vy\n+-1,2,0,0\n").find("column 'x'"), std::string::npos);
+  EXPECT_NE(error_of("x,y,vx,vy\n1,2,++0,0\n").find("column 'vx'"), std::string::npos);
+}
+
+// Positions outside [0, L) are wrapped, and the warning counts them.
+TEST_F(CsvTest, WarnsOfWrappedPositions) {
+  std::string warning;
+  const ParticleState s = read_initial_csv(write("x,y,vx,vy\n5,5,0,0\n30,1,0,0\n-0.5,3,0,0\n"), 10.0, &warning);
+  EXPECT_EQ(s.position[1], Vec2(0, 1));
+  EXPECT_EQ(s.position[2], Vec2(9.5, 3));
+  EXPECT_NE(warning.find("2 positions outside [0, L) wrapped into the periodic box (the first on line 3)"),
+            std::string::npos)
+      << warning;
+  warning = "x";
+  read_initial_csv(write("x,y,vx,vy\n5,5,0,0\n0,9.5,0,0\n"), 10.0, &warning);
+  EXPECT_EQ(warning, "");
+}
+
 TEST_F(CsvTest, AnIdColumnPlacesEachRow) {
   const ParticleState s = read_initial_csv(write("id,x,y,vx,vy\n2,5,5,0,1\n0,1,1,0,0\n1,3,3,1,0\n"), 10.0);
   ASSERT_EQ(s.size(), 3u);

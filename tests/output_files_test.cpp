@@ -60,6 +60,46 @@ TEST(WriteAtomically, FailureKeepsTheOldFile) {
   std::filesystem::remove_all(dir);
 }
 
+namespace {
+std::string first_line(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  return line;
+}
+}  // namespace
+
+// Staged files replace the old ones only at commit(), all of them; a failure before then (a
+// later file that cannot be written) leaves every old file as it was, and no temporary.
+TEST(StagedFiles, ReplaceTheOldFilesOnlyTogether) {
+  const std::string dir = ::testing::TempDir() + "fractal_staged";
+  std::filesystem::remove_all(dir);
+  ensure_output_directory(dir);
+  write_atomically(dir + "/a.csv", [](std::ostream& out) { out << "old a\n"; });
+  write_atomically(dir + "/b.csv", [](std::ostream& out) { out << "old b\n"; });
+  {
+    StagedFiles staged;
+    staged.write(dir + "/a.csv", [](std::ostream& out) { out << "new a\n"; });
+    EXPECT_EQ(first_line(dir + "/a.csv"), "old a");  // staged, not yet in place
+    EXPECT_THROW(staged.write(dir + "/b.csv", [](std::ostream& out) { out.setstate(std::ios::badbit); }), InputError);
+  }  // dropped without commit()
+  EXPECT_EQ(first_line(dir + "/a.csv"), "old a");
+  EXPECT_EQ(first_line(dir + "/b.csv"), "old b");
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), {}), 2);
+  {
+    StagedFiles staged;
+    staged.write(dir + "/a.csv", [](std::ostream& out) { out << "new a\n"; });
+    staged.write(dir + "/b.csv", [](std::ostream& out) { out << "new b\n"; });
+    staged.write(dir + "/c.csv", [](std::ostream& out) { out << "new c\n"; });
+    staged.commit();
+  }
+  EXPECT_EQ(first_line(dir + "/a.csv"), "new a");
+  EXPECT_EQ(first_line(dir + "/b.csv"), "new b");
+  EXPECT_EQ(first_line(dir + "/c.csv"), "new c");
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), {}), 3);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(EnsureOutputDirectory, AFileInTheWayIsAnError) {
   const std::string file = ::testing::TempDir() + "fractal_not_a_dir";
   std::ofstream(file) << "x";

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 #include "fractal/particle_state.hpp"
 
@@ -14,6 +15,10 @@ namespace fractal {
 struct InputError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
+
+// `text` with its control bytes escaped (\xNN), so that a message holding it (a path with a
+// newline in it) stays one line.
+std::string escape_control_bytes(std::string_view text);
 
 enum class Lattice : std::uint8_t { square, hexagonal };
 
@@ -36,8 +41,11 @@ void assign_random_velocities(ParticleState& state, std::uint64_t seed);
 // Row k is particle k, unless the header has an `id` column (as initial.csv has) that lists
 // 0 ... N - 1 once each, in any order: then particle k is the row with id k. Any other id
 // column (1-based, labels) is ignored, and *warning (when given) says why.
-// Positions outside [0, L) are wrapped. Throws InputError naming the file and line for a
-// missing column, a non-numeric, NaN or infinite value, or overlapping particles.
+// Positions outside [0, L) are wrapped into the periodic box, and *warning counts them. A
+// UTF-8 byte order mark and a '+' before a number are accepted. Throws InputError naming the
+// file and line for a missing column, a non-numeric, NaN or infinite value, a speed component
+// above 1e100 or (other than 0) below 1e-100, or overlapping particles. (Several warnings
+// share the one line, joined by "; ".)
 ParticleState read_initial_csv(const std::string& path, double box_size, std::string* warning = nullptr);
 
 }  // namespace fractal

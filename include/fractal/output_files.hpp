@@ -30,6 +30,28 @@ void check_writable(const std::string& label, const std::string& path);
 // then untouched and the temporary removed).
 void write_atomically(const std::string& path, const std::function<void(std::ostream&)>& write);
 
+// A run's files, each written beside its final name as write_atomically() writes one, and
+// renamed into place together by commit(): a run that fails before then (an error, a full
+// disk) leaves an earlier run's files in their folder as they were, not half replaced. The
+// destructor removes what was not committed (a killed process leaves its PATH.tmp.PID).
+class StagedFiles {
+ public:
+  StagedFiles() = default;
+  StagedFiles(const StagedFiles&) = delete;
+  StagedFiles& operator=(const StagedFiles&) = delete;
+  ~StagedFiles();
+
+  // Writes path's temporary through `write` (again, for a path already staged); throws
+  // InputError on failure, as write_atomically() does.
+  void write(const std::string& path, const std::function<void(std::ostream&)>& write);
+  // Renames the staged files into place, in the order first staged (a run stages its
+  // summary.json last); throws InputError at the first that cannot be.
+  void commit();
+
+ private:
+  std::vector<std::string> paths_;
+};
+
 // Shortest decimal that reads back as the same double.
 std::string format_double(double value);
 

@@ -162,6 +162,7 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
   if (!fs::is_directory(out_dir, ec)) throw InputError(out_dir + ": no such directory");
   if (centres < 1) throw InputError("--centres must be at least 1");
   const std::string dir = out_dir + "/";
+  for (const char* name : {"mass_radius.csv", "analysis.json"}) check_writable("outdir", dir + name);  // before any is read
 
   // summary.json: the box and the run's parameters.
   const std::string summary_path = dir + "summary.json";
@@ -207,7 +208,9 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
   const TimeSeriesFits& tf = obs.series;
 
   // N(r) table.
-  write_atomically(dir + "mass_radius.csv", [&](std::ostream& out) {
+  // Both files staged and put in place together: a failure leaves the earlier pair whole.
+  StagedFiles staged;
+  staged.write(dir + "mass_radius.csv", [&](std::ostream& out) {
     out << "r,mean_count,std_count,inner_mean_count,inner_std_count,outer_mean_count,outer_std_count\n";
     for (std::size_t j = 0; j < fd.radius.size(); ++j) {
       out << format_double(fd.radius[j]) << ',' << format_double(fd.all.mean_count[j]) << ','
@@ -247,7 +250,8 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
   };
   for (const auto& item : obs.json.items()) analysis[item.key()] = item.value();
   analysis["snapshots"] = std::move(snapshots);
-  write_atomically(dir + "analysis.json", [&](std::ostream& out) { out << analysis.dump(2) << '\n'; });
+  staged.write(dir + "analysis.json", [&](std::ostream& out) { out << analysis.dump(2) << '\n'; });
+  staged.commit();
 
   std::string mass_radius_text =
       obs.mass_radius_ok ? "Mass-radius over " + std::to_string(mr.clusters) + " clusters of " +

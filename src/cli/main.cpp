@@ -87,37 +87,61 @@ int report_interrupt(const std::string& out, bool wrote_outputs, const std::stri
   return 128 + signal;
 }
 
+// One line on stderr: a control byte in the message (a path holding a newline) escaped.
 int fail(const std::string& message) {
-  std::fprintf(stderr, "fractal-ed: error: %s\n", message.c_str());
+  std::fprintf(stderr, "fractal-ed: error: %s\n", fractal::escape_control_bytes(message).c_str());
   return 2;
 }
+
+// A decimal number, all of `text` (a '+' before it allowed): no hexadecimal, which CLI11's
+// conversion (strtod) would take.
+bool decimal_number(const std::string& text, double& value) {
+  const std::size_t skip = text.size() > 1 && text[0] == '+' && text[1] != '-' && text[1] != '+' ? 1 : 0;
+  const char* const begin = text.data() + skip;
+  const char* const end = text.data() + text.size();
+  const auto [stop, error] = std::from_chars(begin, end, value);
+  return error == std::errc{} && stop == end && begin != end;
+}
+
+// A path option's value: not empty (an empty --out or --checkpoint is a mistake, not a
+// request for the default).
+const CLI::Validator not_empty(
+    [](std::string& text) -> std::string { return text.empty() ? "must not be empty" : ""; }, "");
 
 // A positive, finite number (CLI11's PositiveNumber prints its whole range on failure).
 const CLI::Validator positive(
     [](std::string& text) -> std::string {
       double value = 0.0;
-      if (!CLI::detail::lexical_cast(text, value)) return "'" + text + "' is not a number";
+      if (!decimal_number(text, value)) return "'" + text + "' is not a number";
       if (!(value > 0.0) || !std::isfinite(value)) return "must be positive and finite, not " + text;
       return "";
     },
     "POSITIVE");
 
-// A whole decimal number from 0 to 2^64 - 1, rewritten without a sign or leading zeros
-// (CLI11 2.1 reads "-1" into a uint64_t as 2^64 - 1, a larger number as 2^64 - 1 too, and
-// "010" as octal 8). A transform, so that CLI11 converts the rewritten text.
-const CLI::Validator whole_64(
-    [](std::string& text) -> std::string {
-      std::uint64_t value = 0;
-      const std::size_t skip = !text.empty() && text[0] == '+' ? 1 : 0;
-      const char* const begin = text.data() + skip;
-      const char* const end = text.data() + text.size();
-      const auto [stop, error] = std::from_chars(begin, end, value);
-      if (error == std::errc::result_out_of_range) return "must be at most 2^64 - 1 = 18446744073709551615, not " + text;
-      if (error != std::errc{} || stop != end || begin == end) return "'" + text + "' is not a whole number >= 0";
-      text = std::to_string(value);
-      return "";
-    },
-    "UINT64");
+// A bound as a message names it.
+std::string bound_text(std::uint64_t value) { return value == UINT64_MAX ? "2^64 - 1" : std::to_string(value); }
+
+// A whole decimal number from `least` to `most`, rewritten without a sign or leading zeros:
+// a transform, so that CLI11 converts the rewritten text (CLI11 2.1 reads "-1" into a
+// uint64_t as 2^64 - 1 and "010" as octal 8, cannot convert "-1" into a uint32_t, and its
+// Range calls a word "not in range"). Its description is empty: the option's type name and
+// help say what it takes, without CLI11's "UINT:UINT in [1 - 18446744073709551615]".
+CLI::Validator whole(std::uint64_t least, std::uint64_t most) {
+  return CLI::Validator(
+      [least, most](std::string& text) -> std::string {
+        std::uint64_t value = 0;
+        const std::size_t skip = !text.empty() && text[0] == '+' ? 1 : 0;
+        const char* const begin = text.data() + skip;
+        const char* const end = text.data() + text.size();
+        const auto [stop, error] = std::from_chars(begin, end, value);
+        if (error != std::errc{} || stop != end || begin == end || value < least || value > most) {
+          return "must be a whole number from " + bound_text(least) + " to " + bound_text(most) + ", not '" + text + "'";
+        }
+        text = std::to_string(value);
+        return "";
+      },
+      "");
+}
 
 // "a,b,c" split at the commas, empty pieces kept (so that "1,,2" is an error, not "1,2").
 std::vector<std::string> split_commas(const std::string& text) {
@@ -131,7 +155,8 @@ std::vector<std::string> split_commas(const std::string& text) {
 }
 
 // A comma-separated list whose every value `check` accepts (it returns "" or the problem).
-CLI::Validator list_of(std::string (*check)(const std::string&), const char* name) {
+// (No description: the option's type name shows the form.)
+CLI::Validator list_of(std::string (*check)(const std::string&)) {
   return CLI::Validator(
       [check](std::string& text) -> std::string {
         for (const std::string& piece : split_commas(text)) {
@@ -139,7 +164,7 @@ CLI::Validator list_of(std::string (*check)(const std::string&), const char* nam
         }
         return "";
       },
-      name);
+      "");
 }
 
 // A count in a list: a whole number from 1 to `most` ("" or the problem, naming `what`).
@@ -160,7 +185,7 @@ std::string check_thread_count(const std::string& text) { return check_count(tex
 std::string check_aggregation_time(const std::string& text) {
   if (text.empty()) return "empty value in the list";
   double value = 0.0;
-  if (!CLI::detail::lexical_cast(text, value)) return "'" + text + "' is not a number";
+  if (!decimal_number(text, value)) return "'" + text + "' is not a number";
   if (!(value >= 0.0) || !std::isfinite(value)) return "times must be finite and >= 0, not " + text;
   return "";
 }
@@ -171,14 +196,16 @@ void add_gas_strips(CLI::App* cmd, std::uint32_t& strips, std::uint32_t& filter_
                   "Elastic phase in this many strips of the box, run in parallel, each at least 8 rows of cells (0: "
                   "one per thread, each at least 64 rows, so small boxes run serially; 1: serial). The run is the "
                   "same for any value")
+      ->type_name("S")
       ->default_val(0)
-      ->check(CLI::Range(0u, 64u));
+      ->transform(whole(0, 64));
   cmd->add_option("--gas-filter-lanes", filter_lanes,
                   "Candidates the elastic phase's filter tests at once: 4 where the CPU runs AVX (else 2), or 2 "
                   "always, to time one against the other. The run is the same for either (summary.json: "
                   "gas_filter_lanes)")
+      ->type_name("2|4")
       ->default_val(4)
-      ->check(CLI::IsMember({2u, 4u}));
+      ->check(CLI::IsMember({2u, 4u}).description(""));
 }
 
 // Run limits and validation mode, for simulate and resume.
@@ -189,22 +216,22 @@ void add_limits(CLI::App* cmd, double& max_time, std::uint64_t& max_events, std:
       ->check(positive);
   cmd->add_option("--max-events", max_events,
                   "Stop each phase after this many events (popped, stale included): a thermalization stopped so is "
-                  "followed by the aggregation, itself stopped after as many")
-      ->transform(whole_64)
-      ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+                  "followed by the aggregation, itself stopped after as many (1 to 2^64 - 1)")
+      ->type_name("N")
+      ->transform(whole(1, UINT64_MAX));
   cmd->add_option("--validate", validate_every,
                   "Validation mode, off unless given: check invariants (no overlap between clusters, momentum, "
                   "energy, bookkeeping, trees) every EVERY events (1000 when given alone); a violation stops the "
                   "run, status 3")
       ->expected(0, 1)
-      ->default_str("1000")
-      ->transform(whole_64)
-      ->check(CLI::Range(std::uint64_t{1}, UINT64_MAX));
+      ->default_str("1000")  // the value of a bare --validate, not a default: no validation unless given
+      ->option_text("[=EVERY]")
+      ->transform(whole(1, UINT64_MAX));
 }
 
 // How often a run with a checkpoint file rewrites it, for simulate and resume.
-void add_checkpoint_every(CLI::App* cmd, double& checkpoint_every) {
-  cmd->add_option("--checkpoint-every", checkpoint_every, "Seconds of wall time between checkpoints")
+CLI::Option* add_checkpoint_every(CLI::App* cmd, double& checkpoint_every) {
+  return cmd->add_option("--checkpoint-every", checkpoint_every, "Seconds of wall time between checkpoints")
       ->default_val(600)
       ->check(positive);
 }
@@ -221,9 +248,10 @@ struct SceneFlags {
 
   void add_to(CLI::App* cmd, bool with_threads) {
     SimulateOptions& o = options;
-    auto* particles = cmd->add_option("-n,--particles", o.particles, "Number of particles N (>= 1)")
+    auto* particles = cmd->add_option("-n,--particles", o.particles, "Number of particles N (1 to 4294967294)")
+                          ->type_name("N")
                           ->default_val(10000)
-                          ->check(CLI::Range(std::size_t{1}, std::size_t{UINT32_MAX - 1}));
+                          ->transform(whole(1, UINT32_MAX - 1));
     nu = cmd->add_option("--packing-fraction", packing_fraction,
                          "Packing fraction nu = N pi / (4 L^2) (default 0.0078); sets the box side L")
              ->check(positive);
@@ -233,8 +261,9 @@ struct SceneFlags {
     nu->excludes(box);
     auto* seed = cmd->add_option("--seed", o.seed,
                                  "Seed of the velocity generator (mt19937_64; the stream is defined by the seed)")
+        ->type_name("S")
         ->default_val(1)
-        ->transform(whole_64);
+        ->transform(whole(0, UINT64_MAX));
     // By name: CLI11 2.1 prints a uint8_t enum's values as raw bytes.
     auto* lattice = cmd->add_option("--lattice", lattice_name,
                                     "Initial lattice: square (holds nu <= pi/4) or hexagonal (nu <= pi/(2 sqrt 3))")
@@ -242,7 +271,9 @@ struct SceneFlags {
                         ->default_str("square");
     auto* thermalize = cmd->add_option("--thermalize-collisions", o.thermalize_collisions,
                                        "Elastic phase: run until every particle has collided K times (0 skips it)")
-                           ->default_val(10);
+                           ->type_name("K")
+                           ->default_val(10)
+                           ->transform(whole(0, UINT32_MAX));
     initial = cmd->add_option("--initial", o.initial_file,
                               "Start aggregation from a CSV file with header x,y,vx,vy in any order (row k = particle k; "
                               "or the row with id k where an id column lists 0 ... N-1 once each, as a run's "
@@ -253,12 +284,14 @@ struct SceneFlags {
     if (with_threads) {
       const int hardware_threads = tbb::info::default_concurrency();
       o.threads = hardware_threads;
-      cmd->add_option("--threads", o.threads, "Worker threads for the parallel predictor (default: all hardware threads)")
-          ->check(CLI::Range(1, 4096))
+      cmd->add_option("--threads", o.threads,
+                      "Worker threads (1 to 4096) of the parallel predictor and of the elastic phase's strips "
+                      "(default: all hardware threads); the results are the same for any value")
+          ->type_name("T")
+          ->transform(whole(1, 4096))
           ->default_str(std::to_string(hardware_threads));
       add_gas_strips(cmd, o.gas_strips, o.gas_filter_lanes);
     }
-    cmd->add_flag("--log-merges", o.log_merges, "Also write merges.csv: time,particle_i,particle_j,cluster_size");
     add_limits(cmd, o.max_time, o.max_events, o.validate_every);
     cmd->add_flag("-q,--quiet", o.quiet, "No progress display on stderr (warnings and errors still print)");
   }
@@ -300,11 +333,16 @@ int main(int argc, char** argv) {
       "touching clusters stick until one cluster is left. Writes summary.json (with the observables that "
       "`analyze` computes), initial.csv, final.csv, timeseries.csv (and merges.csv, snapshots/) to --out.");
   simulate_flags.add_to(sim, true);
-  sim->add_option("--out", simulate_flags.options.out, "Output directory (created if missing)")->default_val("out");
-  sim->add_option("--checkpoint", simulate_flags.options.checkpoint,
+  sim->add_flag("--log-merges", simulate_flags.options.log_merges,
+                "Also write merges.csv: time,particle_i,particle_j,cluster_size");
+  sim->add_option("--out", simulate_flags.options.out, "Output directory (created if missing)")
+      ->default_val("out")
+      ->check(not_empty);
+  CLI::Option* checkpoint = sim->add_option("--checkpoint", simulate_flags.options.checkpoint,
                   "Checkpoint file: the whole run state (either phase), written atomically every --checkpoint-every "
-                  "seconds, on SIGINT/SIGTERM and when a limit stops the run; continue with `fractal-ed resume FILE`");
-  add_checkpoint_every(sim, simulate_flags.options.checkpoint_every);
+                  "seconds, on SIGINT/SIGTERM and when a limit stops the run; continue with `fractal-ed resume FILE`")
+      ->check(not_empty);
+  add_checkpoint_every(sim, simulate_flags.options.checkpoint_every)->needs(checkpoint);
   std::string snapshot_clusters_text, snapshot_times_text;  // checked lists, converted after parsing
   sim->add_option("--snapshots-at-clusters", snapshot_clusters_text,
                   "Comma-separated cluster counts, e.g. 400,100,2: when the number of clusters first becomes <= "
@@ -313,26 +351,32 @@ int main(int argc, char** argv) {
                   "cluster, velo; Time= and clusters= in the comment line) and .csv (particle,x,y,vx,vy,cluster), "
                   "named by the number of clusters; summary.json lists them with the mass-radius fit over their "
                   "clusters. A resumed run writes the ones not yet taken")
-      ->check(list_of(check_cluster_count, "N,N,..."));
+      ->type_name("N,N,...")
+      ->check(list_of(check_cluster_count));
   sim->add_option("--snapshots-at-times", snapshot_times_text,
                   "Comma-separated aggregation times: write the configuration at each time (after every event "
                   "at or before it) to OUT/snapshots/time_T.xyz and .csv, as --snapshots-at-clusters")
-      ->check(list_of(check_aggregation_time, "T,T,..."));
+      ->type_name("T,T,...")
+      ->check(list_of(check_aggregation_time));
 
   fractal::cli::ResumeOverrides resume;
   std::string resume_file;
   resume.threads = tbb::info::default_concurrency();
   CLI::App* resume_cmd = app.add_subcommand(
       "resume", "Continue a run from its checkpoint to the end: the final state hash equals that of the run "
-                "without interruption, for any --threads. Writes the outputs to the run's --out (or --out); "
+                "without interruption, for any --threads. Writes the outputs to the run's output directory as its "
+                "checkpoint names it (a relative one from the directory resume runs in), or to --out; "
                 "initial.csv only when the checkpoint was taken during thermalization (the run wrote it before "
                 "aggregation began).");
   resume_cmd->add_option("checkpoint", resume_file, "Checkpoint file written by simulate --checkpoint")
       ->required()
       ->check(CLI::ExistingFile);
-  resume_cmd->add_option("--out", resume.out, "Output directory (default: the run's own)");
-  resume_cmd->add_option("--threads", resume.threads, "Worker threads (default: all hardware threads)")
-      ->check(CLI::Range(1, 4096))
+  resume_cmd->add_option("--out", resume.out, "Output directory (default: the run's own)")->check(not_empty);
+  resume_cmd->add_option("--threads", resume.threads,
+                         "Worker threads, 1 to 4096 (default: all hardware threads); the results are the same for any "
+                         "value")
+      ->type_name("T")
+      ->transform(whole(1, 4096))
       ->default_str(std::to_string(resume.threads));
   add_gas_strips(resume_cmd, resume.gas_strips, resume.gas_filter_lanes);
   add_checkpoint_every(resume_cmd, resume.checkpoint_every);
@@ -349,16 +393,19 @@ int main(int argc, char** argv) {
   speedup_flags.add_to(speed, false);
   std::string threads_list_text;  // a checked list, converted after parsing
   speed->add_option("--threads-list", threads_list_text, "Thread counts to run, comma separated (first is the baseline)")
-      ->check(list_of(check_thread_count, "T,T,..."))
+      ->type_name("T,T,...")
+      ->check(list_of(check_thread_count))
       ->default_str("1,2");
   int speedup_repeat = 1;
   speed->add_option("--repeat", speedup_repeat,
                     "Run the whole list K times, interleaved (forward, then backward), and report each thread count's "
                     "fastest run: on a shared or noisy machine single runs differ by more than the effect measured")
-      ->check(CLI::Range(1, 1000))
+      ->type_name("K")
+      ->transform(whole(1, 1000))
       ->default_val(1);
   speed->add_option("--out", speedup_flags.options.out, "Output directory for speedup.csv and speedup.png")
-      ->default_val("out/speedup");
+      ->default_val("out/speedup")
+      ->check(not_empty);
 
   std::string analyze_dir;
   std::uint32_t analyze_centres = fractal::cli::kDefaultCentres;
@@ -372,11 +419,13 @@ int main(int argc, char** argv) {
       "with the default --centres and --seed the numbers equal summary.json's \"observables\".");
   analyze->add_option("outdir", analyze_dir, "Output directory of a simulate run")->required();
   analyze->add_option("--centres", analyze_centres, "Number K of randomly chosen centres per centre set")
+      ->type_name("K")
       ->default_val(fractal::cli::kDefaultCentres)
-      ->check(CLI::Range(1u, 1000000u));
+      ->transform(whole(1, 1000000));
   analyze->add_option("--seed", analyze_seed, "Seed of the mt19937_64 that picks the centres")
+      ->type_name("S")
       ->default_val(fractal::cli::kDefaultCentreSeed)
-      ->transform(whole_64);
+      ->transform(whole(0, UINT64_MAX));
 
   try {
     app.parse(argc, argv);
@@ -387,6 +436,10 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
+    // A mistyped command ("simulat") is otherwise "A subcommand is required".
+    if (argc > 1 && argv[1][0] != '-' && app.get_subcommands().empty()) {
+      return fail(std::string("unknown command '") + argv[1] + "' (commands: simulate, resume, analyze, speedup; see fractal-ed --help)");
+    }
     std::string where = sim->parsed()          ? "simulate "
                         : speed->parsed()        ? "speedup "
                         : analyze->parsed()      ? "analyze "

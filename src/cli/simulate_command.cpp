@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 
@@ -75,22 +76,35 @@ double mean_speed(const ParticleState& s) {
   return s.size() ? sum / static_cast<double>(s.size()) : 0.0;
 }
 
-// Writes one snapshot as OUT/snapshots/clusters_NNNNNN.{xyz,csv} (named by its number of
-// clusters) or time_T.{xyz,csv}, atomically, and records it with the mass-radius fit over
-// its clusters.
+// A file of the run: staged with the others where the run stages them, else written at once.
+void write_output(const SimulateOptions& o, const std::string& path, const std::function<void(std::ostream&)>& write) {
+  if (o.outputs != nullptr) {
+    o.outputs->write(path, write);
+  } else {
+    write_atomically(path, write);
+  }
+}
+
+// A snapshot's files, OUT/ and the stem: snapshots/clusters_NNNNNN (named by its number of
+// clusters) or snapshots/time_T.
+std::string snapshot_stem(Snapshot::Trigger trigger, std::size_t clusters, double requested_time) {
+  char name[64];
+  if (trigger == Snapshot::Trigger::clusters) {
+    std::snprintf(name, sizeof name, "clusters_%06zu", clusters);
+  } else {
+    std::snprintf(name, sizeof name, "time_%s", format_double(requested_time).c_str());
+  }
+  return std::string("snapshots/") + name;
+}
+
+// Writes one snapshot as OUT/snapshot_stem().{xyz,csv} and records it with the mass-radius
+// fit over its clusters.
 void write_snapshot(const SimulateOptions& o, SceneRun& r, const Snapshot& s) {
   const auto start = Clock::now();
-  const std::string folder = o.out + "/snapshots";
-  ensure_output_directory(folder);
-  char name[64];
-  if (s.trigger == Snapshot::Trigger::clusters) {
-    std::snprintf(name, sizeof name, "clusters_%06zu", s.clusters);
-  } else {
-    std::snprintf(name, sizeof name, "time_%s", format_double(s.requested_time).c_str());
-  }
-  const std::string stem = std::string("snapshots/") + name;
-  write_atomically(o.out + "/" + stem + ".xyz", [&](std::ostream& out) { write_snapshot_xyz(out, s); });
-  write_atomically(o.out + "/" + stem + ".csv", [&](std::ostream& out) { write_snapshot_csv(out, s); });
+  ensure_output_directory(o.out + "/snapshots");
+  const std::string stem = snapshot_stem(s.trigger, s.clusters, s.requested_time);
+  write_output(o, o.out + "/" + stem + ".xyz", [&](std::ostream& out) { write_snapshot_xyz(out, s); });
+  write_output(o, o.out + "/" + stem + ".csv", [&](std::ostream& out) { write_snapshot_csv(out, s); });
   nlohmann::ordered_json entry = {{"trigger", s.trigger == Snapshot::Trigger::clusters ? "clusters" : "time"}};
   if (s.trigger == Snapshot::Trigger::clusters) {
     entry["requested_clusters"] = s.requested_clusters;
@@ -167,7 +181,8 @@ void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progr
 }  // namespace
 
 SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
-                   const std::function<void(const ParticleState&)>& on_initial) {
+                   const std::function<void(const ParticleState&)>& on_initial,
+                   const std::function<void(std::size_t)>& on_start) {
   SceneRun r;
   // 1. Initial state, 2. thermalization.
   if (!o.initial_file.empty()) {
@@ -182,6 +197,7 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   }
   r.particles = r.initial.size();
   r.box_size = r.initial.box_size;
+  if (on_start) on_start(r.particles);
   if (o.initial_file.empty() && o.thermalize_collisions > 0) {
     r.order = spatial_order(r.initial);
     // The gas holds the state from here; one copy at a time (32 bytes a particle each).
@@ -244,7 +260,10 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
   return c;
 }
 
+// A checkpoint puts the files staged so far in place first (initial.csv, the snapshots
+// taken): a resume from it writes only what comes after.
 void save_checkpoint(const SimulateOptions& o, const SceneRun& r) {
+  if (o.outputs != nullptr) o.outputs->commit();
   if (r.sim) {
     write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save(), ""});
   } else if (r.gas) {
@@ -275,10 +294,10 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
   const Simulation& sim = *r.sim;
   const ParticleState final_state = sim.state();
   const std::vector<std::uint32_t> cluster_of = sim.cluster_ids();
-  write_atomically(dir + "final.csv", [&](std::ostream& out) { write_final_csv(out, final_state, cluster_of); });
-  write_atomically(dir + "timeseries.csv", [&](std::ostream& out) { write_time_series_csv(out, sim.time_series()); });
+  write_output(o, dir + "final.csv", [&](std::ostream& out) { write_final_csv(out, final_state, cluster_of); });
+  write_output(o, dir + "timeseries.csv", [&](std::ostream& out) { write_time_series_csv(out, sim.time_series()); });
   if (o.log_merges) {
-    write_atomically(dir + "merges.csv", [&](std::ostream& out) { write_merges_csv(out, sim.merges()); });
+    write_output(o, dir + "merges.csv", [&](std::ostream& out) { write_merges_csv(out, sim.merges()); });
   }
   const SimulationCounters c = sim.counters();
   const SimulationCounters& t = r.thermal_counters;
@@ -324,7 +343,7 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
       {"particles", r.particles},
       {"box_size", r.box_size},
       {"packing_fraction", nu},
-      {"seed", o.seed},
+      {"seed", o.initial_file.empty() ? nlohmann::ordered_json(o.seed) : nlohmann::ordered_json()},  // null: velocities from the file
       {"threads", o.threads},
       {"lattice", o.initial_file.empty() ? to_string(o.lattice) : "file"},
       {"initial_file", o.initial_file},
@@ -356,7 +375,7 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
       {"snapshots", r.snapshots},
       {"observables", observables},
   };
-  write_atomically(dir + "summary.json", [&](std::ostream& out) { out << summary.dump(2) << '\n'; });
+  write_output(o, dir + "summary.json", [&](std::ostream& out) { out << summary.dump(2) << '\n'; });
 
   // Below ~100 particles a cluster spans too little of a decade in r for a dimension to mean
   // anything (summary.json still has the numbers).
@@ -368,53 +387,192 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
     std::snprintf(dimension_buffer, sizeof dimension_buffer, "too small for d_f (under 100 particles)");
   }
   const std::string dimension_text = dimension_buffer;
+  const std::string start_text =
+      o.initial_file.empty() ? std::string(to_string(o.lattice)) + " start, seed " + std::to_string(o.seed) : "file start";
   std::printf(
-      "fractal-ed %s: %zu particles in a box of side %.6g (packing fraction %.4g, %s start, seed %llu). "
+      "fractal-ed %s: %zu particle%s in a box of side %.6g (packing fraction %.4g, %s). "
       "Thermalization: %llu elastic collisions in %.2f s. Aggregation: %llu merges to %zu cluster%s at time %.6g "
-      "in %.2f s (%llu events, %llu stale). Largest cluster: %zu particles, %s. Peak memory %.1f MB; "
+      "in %.2f s (%llu events, %llu stale). Largest cluster: %zu particle%s, %s. Peak memory %.1f MB; "
       "state hash %s; outputs in %s\n",
-      FRACTAL_VERSION, r.particles, r.box_size, nu, o.initial_file.empty() ? to_string(o.lattice) : "file",
-      static_cast<unsigned long long>(o.seed), static_cast<unsigned long long>(t.elastic_collisions),
+      FRACTAL_VERSION, r.particles, r.particles == 1 ? "" : "s", r.box_size, nu, start_text.c_str(),
+      static_cast<unsigned long long>(t.elastic_collisions),
       r.thermalize_seconds, static_cast<unsigned long long>(c.merges), clusters,
       clusters == 1 ? "" : "s", final_time, r.aggregate_seconds, static_cast<unsigned long long>(c.events),
-      static_cast<unsigned long long>(c.stale_events), measured.largest.size(), dimension_text.c_str(),
+      static_cast<unsigned long long>(c.stale_events), measured.largest.size(), measured.largest.size() == 1 ? "" : "s",
+      dimension_text.c_str(),
       static_cast<double>(rss) / 1e6, hash.c_str(), o.out.c_str());
 }
 
 namespace {
 
+// The files with fixed names that a run writes into --out.
+std::vector<std::string> fixed_output_paths(const SimulateOptions& o) {
+  std::vector<std::string> paths;
+  for (const char* name : {"initial.csv", "final.csv", "timeseries.csv", "summary.json"}) paths.push_back(o.out + "/" + name);
+  if (o.log_merges) paths.push_back(o.out + "/merges.csv");
+  return paths;
+}
+
 // Every path a run writes, checked before it starts: one that cannot take a file (a missing
-// directory, a directory in a file's place) would otherwise stop the run at its end, after it
-// had replaced some of the outputs of an earlier run in the same folder.
+// directory, a directory in a file's place) would otherwise stop the run at its end.
 // The checkpoint first, so that a refused run creates no folder. (A resume rewrites its
 // checkpoint only if it stops early, so it is not refused for one it cannot rewrite: its
-// caller passes check_checkpoint = false.)
+// caller passes check_checkpoint = false.) The snapshots' files wait for the number of
+// particles: check_snapshots_and_checkpoint().
 void check_outputs(const SimulateOptions& o, bool check_checkpoint) {
   if (check_checkpoint && !o.checkpoint.empty()) check_writable("--checkpoint", o.checkpoint);
   if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) check_directory_path(o.out + "/snapshots");
   ensure_output_directory(o.out);
-  for (const char* name : {"initial.csv", "final.csv", "timeseries.csv", "summary.json"}) check_writable("--out", o.out + "/" + name);
-  if (o.log_merges) check_writable("--out", o.out + "/merges.csv");
+  for (const std::string& path : fixed_output_paths(o)) check_writable("--out", path);
+}
+
+// Whether two paths name the same file (one need not exist yet).
+bool same_file(const std::string& a, const std::string& b) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
+  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec) && !ec;
+}
+
+// The snapshots' files, by the names a run of N particles gives them (a cluster count
+// passes every value from N down: a value v >= N is taken at the start, as clusters_N),
+// checked as check_outputs() checks the others; and the checkpoint, which must be none of
+// the run's files nor its --initial (it would overwrite the one or be overwritten).
+void check_snapshots_and_checkpoint(const SimulateOptions& o, std::size_t particles) {
+  std::vector<std::string> snapshots;
+  for (const std::uint32_t v : o.snapshots_at_clusters) {
+    const std::string stem = snapshot_stem(Snapshot::Trigger::clusters, std::min<std::size_t>(v, particles), 0.0);
+    for (const char* ext : {".xyz", ".csv"}) snapshots.push_back(o.out + "/" + stem + ext);
+  }
+  for (const double t : o.snapshots_at_times) {
+    const std::string stem = snapshot_stem(Snapshot::Trigger::time, 0, t);
+    for (const char* ext : {".xyz", ".csv"}) snapshots.push_back(o.out + "/" + stem + ext);
+  }
+  std::error_code ec;
+  if (std::filesystem::is_directory(o.out + "/snapshots", ec)) {
+    for (const std::string& path : snapshots) check_writable("--out", path);
+  }
+  if (o.checkpoint.empty()) return;
+  std::vector<std::string> paths = fixed_output_paths(o);
+  paths.insert(paths.end(), snapshots.begin(), snapshots.end());
+  for (const std::string& path : paths) {
+    if (same_file(o.checkpoint, path)) throw InputError("--checkpoint " + o.checkpoint + ": is the run's output " + path);
+  }
+  if (!o.initial_file.empty() && same_file(o.checkpoint, o.initial_file))
+    throw InputError("--checkpoint " + o.checkpoint + ": is the --initial file");
+}
+
+// The end of a run that reached aggregation: its checkpoint if it stopped early, then its
+// outputs, staged and put in place together. A checkpoint that cannot be written does not
+// cost the outputs (they do not need it): it is reported once they are in place.
+int finish_run(const SimulateOptions& o, SceneRun& r, double seconds) {
+  std::string checkpoint_error;
+  if (!o.checkpoint.empty() && r.stop != StopReason::done) {
+    try {
+      save_checkpoint(o, r);
+    } catch (const InputError& e) {
+      checkpoint_error = e.what();
+    }
+  }
+  write_outputs(o, r, seconds);
+  o.outputs->commit();
+  if (!checkpoint_error.empty()) throw InputError(checkpoint_error + " (the outputs are written)");
+  return 0;
+}
+
+// Runs `run` (a simulate or a resume), which stages its files in `staged`. A run that fails
+// leaves no file of its own: its staged files are dropped, and the output folder (and its
+// snapshots/) removed if the run created it and left it empty.
+int with_output_folder(const std::string& out, const std::function<int()>& run) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const bool had_folder = fs::exists(out, ec), had_snapshots = fs::exists(out + "/snapshots", ec);
+  try {
+    return run();
+  } catch (...) {
+    if (!had_snapshots) fs::remove(out + "/snapshots", ec);  // only if empty
+    if (!had_folder) fs::remove(out, ec);
+    throw;
+  }
 }
 
 }  // namespace
 
-int run_simulate(const SimulateOptions& o) {
-  const auto start = Clock::now();
-  check_outputs(o, true);
-  const std::string dir = o.out + "/";
-  ProgressLine progress(!o.quiet);
-  SceneRun r = run_scene(o, progress, [&](const ParticleState& initial) {
-    write_atomically(dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
+int run_simulate(const SimulateOptions& given) {
+  SimulateOptions o = given;
+  StagedFiles staged;
+  o.outputs = &staged;
+  return with_output_folder(o.out, [&] {
+    const auto start = Clock::now();
+    check_outputs(o, true);
+    const std::string dir = o.out + "/";
+    ProgressLine progress(!o.quiet);
+    SceneRun r = run_scene(
+        o, progress,
+        [&](const ParticleState& initial) {
+          write_output(o, dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
+        },
+        [&](std::size_t particles) { check_snapshots_and_checkpoint(o, particles); });
+    if (!r.sim) {  // interrupted while thermalizing: only the checkpoint (if asked for) to write
+      if (!o.checkpoint.empty()) save_checkpoint(o, r);
+      return 1;
+    }
+    return finish_run(o, r, seconds_since(start));
   });
-  if (!r.sim) {  // interrupted while thermalizing: only the checkpoint (if asked for) to write
-    if (!o.checkpoint.empty()) save_checkpoint(o, r);
-    return 1;
-  }
-  if (!o.checkpoint.empty() && r.stop != StopReason::done) save_checkpoint(o, r);
-  write_outputs(o, r, seconds_since(start));
-  return 0;
 }
+
+namespace {
+
+// A resume from its checkpoint's parsed context on: the checks of its outputs, then the run.
+int resume_run(const std::string& path, const Checkpoint& checkpoint, const std::string& phase, SimulateOptions& o,
+               SceneRun& r, Clock::time_point start) {
+  check_outputs(o, false);
+  check_snapshots_and_checkpoint(o, r.particles);
+  ProgressLine progress(!o.quiet);
+  r.resumed = true;
+  if (phase == "thermalize") {
+    if (checkpoint.extra.size() != r.particles * sizeof(std::uint32_t))
+      throw InputError(path + ": checkpoint context and state disagree");
+    r.order.resize(r.particles);
+    std::memcpy(r.order.data(), checkpoint.extra.data(), checkpoint.extra.size());
+    for (const std::uint32_t p : r.order) {
+      if (p >= r.particles) throw InputError(path + ": malformed checkpoint order");
+    }
+    try {
+      r.gas = ElasticGas::load(checkpoint.state, phase_options(o, progress, r));
+    } catch (const ArchiveError& e) {
+      throw InputError(path + ": malformed checkpoint state: " + e.what());
+    }
+    if (r.gas->particle_count() != r.particles) throw InputError(path + ": checkpoint context and state disagree");
+    thermalize_scene(o, r, progress);
+    if (r.thermal_stop == StopReason::interrupted) {
+      save_checkpoint(o, r);
+      return 1;
+    }
+    const std::string dir = o.out + "/";
+    aggregate_scene(o, r, progress, [&](const ParticleState& initial) {
+      write_output(o, dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
+    });
+    return finish_run(o, r, seconds_since(start));
+  }
+  try {
+    r.sim = Simulation::load(checkpoint.state, aggregation_options(o, r, progress));
+  } catch (const ArchiveError& e) {
+    throw InputError(path + ": malformed checkpoint state: " + e.what());
+  }
+  if (r.sim->particle_count() != r.particles) throw InputError(path + ": checkpoint context and state disagree");
+  if (r.sim->time() > o.max_time) {
+    std::fprintf(stderr, "fractal-ed: warning: the checkpoint is at time %.6g, past --max-time %.6g: nothing is run, "
+                 "the outputs show the checkpoint's state\n", r.sim->time(), o.max_time);
+  }
+  const auto t0 = Clock::now();
+  r.stop = r.sim->aggregate();
+  progress.finish_phase();
+  r.aggregate_seconds += seconds_since(t0);
+  return finish_run(o, r, seconds_since(start));
+}
+
+}  // namespace
 
 int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   const auto start = Clock::now();
@@ -471,54 +629,9 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   o.interrupt = overrides.interrupt;
   o.checkpoint = path;
   o.checkpoint_every = overrides.checkpoint_every;
-  check_outputs(o, false);
-
-  ProgressLine progress(!o.quiet);
-  r.resumed = true;
-  if (phase == "thermalize") {
-    if (checkpoint.extra.size() != r.particles * sizeof(std::uint32_t))
-      throw InputError(path + ": checkpoint context and state disagree");
-    r.order.resize(r.particles);
-    std::memcpy(r.order.data(), checkpoint.extra.data(), checkpoint.extra.size());
-    for (const std::uint32_t p : r.order) {
-      if (p >= r.particles) throw InputError(path + ": malformed checkpoint order");
-    }
-    try {
-      r.gas = ElasticGas::load(checkpoint.state, phase_options(o, progress, r));
-    } catch (const ArchiveError& e) {
-      throw InputError(path + ": malformed checkpoint state: " + e.what());
-    }
-    if (r.gas->particle_count() != r.particles) throw InputError(path + ": checkpoint context and state disagree");
-    thermalize_scene(o, r, progress);
-    if (r.thermal_stop == StopReason::interrupted) {
-      save_checkpoint(o, r);
-      return 1;
-    }
-    const std::string dir = o.out + "/";
-    aggregate_scene(o, r, progress, [&](const ParticleState& initial) {
-      write_atomically(dir + "initial.csv", [&](std::ostream& out) { write_particles_csv(out, initial); });
-    });
-    if (r.stop != StopReason::done) save_checkpoint(o, r);
-    write_outputs(o, r, seconds_since(start));
-    return 0;
-  }
-  try {
-    r.sim = Simulation::load(checkpoint.state, aggregation_options(o, r, progress));
-  } catch (const ArchiveError& e) {
-    throw InputError(path + ": malformed checkpoint state: " + e.what());
-  }
-  if (r.sim->particle_count() != r.particles) throw InputError(path + ": checkpoint context and state disagree");
-  if (r.sim->time() > o.max_time) {
-    std::fprintf(stderr, "fractal-ed: warning: the checkpoint is at time %.6g, past --max-time %.6g: nothing is run, "
-                 "the outputs show the checkpoint's state\n", r.sim->time(), o.max_time);
-  }
-  const auto t0 = Clock::now();
-  r.stop = r.sim->aggregate();
-  progress.finish_phase();
-  r.aggregate_seconds += seconds_since(t0);
-  if (r.stop != StopReason::done) save_checkpoint(o, r);
-  write_outputs(o, r, seconds_since(start));
-  return 0;
+  StagedFiles staged;
+  o.outputs = &staged;
+  return with_output_folder(o.out, [&] { return resume_run(path, checkpoint, phase, o, r, start); });
 }
 
 }  // namespace fractal::cli

@@ -15,6 +15,7 @@
 
 #include "fractal/initial_state.hpp"
 #include "fractal/elastic_gas.hpp"
+#include "fractal/output_files.hpp"
 #include "fractal/simulation.hpp"
 #include "progress_line.hpp"
 
@@ -43,6 +44,9 @@ struct SimulateOptions {
   // Snapshots into out/snapshots/ (SimulationOptions::snapshot_clusters, snapshot_times).
   std::vector<std::uint32_t> snapshots_at_clusters;
   std::vector<double> snapshots_at_times;
+  // Where the run's files are staged until they are all written (run_simulate and
+  // run_resume set it); null: each is written at once.
+  StagedFiles* outputs = nullptr;
 };
 
 // What `resume` may change about a run; the rest comes from the checkpoint.
@@ -84,10 +88,13 @@ struct SceneRun {
   double snapshot_seconds = 0.0;  // writing and measuring them, inside aggregate_seconds
 };
 
-// Builds the initial state, thermalizes and aggregates; on_initial (if set) sees the state
-// at the start of aggregation. Throws InputError for errors the user caused.
+// Builds the initial state, thermalizes and aggregates; on_start (if set) sees the number
+// of particles once the initial state is built or read, before anything else runs, and
+// on_initial (if set) the state at the start of aggregation. Throws InputError for errors
+// the user caused.
 SceneRun run_scene(const SimulateOptions& options, ProgressLine& progress,
-                   const std::function<void(const ParticleState&)>& on_initial = {});
+                   const std::function<void(const ParticleState&)>& on_initial = {},
+                   const std::function<void(std::size_t)>& on_start = {});
 
 // Aggregation from r.initial (writing it through on_initial first) into r.sim.
 void aggregate_scene(const SimulateOptions& options, SceneRun& run, ProgressLine& progress,

@@ -3,11 +3,13 @@
 // reports per-phase wall times of each thread count's fastest run.
 #include "speedup_command.hpp"
 
+#include <spawn.h>
+#include <sys/wait.h>
 #include <tbb/global_control.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
 #include <string>
 
 #include "fractal/output_files.hpp"
@@ -26,11 +28,44 @@ struct Row {
   std::string hash;
 };
 
+// Runs tools/plot-speedup CSV PNG (its arguments passed as they are, through no shell);
+// returns "" or why it failed: the last line the script printed on stderr, or its status.
+std::string draw_plot(const std::string& csv, const std::string& png) {
+  const std::string script = std::string(FRACTAL_SOURCE_DIR) + "/tools/plot-speedup";
+  int pipe_ends[2];
+  if (::pipe(pipe_ends) != 0) return "cannot make a pipe";
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, pipe_ends[1], STDERR_FILENO);
+  posix_spawn_file_actions_addclose(&actions, pipe_ends[0]);
+  posix_spawn_file_actions_addclose(&actions, pipe_ends[1]);
+  std::string a0 = script, a1 = csv, a2 = png;
+  char* argv[] = {a0.data(), a1.data(), a2.data(), nullptr};
+  pid_t child = 0;
+  const int spawned = posix_spawn(&child, script.c_str(), &actions, nullptr, argv, environ);
+  posix_spawn_file_actions_destroy(&actions);
+  ::close(pipe_ends[1]);
+  std::string said;
+  char buffer[4096];
+  for (ssize_t got; (got = ::read(pipe_ends[0], buffer, sizeof buffer)) > 0;) said.append(buffer, static_cast<std::size_t>(got));
+  ::close(pipe_ends[0]);
+  if (spawned != 0) return script + ": cannot run it";
+  int status = 0;
+  if (::waitpid(child, &status, 0) < 0) return "lost its process";
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return "";
+  while (!said.empty() && (said.back() == '\n' || said.back() == ' ')) said.pop_back();
+  const std::size_t last = said.rfind('\n');
+  const std::string line = last == std::string::npos ? said : said.substr(last + 1);
+  if (!line.empty()) return line;
+  return WIFEXITED(status) ? "status " + std::to_string(WEXITSTATUS(status)) : "killed by a signal";
+}
+
 }  // namespace
 
 int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_list, int repeat) {
   ensure_output_directory(scene.out);
   check_writable("--out", scene.out + "/speedup.csv");  // before the runs, not after them
+  check_writable("--out", scene.out + "/speedup.png");
   // rows[k]: the fastest run of threads_list[k]. Rounds alternate forward and backward
   // through the list, so that a drift of the machine's speed over the rounds falls on every
   // thread count alike.
@@ -93,10 +128,9 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
               base.hash.c_str(), repeat > 1 ? (" and run; each row the fastest of " + std::to_string(repeat) + " runs").c_str() : "",
               base.threads, base.threads == 1 ? "" : "s", fraction,
               fraction < 1.0 ? 1.0 / (1.0 - fraction) : 1e9, csv.c_str());
-  const std::string plot = std::string("'") + FRACTAL_SOURCE_DIR + "/tools/plot-speedup' '" + csv + "' '" +
-                           scene.out + "/speedup.png'";
-  if (std::system(plot.c_str()) != 0) {
-    std::fprintf(stderr, "fractal-ed: warning: could not draw speedup.png (needs python3 with matplotlib)\n");
+  if (const std::string why = draw_plot(csv, scene.out + "/speedup.png"); !why.empty()) {
+    std::fprintf(stderr, "fractal-ed: warning: could not draw speedup.png (tools/plot-speedup: %s); the table is in %s\n",
+                 why.c_str(), csv.c_str());
   }
   return 0;
 }
