@@ -36,7 +36,7 @@ void write_all(int fd, const char* data, std::size_t size, const std::string& pa
 
 }  // namespace
 
-void write_checkpoint(const std::string& path, const Checkpoint& checkpoint) {
+void write_checkpoint(const std::string& path, const Checkpoint& checkpoint, StagedFiles* staged) {
   ArchiveWriter payload;
   payload.string(checkpoint.context);
   payload.string(checkpoint.state);
@@ -61,6 +61,10 @@ void write_checkpoint(const std::string& path, const Checkpoint& checkpoint) {
     throw;
   }
   ::close(fd);
+  if (staged != nullptr) {
+    staged->adopt(path);
+    return;
+  }
   if (::rename(temporary.c_str(), path.c_str()) != 0) {
     const std::string reason = std::strerror(errno);
     ::unlink(temporary.c_str());

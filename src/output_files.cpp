@@ -94,12 +94,19 @@ void write_atomically(const std::string& path, const std::function<void(std::ost
   rename_into_place(path);
 }
 
-StagedFiles::~StagedFiles() {
+StagedFiles::~StagedFiles() { discard(); }
+
+void StagedFiles::discard() {
   for (const std::string& path : paths_) std::remove(temporary_path(path).c_str());
+  paths_.clear();
 }
 
 void StagedFiles::write(const std::string& path, const std::function<void(std::ostream&)>& write) {
   write_temporary(path, write);
+  adopt(path);
+}
+
+void StagedFiles::adopt(const std::string& path) {
   if (std::find(paths_.begin(), paths_.end(), path) == paths_.end()) paths_.push_back(path);
 }
 

@@ -192,6 +192,33 @@ expect_error "checkpoint is final.csv" simulate --particles 300 --max-events 100
   --out "$work/ckf"
 expect_error "checkpoint is a snapshot" simulate --particles 300 --max-events 100 --snapshots-at-clusters 10 \
   --checkpoint "$work/cks/./snapshots/clusters_000010.xyz" --out "$work/cks"
+"$bin" simulate --particles 300 --max-time 5 --checkpoint "$work/newout/run.ckpt" --quiet --out "$work/newout" > /dev/null &&
+  [ -s "$work/newout/run.ckpt" ] && [ -s "$work/newout/summary.json" ] && pass "a checkpoint inside a new --out" ||
+  fail "a checkpoint inside a new --out"
+mkdir -p "$work/cks2"
+expect_error "checkpoint is the snapshots folder" simulate --particles 300 --snapshots-at-clusters 5000 \
+  --checkpoint "$work/cks2/snapshots" --out "$work/cks2"
+expect_error "checkpoint is --out itself" simulate --particles 300 --checkpoint "$work/ckself" --out "$work/ckself"
+[ ! -e "$work/ckself" ] && pass "no folder left by a checkpoint named as --out" || fail "a folder left by --checkpoint = --out"
+expect_error "checkpoint is final.csv, nested new --out" simulate --particles 300 --max-events 100 \
+  --checkpoint "$work/nest/q/r/final.csv" --out "$work/nest/q/r"
+[ ! -e "$work/nest" ] && pass "a refused run removes every folder it made" || fail "a refused run left $(find "$work/nest")"
+# A run that fails after staging files (here a file size limit, as a full disk) leaves no file
+# and no folder of its own; one that cannot write its checkpoint as it stops still writes its
+# outputs, then says so in one line.
+(trap '' XFSZ; ulimit -f 180; "$bin" simulate --particles 2000 --seed 5 --snapshots-at-clusters 100 --quiet \
+  --out "$work/full" > /dev/null 2> "$work/full.err")
+status=$?
+[ "$status" -eq 2 ] && [ "$(wc -l < "$work/full.err")" -eq 1 ] && [ ! -e "$work/full" ] &&
+  pass "a run failing late leaves nothing: $(cat "$work/full.err")" ||
+  fail "a run failing late: status $status, $(cat "$work/full.err"), left $(find "$work/full" 2>/dev/null | tr '\n' ' ')"
+mkdir -p "$work/ckfull"
+(trap '' XFSZ; ulimit -f 200; "$bin" simulate --particles 2000 --seed 5 --max-events 5000 --checkpoint "$work/ckfull/run.ckpt" \
+  --quiet --out "$work/ckfull" > /dev/null 2> "$work/ckfull.err")
+status=$?
+[ "$status" -eq 2 ] && grep -q "error: .*run.ckpt: .*(the outputs are written)" "$work/ckfull.err" &&
+  [ "$(grep -c error "$work/ckfull.err")" -eq 1 ] && [ -s "$work/ckfull/summary.json" ] && [ -s "$work/ckfull/final.csv" ] &&
+  pass "a checkpoint that cannot be written costs no output" || fail "checkpoint failure at the stop: $(cat "$work/ckfull.err")"
 expect_error "checkpoint-every without a checkpoint" simulate --particles 300 --checkpoint-every 5 --out "$work/e"
 expect_error "speedup writes no merges.csv" speedup --particles 300 --log-merges --out "$work/e"
 # A run refused for its input leaves no folder of its own behind.

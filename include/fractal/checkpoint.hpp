@@ -9,6 +9,8 @@
 
 namespace fractal {
 
+class StagedFiles;
+
 struct Checkpoint {
   std::string context;  // JSON written by the command line
   std::string state;    // Simulation::save()
@@ -16,7 +18,9 @@ struct Checkpoint {
 };
 
 // Throws InputError naming the file on any failure; an existing checkpoint stays intact.
-void write_checkpoint(const std::string& path, const Checkpoint& checkpoint);
+// With `staged`, the checkpoint is written and flushed beside its name and staged there, to
+// be put in place with the run's other files.
+void write_checkpoint(const std::string& path, const Checkpoint& checkpoint, StagedFiles* staged = nullptr);
 
 // Throws InputError naming the file and what is wrong (not a checkpoint, other format
 // version, truncated, checksum mismatch).

@@ -44,9 +44,13 @@ class StagedFiles {
   // Writes path's temporary through `write` (again, for a path already staged); throws
   // InputError on failure, as write_atomically() does.
   void write(const std::string& path, const std::function<void(std::ostream&)>& write);
+  // Stages a file whose temporary (temporary_path(path)) the caller wrote itself.
+  void adopt(const std::string& path);
   // Renames the staged files into place, in the order first staged (a run stages its
   // summary.json last); throws InputError at the first that cannot be.
   void commit();
+  // Removes the staged files' temporaries (the destructor does too).
+  void discard();
 
  private:
   std::vector<std::string> paths_;

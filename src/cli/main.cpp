@@ -93,14 +93,16 @@ int fail(const std::string& message) {
   return 2;
 }
 
-// A decimal number, all of `text` (a '+' before it allowed): no hexadecimal, which CLI11's
-// conversion (strtod) would take.
-bool decimal_number(const std::string& text, double& value) {
+// "" if all of `text` is a decimal number (a '+' before it allowed; no hexadecimal, which
+// CLI11's conversion, strtod, would take), then in `value`; else what is wrong with it.
+std::string decimal_number(const std::string& text, double& value) {
   const std::size_t skip = text.size() > 1 && text[0] == '+' && text[1] != '-' && text[1] != '+' ? 1 : 0;
   const char* const begin = text.data() + skip;
   const char* const end = text.data() + text.size();
   const auto [stop, error] = std::from_chars(begin, end, value);
-  return error == std::errc{} && stop == end && begin != end;
+  if (error == std::errc::result_out_of_range && stop == end) return "'" + text + "' is out of range";
+  if (error != std::errc{} || stop != end || begin == end) return "'" + text + "' is not a number";
+  return "";
 }
 
 // A path option's value: not empty (an empty --out or --checkpoint is a mistake, not a
@@ -112,7 +114,7 @@ const CLI::Validator not_empty(
 const CLI::Validator positive(
     [](std::string& text) -> std::string {
       double value = 0.0;
-      if (!decimal_number(text, value)) return "'" + text + "' is not a number";
+      if (std::string problem = decimal_number(text, value); !problem.empty()) return problem;
       if (!(value > 0.0) || !std::isfinite(value)) return "must be positive and finite, not " + text;
       return "";
     },
@@ -120,6 +122,19 @@ const CLI::Validator positive(
 
 // A bound as a message names it.
 std::string bound_text(std::uint64_t value) { return value == UINT64_MAX ? "2^64 - 1" : std::to_string(value); }
+
+// "" if all of `text` is a whole decimal number from `least` to `most` (a '+' before it
+// allowed), then in `value`; else the message.
+std::string whole_number(const std::string& text, std::uint64_t least, std::uint64_t most, std::uint64_t& value) {
+  const std::size_t skip = !text.empty() && text[0] == '+' ? 1 : 0;
+  const char* const begin = text.data() + skip;
+  const char* const end = text.data() + text.size();
+  const auto [stop, error] = std::from_chars(begin, end, value);
+  if (error != std::errc{} || stop != end || begin == end || value < least || value > most) {
+    return "must be a whole number from " + bound_text(least) + " to " + bound_text(most) + ", not '" + text + "'";
+  }
+  return "";
+}
 
 // A whole decimal number from `least` to `most`, rewritten without a sign or leading zeros:
 // a transform, so that CLI11 converts the rewritten text (CLI11 2.1 reads "-1" into a
@@ -130,13 +145,7 @@ CLI::Validator whole(std::uint64_t least, std::uint64_t most) {
   return CLI::Validator(
       [least, most](std::string& text) -> std::string {
         std::uint64_t value = 0;
-        const std::size_t skip = !text.empty() && text[0] == '+' ? 1 : 0;
-        const char* const begin = text.data() + skip;
-        const char* const end = text.data() + text.size();
-        const auto [stop, error] = std::from_chars(begin, end, value);
-        if (error != std::errc{} || stop != end || begin == end || value < least || value > most) {
-          return "must be a whole number from " + bound_text(least) + " to " + bound_text(most) + ", not '" + text + "'";
-        }
+        if (std::string problem = whole_number(text, least, most, value); !problem.empty()) return problem;
         text = std::to_string(value);
         return "";
       },
@@ -167,25 +176,22 @@ CLI::Validator list_of(std::string (*check)(const std::string&)) {
       "");
 }
 
-// A count in a list: a whole number from 1 to `most` ("" or the problem, naming `what`).
-std::string check_count(const std::string& text, std::uint64_t most, const char* what) {
+// A count in a list: a whole number from 1 to `most` ("" or the problem).
+std::string check_count(const std::string& text, std::uint64_t most) {
   if (text.empty()) return "empty value in the list";
-  if (text.find_first_not_of("0123456789") != std::string::npos) return "'" + text + "' is not a positive whole number";
-  if (text.size() > 10 || std::stoull(text) > most || std::stoull(text) == 0) {
-    return std::string(what) + " run from 1 to " + std::to_string(most) + ", not " + text;
-  }
-  return "";
+  std::uint64_t value = 0;
+  return whole_number(text, 1, most, value);
 }
 // A number of clusters (1 to 2^32 - 1) and a thread count (1 to 4096).
-std::string check_cluster_count(const std::string& text) { return check_count(text, UINT32_MAX, "cluster counts"); }
+std::string check_cluster_count(const std::string& text) { return check_count(text, UINT32_MAX); }
 
-std::string check_thread_count(const std::string& text) { return check_count(text, 4096, "thread counts"); }
+std::string check_thread_count(const std::string& text) { return check_count(text, 4096); }
 
 // A time of the aggregation: finite and not negative.
 std::string check_aggregation_time(const std::string& text) {
   if (text.empty()) return "empty value in the list";
   double value = 0.0;
-  if (!decimal_number(text, value)) return "'" + text + "' is not a number";
+  if (std::string problem = decimal_number(text, value); !problem.empty()) return problem;
   if (!(value >= 0.0) || !std::isfinite(value)) return "times must be finite and >= 0, not " + text;
   return "";
 }
@@ -205,6 +211,7 @@ void add_gas_strips(CLI::App* cmd, std::uint32_t& strips, std::uint32_t& filter_
                   "gas_filter_lanes)")
       ->type_name("2|4")
       ->default_val(4)
+      ->transform(whole(2, 4))
       ->check(CLI::IsMember({2u, 4u}).description(""));
 }
 

@@ -188,7 +188,7 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   if (!o.initial_file.empty()) {
     std::string warning;
     r.initial = read_initial_csv(o.initial_file, *o.box_size, &warning);
-    if (!warning.empty()) std::fprintf(stderr, "fractal-ed: warning: %s\n", warning.c_str());
+    if (!warning.empty()) std::fprintf(stderr, "fractal-ed: warning: %s\n", escape_control_bytes(warning).c_str());
   } else {
     const double box = o.box_size ? *o.box_size : box_size_for(o.particles, o.packing_fraction.value_or(0.0078));
     check_memory(o.particles);
@@ -261,14 +261,16 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
 }
 
 // A checkpoint puts the files staged so far in place first (initial.csv, the snapshots
-// taken): a resume from it writes only what comes after.
-void save_checkpoint(const SimulateOptions& o, const SceneRun& r) {
-  if (o.outputs != nullptr) o.outputs->commit();
+// taken): a resume from it writes only what comes after. The one a run writes as it stops
+// (staged = true) is staged with its outputs instead, and put in place with them.
+void save_checkpoint(const SimulateOptions& o, const SceneRun& r, bool staged = false) {
+  StagedFiles* with = staged ? o.outputs : nullptr;
+  if (with == nullptr && o.outputs != nullptr) o.outputs->commit();
   if (r.sim) {
-    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save(), ""});
+    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save(), ""}, with);
   } else if (r.gas) {
     const std::string order(reinterpret_cast<const char*>(r.order.data()), r.order.size() * sizeof(std::uint32_t));
-    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.gas->save(), order});
+    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.gas->save(), order}, with);
   }
 }
 
@@ -415,14 +417,15 @@ std::vector<std::string> fixed_output_paths(const SimulateOptions& o) {
 
 // Every path a run writes, checked before it starts: one that cannot take a file (a missing
 // directory, a directory in a file's place) would otherwise stop the run at its end.
-// The checkpoint first, so that a refused run creates no folder. (A resume rewrites its
-// checkpoint only if it stops early, so it is not refused for one it cannot rewrite: its
-// caller passes check_checkpoint = false.) The snapshots' files wait for the number of
-// particles: check_snapshots_and_checkpoint().
+// --out is made first, so that a checkpoint may lie in it (a refused run removes the folder
+// it made again: with_output_folder()). (A resume rewrites its checkpoint only if it stops
+// early, so it is not refused for one it cannot rewrite: its caller passes check_checkpoint =
+// false.) The snapshots' files wait for the number of particles:
+// check_snapshots_and_checkpoint().
 void check_outputs(const SimulateOptions& o, bool check_checkpoint) {
-  if (check_checkpoint && !o.checkpoint.empty()) check_writable("--checkpoint", o.checkpoint);
   if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) check_directory_path(o.out + "/snapshots");
   ensure_output_directory(o.out);
+  if (check_checkpoint && !o.checkpoint.empty()) check_writable("--checkpoint", o.checkpoint);
   for (const std::string& path : fixed_output_paths(o)) check_writable("--out", path);
 }
 
@@ -455,6 +458,7 @@ void check_snapshots_and_checkpoint(const SimulateOptions& o, std::size_t partic
   if (o.checkpoint.empty()) return;
   std::vector<std::string> paths = fixed_output_paths(o);
   paths.insert(paths.end(), snapshots.begin(), snapshots.end());
+  if (!snapshots.empty()) paths.push_back(o.out + "/snapshots");
   for (const std::string& path : paths) {
     if (same_file(o.checkpoint, path)) throw InputError("--checkpoint " + o.checkpoint + ": is the run's output " + path);
   }
@@ -463,13 +467,14 @@ void check_snapshots_and_checkpoint(const SimulateOptions& o, std::size_t partic
 }
 
 // The end of a run that reached aggregation: its checkpoint if it stopped early, then its
-// outputs, staged and put in place together. A checkpoint that cannot be written does not
+// outputs, all staged and put in place together (a run killed or failing before then leaves
+// the folder and the checkpoint as they were). A checkpoint that cannot be written does not
 // cost the outputs (they do not need it): it is reported once they are in place.
 int finish_run(const SimulateOptions& o, SceneRun& r, double seconds) {
   std::string checkpoint_error;
   if (!o.checkpoint.empty() && r.stop != StopReason::done) {
     try {
-      save_checkpoint(o, r);
+      save_checkpoint(o, r, true);
     } catch (const InputError& e) {
       checkpoint_error = e.what();
     }
@@ -481,17 +486,24 @@ int finish_run(const SimulateOptions& o, SceneRun& r, double seconds) {
 }
 
 // Runs `run` (a simulate or a resume), which stages its files in `staged`. A run that fails
-// leaves no file of its own: its staged files are dropped, and the output folder (and its
-// snapshots/) removed if the run created it and left it empty.
-int with_output_folder(const std::string& out, const std::function<int()>& run) {
+// leaves no file of its own: its staged files are dropped, and the folders it made (--out,
+// any above it, snapshots/) removed again where they are empty.
+int with_output_folder(const std::string& out, StagedFiles& staged, const std::function<int()>& run) {
   namespace fs = std::filesystem;
   std::error_code ec;
-  const bool had_folder = fs::exists(out, ec), had_snapshots = fs::exists(out + "/snapshots", ec);
+  std::vector<fs::path> made;  // deepest first
+  for (fs::path p = fs::path(out + "/snapshots").lexically_normal(); !p.empty() && !fs::exists(p, ec);
+       p = p.parent_path()) {
+    made.push_back(p);
+    if (p == p.parent_path()) break;
+  }
   try {
     return run();
   } catch (...) {
-    if (!had_snapshots) fs::remove(out + "/snapshots", ec);  // only if empty
-    if (!had_folder) fs::remove(out, ec);
+    staged.discard();
+    for (const fs::path& p : made) {
+      if (fs::is_directory(p, ec) && fs::is_empty(p, ec)) fs::remove(p, ec);
+    }
     throw;
   }
 }
@@ -502,7 +514,7 @@ int run_simulate(const SimulateOptions& given) {
   SimulateOptions o = given;
   StagedFiles staged;
   o.outputs = &staged;
-  return with_output_folder(o.out, [&] {
+  return with_output_folder(o.out, staged, [&] {
     const auto start = Clock::now();
     check_outputs(o, true);
     const std::string dir = o.out + "/";
@@ -631,7 +643,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   o.checkpoint_every = overrides.checkpoint_every;
   StagedFiles staged;
   o.outputs = &staged;
-  return with_output_folder(o.out, [&] { return resume_run(path, checkpoint, phase, o, r, start); });
+  return with_output_folder(o.out, staged, [&] { return resume_run(path, checkpoint, phase, o, r, start); });
 }
 
 }  // namespace fractal::cli

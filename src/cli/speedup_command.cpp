@@ -10,8 +10,10 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <string>
 
+#include "fractal/initial_state.hpp"
 #include "fractal/output_files.hpp"
 
 #ifndef FRACTAL_SOURCE_DIR
@@ -49,14 +51,14 @@ std::string draw_plot(const std::string& csv, const std::string& png) {
   char buffer[4096];
   for (ssize_t got; (got = ::read(pipe_ends[0], buffer, sizeof buffer)) > 0;) said.append(buffer, static_cast<std::size_t>(got));
   ::close(pipe_ends[0]);
-  if (spawned != 0) return script + ": cannot run it";
+  if (spawned != 0) return std::string("cannot run it: ") + std::strerror(spawned);
   int status = 0;
   if (::waitpid(child, &status, 0) < 0) return "lost its process";
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return "";
   while (!said.empty() && (said.back() == '\n' || said.back() == ' ')) said.pop_back();
   const std::size_t last = said.rfind('\n');
   const std::string line = last == std::string::npos ? said : said.substr(last + 1);
-  if (!line.empty()) return line;
+  if (!line.empty()) return line.size() > 300 ? line.substr(0, 300) + "..." : line;
   return WIFEXITED(status) ? "status " + std::to_string(WEXITSTATUS(status)) : "killed by a signal";
 }
 
@@ -129,8 +131,10 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
               base.threads, base.threads == 1 ? "" : "s", fraction,
               fraction < 1.0 ? 1.0 / (1.0 - fraction) : 1e9, csv.c_str());
   if (const std::string why = draw_plot(csv, scene.out + "/speedup.png"); !why.empty()) {
-    std::fprintf(stderr, "fractal-ed: warning: could not draw speedup.png (tools/plot-speedup: %s); the table is in %s\n",
-                 why.c_str(), csv.c_str());
+    std::fprintf(stderr,
+                 "fractal-ed: warning: could not draw speedup.png (tools/plot-speedup, which needs python3 with "
+                 "matplotlib: %s); the table is in %s\n",
+                 escape_control_bytes(why).c_str(), escape_control_bytes(csv).c_str());
   }
   return 0;
 }
