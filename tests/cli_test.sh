@@ -219,6 +219,38 @@ status=$?
 [ "$status" -eq 2 ] && grep -q "error: .*run.ckpt: .*(the outputs are written)" "$work/ckfull.err" &&
   [ "$(grep -c error "$work/ckfull.err")" -eq 1 ] && [ -s "$work/ckfull/summary.json" ] && [ -s "$work/ckfull/final.csv" ] &&
   pass "a checkpoint that cannot be written costs no output" || fail "checkpoint failure at the stop: $(cat "$work/ckfull.err")"
+# A periodic checkpoint that cannot be written is a warning, and the run goes on to the same
+# files as a run without checkpoints (not a folder half of this run, half of the one before).
+A=(--particles 1000 --log-merges --snapshots-at-clusters 500,10 --thermalize-collisions 0 --quiet)
+"$bin" simulate "${A[@]}" --seed 7 --out "$work/pfull" > /dev/null
+"$bin" simulate "${A[@]}" --out "$work/pclean" > /dev/null
+(trap '' XFSZ; ulimit -f 150; "$bin" simulate "${A[@]}" --validate 1 --checkpoint "$work/pfull.ckpt" --checkpoint-every 0.05 \
+  --out "$work/pfull" > /dev/null 2> "$work/pfull.err")
+status=$?
+same=1
+for f in initial.csv final.csv merges.csv timeseries.csv snapshots/clusters_000500.xyz snapshots/clusters_000010.csv; do
+  cmp -s "$work/pfull/$f" "$work/pclean/$f" || same=0
+done
+[ "$status" -eq 0 ] && [ "$same" -eq 1 ] && grep -q "warning: .*pfull.ckpt: .*the run goes on" "$work/pfull.err" &&
+  pass "a periodic checkpoint that cannot be written: a warning, the same outputs" ||
+  fail "periodic checkpoint failure: status $status, same $same, $(head -2 "$work/pfull.err")"
+# Folders a refused run made under .. are removed too.
+(cd "$work" && "$bin" simulate --particles 10 --quiet --checkpoint /nonexistent/c --out dd1/../dd2 > /dev/null 2>&1)
+[ ! -e "$work/dd1" ] && [ ! -e "$work/dd2" ] && pass "no folder left by a refused --out dd1/../dd2" ||
+  fail "folders left by a refused --out dd1/../dd2"
+# Interrupted while it thermalizes, without a checkpoint: nothing written, no folder left.
+"$bin" simulate --particles 1500 --validate 10 --quiet --out "$work/tint" > /dev/null 2> "$work/tint.err" &
+pid=$!
+sleep 1
+kill -INT "$pid"
+wait "$pid"
+status=$?
+if grep -q "during thermalization" "$work/tint.err"; then
+  [ "$status" -eq 130 ] && [ ! -e "$work/tint" ] && pass "interrupted in thermalization: no folder left" ||
+    fail "interrupted in thermalization: status $status, folder $(ls -d "$work/tint" 2>/dev/null)"
+else
+  pass "interrupt reached aggregation first (nothing to check): $(cat "$work/tint.err")"
+fi
 expect_error "checkpoint-every without a checkpoint" simulate --particles 300 --checkpoint-every 5 --out "$work/e"
 expect_error "speedup writes no merges.csv" speedup --particles 300 --log-merges --out "$work/e"
 # A run refused for its input leaves no folder of its own behind.

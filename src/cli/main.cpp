@@ -476,7 +476,7 @@ int main(int argc, char** argv) {
       const tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
                                         static_cast<std::size_t>(o.threads));
       const int status = fractal::cli::run_simulate(o);
-      return interrupted.load() ? report_interrupt(o.out, status == 0, o.checkpoint) : status;
+      return status == 0 ? 0 : report_interrupt(o.out, status == fractal::cli::kInterruptedWithOutputs, o.checkpoint);
     }
     if (*resume_cmd) {
       install_signal_handlers();
@@ -484,9 +484,9 @@ int main(int argc, char** argv) {
       const tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
                                         static_cast<std::size_t>(resume.threads));
       const int status = fractal::cli::run_resume(resume_file, resume);
-      return interrupted.load() ? report_interrupt(resume.out.empty() ? "the run's output directory" : resume.out,
-                                                   status == 0, resume_file)
-                                : status;
+      return status == 0 ? 0
+                         : report_interrupt(resume.out.empty() ? "the run's output directory" : resume.out,
+                                            status == fractal::cli::kInterruptedWithOutputs, resume_file);
     }
     if (*analyze) return fractal::cli::run_analyze(analyze_dir, analyze_centres, analyze_seed);
     if (*speed) {

@@ -227,6 +227,10 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
   r.stop = r.sim->aggregate();
   progress.finish_phase();
   r.aggregate_seconds = seconds_since(t1);
+  warn_if_unfinished(r);
+}
+
+void warn_if_unfinished(const SceneRun& r) {
   if (r.stop != StopReason::done && r.stop != StopReason::interrupted) {
     std::fprintf(stderr, "fractal-ed: warning: aggregation ended with %zu clusters left (%s)\n", r.sim->cluster_count(),
                  to_string(r.stop));
@@ -260,27 +264,34 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
   return c;
 }
 
-// A checkpoint puts the files staged so far in place first (initial.csv, the snapshots
-// taken): a resume from it writes only what comes after. The one a run writes as it stops
-// (staged = true) is staged with its outputs instead, and put in place with them.
-void save_checkpoint(const SimulateOptions& o, const SceneRun& r, bool staged = false) {
-  StagedFiles* with = staged ? o.outputs : nullptr;
-  if (with == nullptr && o.outputs != nullptr) o.outputs->commit();
+// A checkpoint is staged with the files staged so far (initial.csv, the snapshots taken),
+// and they go into place together, since a resume from it writes only what comes after: at
+// once, or (commit_now = false, the one a run writes as it stops) with the run's outputs.
+// A checkpoint that cannot be written puts nothing in place.
+void save_checkpoint(const SimulateOptions& o, const SceneRun& r, bool commit_now = true) {
   if (r.sim) {
-    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save(), ""}, with);
+    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save(), ""}, o.outputs);
   } else if (r.gas) {
     const std::string order(reinterpret_cast<const char*>(r.order.data()), r.order.size() * sizeof(std::uint32_t));
-    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.gas->save(), order}, with);
+    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.gas->save(), order}, o.outputs);
   }
+  if (commit_now && o.outputs != nullptr) o.outputs->commit();
 }
 
 // Periodic checkpoints from inside the event loop, at most every checkpoint_every seconds.
 std::function<void()> checkpoint_hook(const SimulateOptions& o, const SceneRun& r) {
   if (o.checkpoint.empty()) return {};
   auto last = std::make_shared<Clock::time_point>(Clock::now());
+  // One that cannot be written (a full disk) is a warning, and the run goes on: its outputs
+  // do not need it, and the next one may succeed.
   return [&o, &r, last] {
     if (seconds_since(*last) < o.checkpoint_every) return;
-    save_checkpoint(o, r);
+    try {
+      save_checkpoint(o, r);
+    } catch (const InputError& e) {
+      std::fprintf(stderr, "fractal-ed: warning: %s; the run goes on without this checkpoint\n",
+                   escape_control_bytes(e.what()).c_str());
+    }
     *last = Clock::now();
   };
 }
@@ -474,7 +485,7 @@ int finish_run(const SimulateOptions& o, SceneRun& r, double seconds) {
   std::string checkpoint_error;
   if (!o.checkpoint.empty() && r.stop != StopReason::done) {
     try {
-      save_checkpoint(o, r, true);
+      save_checkpoint(o, r, false);
     } catch (const InputError& e) {
       checkpoint_error = e.what();
     }
@@ -482,28 +493,35 @@ int finish_run(const SimulateOptions& o, SceneRun& r, double seconds) {
   write_outputs(o, r, seconds);
   o.outputs->commit();
   if (!checkpoint_error.empty()) throw InputError(checkpoint_error + " (the outputs are written)");
-  return 0;
+  return r.stop == StopReason::interrupted ? kInterruptedWithOutputs : 0;
 }
 
-// Runs `run` (a simulate or a resume), which stages its files in `staged`. A run that fails
-// leaves no file of its own: its staged files are dropped, and the folders it made (--out,
-// any above it, snapshots/) removed again where they are empty.
+// Runs `run` (a simulate or a resume), which stages its files in `staged`. A run that fails,
+// or is interrupted before it has anything to write, leaves no file of its own: its staged
+// files are dropped, and the folders it made (--out, any above it, snapshots/) removed again
+// where they are empty.
 int with_output_folder(const std::string& out, StagedFiles& staged, const std::function<int()>& run) {
   namespace fs = std::filesystem;
   std::error_code ec;
-  std::vector<fs::path> made;  // deepest first
-  for (fs::path p = fs::path(out + "/snapshots").lexically_normal(); !p.empty() && !fs::exists(p, ec);
-       p = p.parent_path()) {
-    made.push_back(p);
+  // The folders as create_directories() makes them: each literal component (not "." or
+  // "..", which name folders made or found under another name), deepest first.
+  std::vector<fs::path> made;
+  for (fs::path p = fs::path(out) / "snapshots"; !p.empty() && !fs::exists(p, ec); p = p.parent_path()) {
+    if (p.filename() != "." && p.filename() != ".." && !p.filename().empty()) made.push_back(p);
     if (p == p.parent_path()) break;
   }
-  try {
-    return run();
-  } catch (...) {
-    staged.discard();
+  const auto remove_made = [&] {
     for (const fs::path& p : made) {
       if (fs::is_directory(p, ec) && fs::is_empty(p, ec)) fs::remove(p, ec);
     }
+  };
+  try {
+    const int status = run();
+    if (status == kInterruptedBeforeOutputs) remove_made();
+    return status;
+  } catch (...) {
+    staged.discard();
+    remove_made();
     throw;
   }
 }
@@ -527,7 +545,7 @@ int run_simulate(const SimulateOptions& given) {
         [&](std::size_t particles) { check_snapshots_and_checkpoint(o, particles); });
     if (!r.sim) {  // interrupted while thermalizing: only the checkpoint (if asked for) to write
       if (!o.checkpoint.empty()) save_checkpoint(o, r);
-      return 1;
+      return kInterruptedBeforeOutputs;
     }
     return finish_run(o, r, seconds_since(start));
   });
@@ -559,7 +577,7 @@ int resume_run(const std::string& path, const Checkpoint& checkpoint, const std:
     thermalize_scene(o, r, progress);
     if (r.thermal_stop == StopReason::interrupted) {
       save_checkpoint(o, r);
-      return 1;
+      return kInterruptedBeforeOutputs;
     }
     const std::string dir = o.out + "/";
     aggregate_scene(o, r, progress, [&](const ParticleState& initial) {
@@ -581,6 +599,7 @@ int resume_run(const std::string& path, const Checkpoint& checkpoint, const std:
   r.stop = r.sim->aggregate();
   progress.finish_phase();
   r.aggregate_seconds += seconds_since(t0);
+  warn_if_unfinished(r);
   return finish_run(o, r, seconds_since(start));
 }
 

@@ -100,8 +100,18 @@ SceneRun run_scene(const SimulateOptions& options, ProgressLine& progress,
 void aggregate_scene(const SimulateOptions& options, SceneRun& run, ProgressLine& progress,
                      const std::function<void(const ParticleState&)>& on_initial);
 
-// Returns 0 when every output was written, 1 when an interrupt during thermalization left
-// nothing to write; throws InputError for errors the user caused.
+// A warning on stderr when the aggregation stopped before one cluster for another reason
+// than an interrupt.
+void warn_if_unfinished(const SceneRun& run);
+
+// What run_simulate and run_resume return besides 0 (every output written, the run not
+// interrupted): an interrupt stopped the run after its outputs were written, or during
+// thermalization, before there were any (an interrupt after the last event is no stop).
+constexpr int kInterruptedWithOutputs = 4;
+constexpr int kInterruptedBeforeOutputs = 1;
+
+// Returns 0 when every output was written, kInterruptedWithOutputs or
+// kInterruptedBeforeOutputs after an interrupt; throws InputError for errors the user caused.
 int run_simulate(const SimulateOptions& options);
 
 // Continues the run saved in a checkpoint to its end (or the next stop) and writes every
