@@ -251,6 +251,20 @@ if grep -q "during thermalization" "$work/tint.err"; then
 else
   pass "interrupt reached aggregation first (nothing to check): $(cat "$work/tint.err")"
 fi
+# A resume into a new folder gets the files of the run before its checkpoint too (initial.csv,
+# the snapshots taken), so the new folder is whole: analyze reads it, and it holds what the run
+# without a break wrote.
+B=(--particles 2000 --log-merges --snapshots-at-times 5,50 --snapshots-at-clusters 1500,10 --thermalize-collisions 0 --quiet)
+"$bin" simulate "${B[@]}" --out "$work/rwhole" > /dev/null
+"$bin" simulate "${B[@]}" --max-events 2000 --checkpoint "$work/rcut.ckpt" --out "$work/rcut" > /dev/null 2>&1
+"$bin" resume "$work/rcut.ckpt" --quiet --out "$work/rnew" > /dev/null 2> "$work/rnew.err"
+same=1
+for f in initial.csv final.csv merges.csv snapshots/time_5.csv snapshots/time_50.xyz snapshots/clusters_001500.csv \
+  snapshots/clusters_000010.xyz; do
+  cmp -s "$work/rnew/$f" "$work/rwhole/$f" || same=0
+done
+[ "$same" -eq 1 ] && [ ! -s "$work/rnew.err" ] && "$bin" analyze "$work/rnew" > /dev/null 2>&1 &&
+  pass "a resume into a new --out holds the whole run" || fail "a resume into a new --out: same $same, $(cat "$work/rnew.err")"
 expect_error "checkpoint-every without a checkpoint" simulate --particles 300 --checkpoint-every 5 --out "$work/e"
 expect_error "speedup writes no merges.csv" speedup --particles 300 --log-merges --out "$work/e"
 # A run refused for its input leaves no folder of its own behind.

@@ -372,9 +372,8 @@ int main(int argc, char** argv) {
   CLI::App* resume_cmd = app.add_subcommand(
       "resume", "Continue a run from its checkpoint to the end: the final state hash equals that of the run "
                 "without interruption, for any --threads. Writes the outputs to the run's output directory as its "
-                "checkpoint names it (a relative one from the directory resume runs in), or to --out; "
-                "initial.csv only when the checkpoint was taken during thermalization (the run wrote it before "
-                "aggregation began).");
+                "checkpoint names it (a relative one from the directory resume runs in), or to --out, into "
+                "which it also copies what the run wrote before the checkpoint (initial.csv, the snapshots taken).");
   resume_cmd->add_option("checkpoint", resume_file, "Checkpoint file written by simulate --checkpoint")
       ->required()
       ->check(CLI::ExistingFile);

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 
@@ -553,11 +554,39 @@ int run_simulate(const SimulateOptions& given) {
 
 namespace {
 
-// A resume from its checkpoint's parsed context on: the checks of its outputs, then the run.
+// A resume into another folder than the run's own (`own`) from a checkpoint taken during the
+// aggregation: the files the run wrote before it, which the resume will not write again
+// (initial.csv, the snapshots taken), copied over with its outputs, so that the new folder is
+// whole (analyze reads every snapshot summary.json lists). One missing is a warning.
+void copy_earlier_files(const std::string& own, const SimulateOptions& o, const SceneRun& r) {
+  std::vector<std::string> names = {"initial.csv"};
+  for (const auto& entry : r.snapshots) {
+    for (const char* key : {"xyz", "csv"}) {
+      if (entry.contains(key) && entry[key].is_string()) names.push_back(entry[key].get<std::string>());
+    }
+  }
+  for (const std::string& name : names) {
+    const std::string from = own + "/" + name;
+    std::ifstream in(from, std::ios::binary);
+    std::error_code ec;
+    if (!in || std::filesystem::is_directory(from, ec)) {
+      std::fprintf(stderr, "fractal-ed: warning: %s not found: the resumed run's folder %s lacks it\n",
+                   escape_control_bytes(from).c_str(), escape_control_bytes(o.out).c_str());
+      continue;
+    }
+    const std::string to = o.out + "/" + name;
+    if (name.starts_with("snapshots/")) ensure_output_directory(o.out + "/snapshots");
+    write_output(o, to, [&](std::ostream& out) { out << in.rdbuf(); });
+  }
+}
+
+// A resume from its checkpoint's parsed context on: the checks of its outputs, then the run
+// (`own`: the run's own output folder, which o.out may differ from).
 int resume_run(const std::string& path, const Checkpoint& checkpoint, const std::string& phase, SimulateOptions& o,
-               SceneRun& r, Clock::time_point start) {
+               SceneRun& r, Clock::time_point start, const std::string& own) {
   check_outputs(o, false);
   check_snapshots_and_checkpoint(o, r.particles);
+  if (phase == "aggregate" && !same_file(own, o.out)) copy_earlier_files(own, o, r);
   ProgressLine progress(!o.quiet);
   r.resumed = true;
   if (phase == "thermalize") {
@@ -649,6 +678,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   } catch (const nlohmann::json::exception& e) {
     throw InputError(path + ": malformed checkpoint context: " + e.what());
   }
+  const std::string own = o.out;
   if (!overrides.out.empty()) o.out = overrides.out;
   o.threads = overrides.threads;
   o.gas_strips = overrides.gas_strips;
@@ -662,7 +692,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   o.checkpoint_every = overrides.checkpoint_every;
   StagedFiles staged;
   o.outputs = &staged;
-  return with_output_folder(o.out, staged, [&] { return resume_run(path, checkpoint, phase, o, r, start); });
+  return with_output_folder(o.out, staged, [&] { return resume_run(path, checkpoint, phase, o, r, start, own); });
 }
 
 }  // namespace fractal::cli
