@@ -2,7 +2,7 @@
 # The command line as a user meets it: a small run writes every documented file; each bad
 # input gives exit status 2 and exactly one line on stderr; --initial reproduces a run.
 set -u
-bin=$1
+bin=$(realpath "$1")  # absolute: some checks run from other folders
 source "$(dirname "$0")/cli_helpers.sh"
 
 # A small complete run.
@@ -236,7 +236,8 @@ done
   fail "periodic checkpoint failure: status $status, same $same, $(head -2 "$work/pfull.err")"
 # Folders a refused run made under .. are removed too.
 (cd "$work" && "$bin" simulate --particles 10 --quiet --checkpoint /nonexistent/c --out dd1/../dd2 > /dev/null 2>&1)
-[ ! -e "$work/dd1" ] && [ ! -e "$work/dd2" ] && pass "no folder left by a refused --out dd1/../dd2" ||
+status=$?
+[ "$status" -eq 2 ] && [ ! -e "$work/dd1" ] && [ ! -e "$work/dd2" ] && pass "no folder left by a refused --out dd1/../dd2" ||
   fail "folders left by a refused --out dd1/../dd2"
 # Interrupted while it thermalizes, without a checkpoint: nothing written, no folder left.
 "$bin" simulate --particles 1500 --validate 10 --quiet --out "$work/tint" > /dev/null 2> "$work/tint.err" &
@@ -265,6 +266,27 @@ for f in initial.csv final.csv merges.csv snapshots/time_5.csv snapshots/time_50
 done
 [ "$same" -eq 1 ] && [ ! -s "$work/rnew.err" ] && "$bin" analyze "$work/rnew" > /dev/null 2>&1 &&
   pass "a resume into a new --out holds the whole run" || fail "a resume into a new --out: same $same, $(cat "$work/rnew.err")"
+# ... and an existing empty folder reached through a new one (new/../keep) is not removed.
+mkdir -p "$work/dots/keep"
+(cd "$work/dots" && "$bin" simulate --particles 10 --quiet --checkpoint /nonexistent/c --out new/../keep > /dev/null 2>&1)
+status=$?
+[ "$status" -eq 2 ] && [ -d "$work/dots/keep" ] && [ ! -e "$work/dots/new" ] && pass "a refused --out new/../keep removes new, keeps keep" ||
+  fail "--out new/../keep: $(ls "$work/dots")"
+# A resume from another folder writes into the run's own folder (not into ./out there, which
+# holds another run), and copies nothing onto it.
+mkdir -p "$work/d1" "$work/d2"
+C=(--particles 2000 --threads 1 --quiet --log-merges --snapshots-at-clusters 1000,10)
+(cd "$work/d1" && "$bin" simulate "${C[@]}" --out whole > /dev/null &&
+  "$bin" simulate "${C[@]}" --checkpoint c.ckpt --max-time 5000 > /dev/null 2>&1)
+(cd "$work/d2" && "$bin" simulate "${C[@]}" --seed 9 > /dev/null && md5sum out/initial.csv > before.md5 &&
+  "$bin" resume ../d1/c.ckpt --quiet > /dev/null 2> resume.err)
+same=1
+for f in initial.csv final.csv merges.csv snapshots/clusters_001000.csv snapshots/clusters_000010.xyz; do
+  cmp -s "$work/d1/out/$f" "$work/d1/whole/$f" || same=0
+done
+[ "$same" -eq 1 ] && (cd "$work/d2" && md5sum -c --quiet before.md5) && [ ! -s "$work/d2/resume.err" ] &&
+  pass "a resume from another folder writes the run's own folder" ||
+  fail "a resume from another folder: same $same, $(cat "$work/d2/resume.err")"
 expect_error "checkpoint-every without a checkpoint" simulate --particles 300 --checkpoint-every 5 --out "$work/e"
 expect_error "speedup writes no merges.csv" speedup --particles 300 --log-merges --out "$work/e"
 # A run refused for its input leaves no folder of its own behind.

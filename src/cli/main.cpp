@@ -371,8 +371,8 @@ int main(int argc, char** argv) {
   resume.threads = tbb::info::default_concurrency();
   CLI::App* resume_cmd = app.add_subcommand(
       "resume", "Continue a run from its checkpoint to the end: the final state hash equals that of the run "
-                "without interruption, for any --threads. Writes the outputs to the run's output directory as its "
-                "checkpoint names it (a relative one from the directory resume runs in), or to --out, into "
+                "without interruption, for any --threads. Writes the outputs to the run's own output directory "
+                "(where simulate made it, wherever resume runs), or to --out, into "
                 "which it also copies what the run wrote before the checkpoint (initial.csv, the snapshots taken).");
   resume_cmd->add_option("checkpoint", resume_file, "Checkpoint file written by simulate --checkpoint")
       ->required()

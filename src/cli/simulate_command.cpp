@@ -249,6 +249,8 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
                       {"thermalize_collisions", o.thermalize_collisions},
                       {"initial_file", o.initial_file},
                       {"out", o.out},
+                      // The folder wherever a resume runs (a relative --out read from here).
+                      {"out_absolute", std::filesystem::absolute(o.out).lexically_normal().string()},
                       {"log_merges", o.log_merges},
                       {"mean_speed_initial", r.mean_speed_initial},
                       {"thermalize_stop", static_cast<int>(r.thermal_stop)},
@@ -507,8 +509,11 @@ int with_output_folder(const std::string& out, StagedFiles& staged, const std::f
   // The folders as create_directories() makes them: each literal component (not "." or
   // "..", which name folders made or found under another name), deepest first.
   std::vector<fs::path> made;
+  // A prefix that names an existing folder once its ".." are resolved (new/../keep) is not one
+  // this run makes.
   for (fs::path p = fs::path(out) / "snapshots"; !p.empty() && !fs::exists(p, ec); p = p.parent_path()) {
-    if (p.filename() != "." && p.filename() != ".." && !p.filename().empty()) made.push_back(p);
+    const bool resolves_to_existing = fs::exists(fs::absolute(p, ec).lexically_normal(), ec);
+    if (p.filename() != "." && p.filename() != ".." && !p.filename().empty() && !resolves_to_existing) made.push_back(p);
     if (p == p.parent_path()) break;
   }
   const auto remove_made = [&] {
@@ -576,7 +581,9 @@ void copy_earlier_files(const std::string& own, const SimulateOptions& o, const 
     }
     const std::string to = o.out + "/" + name;
     if (name.starts_with("snapshots/")) ensure_output_directory(o.out + "/snapshots");
-    write_output(o, to, [&](std::ostream& out) { out << in.rdbuf(); });
+    write_output(o, to, [&](std::ostream& out) {
+      if (in.peek() != std::char_traits<char>::eof()) out << in.rdbuf();  // (an empty one: nothing to insert)
+    });
   }
 }
 
@@ -640,6 +647,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   SimulateOptions o;
   SceneRun r;
   std::string phase;
+  std::string c_out_absolute;  // the context's out_absolute, if it has one
   try {
     const nlohmann::json c = nlohmann::json::parse(checkpoint.context);
     r.particles = c.at("particles").get<std::size_t>();
@@ -649,6 +657,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
     o.thermalize_collisions = c.at("thermalize_collisions").get<std::uint32_t>();
     o.initial_file = c.at("initial_file").get<std::string>();
     o.out = c.at("out").get<std::string>();
+    c_out_absolute = c.value("out_absolute", std::string());
     o.log_merges = c.at("log_merges").get<bool>();
     r.mean_speed_initial = c.at("mean_speed_initial").get<double>();
     r.thermal_stop = static_cast<StopReason>(c.at("thermalize_stop").get<int>());
@@ -678,8 +687,10 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   } catch (const nlohmann::json::exception& e) {
     throw InputError(path + ": malformed checkpoint context: " + e.what());
   }
-  const std::string own = o.out;
-  if (!overrides.out.empty()) o.out = overrides.out;
+  // The run's own folder: where simulate made it (checkpoints before out_absolute: --out as
+  // given, read from the folder resume runs in).
+  const std::string own = c_out_absolute.empty() ? o.out : c_out_absolute;
+  o.out = overrides.out.empty() ? own : overrides.out;
   o.threads = overrides.threads;
   o.gas_strips = overrides.gas_strips;
   o.gas_filter_lanes = overrides.gas_filter_lanes;
