@@ -68,7 +68,13 @@ void write_temporary(const std::string& path, const std::function<void(std::ostr
   out.rdbuf()->pubsetbuf(buffer.data(), static_cast<std::streamsize>(buffer.size()));
   out.open(temporary, std::ios::binary | std::ios::trunc);
   if (!out) throw InputError(path + ": cannot open for writing");
-  write(out);
+  try {
+    write(out);
+  } catch (...) {  // (a writer that throws leaves no temporary either)
+    out.close();
+    std::remove(temporary.c_str());
+    throw;
+  }
   out.flush();
   if (!out) {
     std::remove(temporary.c_str());

@@ -83,9 +83,13 @@ TEST(StagedFiles, ReplaceTheOldFilesOnlyTogether) {
     EXPECT_EQ(first_line(dir + "/a.csv"), "old a");  // staged, not yet in place
     EXPECT_THROW(staged.write(dir + "/b.csv", [](std::ostream& out) { out.setstate(std::ios::badbit); }), InputError);
   }  // dropped without commit()
+  {
+    StagedFiles staged;
+    EXPECT_THROW(staged.write(dir + "/c.csv", [](std::ostream&) { throw InputError("writer failed"); }), InputError);
+  }
   EXPECT_EQ(first_line(dir + "/a.csv"), "old a");
   EXPECT_EQ(first_line(dir + "/b.csv"), "old b");
-  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), {}), 2);
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), {}), 2);  // no temporary left
   {
     StagedFiles staged;
     staged.write(dir + "/a.csv", [](std::ostream& out) { out << "new a\n"; });

@@ -506,11 +506,10 @@ int finish_run(const SimulateOptions& o, SceneRun& r, double seconds) {
 int with_output_folder(const std::string& out, StagedFiles& staged, const std::function<int()>& run) {
   namespace fs = std::filesystem;
   std::error_code ec;
-  // The folders as create_directories() makes them: each literal component (not "." or
-  // "..", which name folders made or found under another name), deepest first.
+  // The folders create_directories() will make, deepest first: each literal component (not
+  // "." or "..", which name folders made or found under another name) that is missing, unless
+  // it names an existing folder once its ".." are resolved (new/../keep: keep is not made).
   std::vector<fs::path> made;
-  // A prefix that names an existing folder once its ".." are resolved (new/../keep) is not one
-  // this run makes.
   for (fs::path p = fs::path(out) / "snapshots"; !p.empty() && !fs::exists(p, ec); p = p.parent_path()) {
     const bool resolves_to_existing = fs::exists(fs::absolute(p, ec).lexically_normal(), ec);
     if (p.filename() != "." && p.filename() != ".." && !p.filename().empty() && !resolves_to_existing) made.push_back(p);
