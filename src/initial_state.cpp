@@ -123,6 +123,10 @@ std::string escape_control_bytes(std::string_view text) {
   return out;
 }
 
+std::string_view without_plus_sign(std::string_view text) {
+  return text.size() > 1 && text[0] == '+' && text[1] != '+' && text[1] != '-' ? text.substr(1) : text;
+}
+
 namespace {
 
 std::string_view trim(std::string_view s) {
@@ -243,9 +247,7 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
     for (int k = 0; k < 4; ++k) {
       const std::string_view text = fields[static_cast<std::size_t>(column[k])];
       const char* end = text.data() + text.size();
-      // A leading '+' as in "+0.1" (which from_chars refuses), but not "+-1".
-      const char* begin = text.data() + (text.size() > 1 && text[0] == '+' && text[1] != '-' ? 1 : 0);
-      const auto [ptr, ec] = std::from_chars(begin, end, value[k]);
+      const auto [ptr, ec] = std::from_chars(without_plus_sign(text).data(), end, value[k]);
       if (ec != std::errc() || ptr != end || text.empty())
         throw InputError(path + ":" + std::to_string(line_number) + ": column '" + names[k] + "': '" + printable(text) +
                          (ec == std::errc::result_out_of_range ? "' is out of range" : "' is not a number"));

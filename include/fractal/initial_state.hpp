@@ -20,6 +20,10 @@ struct InputError : std::runtime_error {
 // newline in it) stays one line.
 std::string escape_control_bytes(std::string_view text);
 
+// A number's text without one leading '+' (as in "+0.1", which std::from_chars refuses);
+// "+-1", "++1" and "+" are left as they are, for from_chars to refuse.
+std::string_view without_plus_sign(std::string_view text);
+
 enum class Lattice : std::uint8_t { square, hexagonal };
 
 const char* to_string(Lattice lattice);

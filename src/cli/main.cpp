@@ -96,8 +96,7 @@ int fail(const std::string& message) {
 // "" if all of `text` is a decimal number (a '+' before it allowed; no hexadecimal, which
 // CLI11's conversion, strtod, would take), then in `value`; else what is wrong with it.
 std::string decimal_number(const std::string& text, double& value) {
-  const std::size_t skip = text.size() > 1 && text[0] == '+' && text[1] != '-' && text[1] != '+' ? 1 : 0;
-  const char* const begin = text.data() + skip;
+  const char* const begin = fractal::without_plus_sign(text).data();
   const char* const end = text.data() + text.size();
   const auto [stop, error] = std::from_chars(begin, end, value);
   if (error == std::errc::result_out_of_range && stop == end) return "'" + text + "' is out of range";
@@ -126,8 +125,7 @@ std::string bound_text(std::uint64_t value) { return value == UINT64_MAX ? "2^64
 // "" if all of `text` is a whole decimal number from `least` to `most` (a '+' before it
 // allowed), then in `value`; else the message.
 std::string whole_number(const std::string& text, std::uint64_t least, std::uint64_t most, std::uint64_t& value) {
-  const std::size_t skip = !text.empty() && text[0] == '+' ? 1 : 0;
-  const char* const begin = text.data() + skip;
+  const char* const begin = fractal::without_plus_sign(text).data();
   const char* const end = text.data() + text.size();
   const auto [stop, error] = std::from_chars(begin, end, value);
   if (error != std::errc{} || stop != end || begin == end || value < least || value > most) {
