@@ -37,6 +37,7 @@ add_library(fractal_engine
   src/output_files.cpp
   src/overlap.cpp
   src/particle_event_calendar.cpp
+  src/particle_state.cpp
   src/radius_bins.cpp
   src/simulation.cpp
   src/spatial_order.cpp

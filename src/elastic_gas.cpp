@@ -1678,6 +1678,7 @@ std::unique_ptr<ElasticGas::CellGas> load_cell_gas(ArchiveReader& in, Simulation
 
 ElasticGas::ElasticGas(ParticleState initial, SimulationOptions options) {
   if (initial.size() >= UINT32_MAX) throw std::invalid_argument("ElasticGas: too many particles");
+  require_supported(initial);
   const std::int64_t cells = cells_per_axis_for(initial.box_size, initial.size());
   if (cells == 0) {
     general_ = std::make_unique<Simulation>(std::move(initial), CollisionRule::elastic, std::move(options));

@@ -135,10 +135,8 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-constexpr double kMaxSpeed = 1e100;
-// Below this (other than 0), a speed's square underflows: a relative path that moves without
-// a finite contact time, whose periodic images the narrow phase cannot count.
-constexpr double kMinSpeed = 1e-100;
+constexpr double kMaxSpeed = kMaxSpeedComponent;  // supported_speed_component()'s limits
+constexpr double kMinSpeed = kMinSpeedComponent;
 constexpr double kMaxCoordinate = 1e9;
 
 // A field as it may appear in a one-line message: control bytes escaped, at most 40 bytes.

@@ -9,21 +9,29 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <stdexcept>
 
 namespace fractal {
 
 namespace {
 
 using NodePair = NarrowPhaseScratch::NodePair;
+constexpr double kMaxImagesPerAxis = 1 << 20;
 
 struct LaterEntry {
   bool operator()(const NodePair& x, const NodePair& y) const { return x.entry > y.entry; }
 };
 
-// Range of image indices k with k*L in [lo, hi].
+// Range of image indices k with k*L in [lo, hi]. A range that is not finite, or absurdly
+// long, comes only from a path the engine does not support (its window is bounded by what a
+// cluster travels in it; require_supported() refuses the speeds that break that): an error,
+// not a loop over 2^63 images (a speed of 1e-300 spun here forever).
 inline void image_range(double lo, double hi, double box_size, long& first, long& last) {
-  first = static_cast<long>(std::ceil(lo / box_size));
-  last = static_cast<long>(std::floor(hi / box_size));
+  const double f = std::ceil(lo / box_size), l = std::floor(hi / box_size);
+  if (!(std::isfinite(f) && std::isfinite(l) && l - f < kMaxImagesPerAxis))
+    throw std::logic_error("narrow phase: a relative path that reaches no countable set of periodic images");
+  first = static_cast<long>(f);
+  last = static_cast<long>(l);
 }
 
 // The root pairs, one per periodic image of B that the relative path can reach.

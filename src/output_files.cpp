@@ -2,6 +2,7 @@
 #include "fractal/output_files.hpp"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <tbb/parallel_for.h>
 #include <unistd.h>
 
@@ -12,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string_view>
 #include <system_error>
 #include <vector>
@@ -29,6 +31,28 @@ constexpr std::size_t kRowsPerBlock = 4096;
 constexpr std::size_t kBlocksPerWave = 16;  // about 6 MB of text at most
 
 std::string temporary_path(const std::string& path) { return path + ".tmp." + std::to_string(::getpid()); }
+
+std::vector<std::string> leftover_temporaries(const std::string& directory) {
+  std::vector<std::string> found;
+  std::error_code ec;
+  for (fs::directory_iterator it(directory, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    const std::size_t mark = name.rfind(".tmp.");
+    if (mark == std::string::npos || mark == 0) continue;
+    const std::string_view digits = std::string_view(name).substr(mark + 5);
+    long pid = 0;
+    const auto [end_of_digits, parse_error] = std::from_chars(digits.data(), digits.data() + digits.size(), pid);
+    if (digits.empty() || parse_error != std::errc() || end_of_digits != digits.data() + digits.size() || pid <= 0 ||
+        digits.front() == '0' || pid == ::getpid() || pid > std::numeric_limits<pid_t>::max())
+      continue;
+    std::error_code file_ec;
+    if (!it->is_regular_file(file_ec)) continue;
+    if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) continue;  // running (or not ours to ask)
+    found.push_back(it->path().string());
+  }
+  std::sort(found.begin(), found.end());
+  return found;
+}
 
 void check_directory_path(const std::string& directory) {
   std::error_code ec;

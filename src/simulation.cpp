@@ -1240,6 +1240,7 @@ void Simulation::Engine::validate() const {
 Simulation::Simulation(ParticleState initial, CollisionRule rule, SimulationOptions options) {
   if (initial.size() == 0) throw std::invalid_argument("a simulation needs at least one particle");
   if (initial.size() >= kNull) throw std::invalid_argument("too many particles");
+  require_supported(initial);
   engine_ = std::make_unique<Engine>(initial, rule, std::move(options));
   // Freed before the initial prediction, which is where a dense start's memory peaks: with
   // the state beside it, an N = 10^6, nu = 0.78 run peaked 32 MB higher.

@@ -21,6 +21,7 @@ set(FRACTAL_UNIT_TESTS
   narrow_phase_test
   output_files_test
   particle_event_calendar_test
+  particle_state_test
   radius_bins_test
   release_pages_test
   simulation_test

@@ -219,6 +219,27 @@ status=$?
 [ "$status" -eq 2 ] && grep -q "error: .*run.ckpt: .*(the outputs are written)" "$work/ckfull.err" &&
   [ "$(grep -c error "$work/ckfull.err")" -eq 1 ] && [ -s "$work/ckfull/summary.json" ] && [ -s "$work/ckfull/final.csv" ] &&
   pass "a checkpoint that cannot be written costs no output" || fail "checkpoint failure at the stop: $(cat "$work/ckfull.err")"
+# Whether a run into folder $1 has begun its aggregation: its initial.csv is being written
+# (staged beside its name until the run ends) or in place.
+aggregating() { compgen -G "$1/initial.csv.tmp.*" > /dev/null || [ -s "$1/initial.csv" ]; }
+
+# The same for a run stopped by SIGINT (its checkpoint's folder removed while it runs): the
+# one line says it was interrupted.
+mkdir -p "$work/ckgone"
+"$bin" simulate --particles 400000 --thermalize-collisions 0 --quiet --checkpoint "$work/ckgone/run.ckpt" \
+  --out "$work/ckint" > /dev/null 2> "$work/ckint.err" &
+pid=$!
+for _ in $(seq 1 100); do aggregating "$work/ckint" && break; sleep 0.1; done
+rm -rf "$work/ckgone"
+sleep 0.5
+kill -INT "$pid"
+wait "$pid"
+status=$?
+[ "$status" -eq 2 ] && [ "$(wc -l < "$work/ckint.err")" -eq 1 ] &&
+  grep -q "error: .*run.ckpt.* (the run was interrupted; its outputs are written)" "$work/ckint.err" &&
+  grep -q '"stop": "interrupted"' "$work/ckint/summary.json" &&
+  pass "an interrupted run whose checkpoint fails says both: $(cat "$work/ckint.err")" ||
+  fail "interrupt with a failing checkpoint: status $status, $(cat "$work/ckint.err")"
 # A periodic checkpoint that cannot be written is a warning, and the run goes on to the same
 # files as a run without checkpoints (not a folder half of this run, half of the one before).
 A=(--particles 1000 --log-merges --snapshots-at-clusters 500,10 --thermalize-collisions 0 --quiet)
@@ -376,10 +397,6 @@ expect_error "negative max-events" simulate --max-events -1 --out "$work/e"
   pass "--validate=10 run passes" || fail "--validate run"
 expect_error "zero validate interval" simulate --validate=0 --out "$work/e"
 
-# Whether a run into folder $1 has begun its aggregation: its initial.csv is being written
-# (staged beside its name until the run ends) or in place.
-aggregating() { compgen -G "$1/initial.csv.tmp.*" > /dev/null || [ -s "$1/initial.csv" ]; }
-
 # SIGINT during aggregation: status 130, one line, the state so far written.
 "$bin" simulate --particles 400000 --thermalize-collisions 0 --quiet --out "$work/int" > /dev/null 2> "$work/int.err" &
 pid=$!
@@ -393,6 +410,28 @@ if [ "$status" -eq 130 ] && [ "$(wc -l < "$work/int.err")" -eq 1 ] && grep -q '"
 else
   fail "SIGINT: status $status, $(cat "$work/int.err")"
 fi
+
+# A run killed with SIGKILL leaves its staged files as NAME.tmp.PID; the next run into the
+# folder says so in one warning and leaves them alone. Files of a running process, or with
+# other names, are not counted.
+"$bin" simulate --particles 400000 --thermalize-collisions 0 --quiet --out "$work/killed" > /dev/null 2>&1 &
+pid=$!
+for _ in $(seq 1 100); do aggregating "$work/killed" && break; sleep 0.1; done
+kill -KILL "$pid"
+wait "$pid" 2> /dev/null
+left=$(ls "$work/killed" | grep -c "\.tmp\.$pid\$")
+touch "$work/killed/notes.tmp.$$" "$work/killed/notes.tmp.x1" "$work/killed/.tmp.1"
+"$bin" simulate --particles 200 --quiet --out "$work/killed" > /dev/null 2> "$work/killed.err"
+status=$?
+if [ "$status" -eq 0 ] && [ "$left" -ge 1 ] && [ "$(wc -l < "$work/killed.err")" -eq 1 ] &&
+  grep -q "holds $left files\? that a killed run wrote but never put in place (such as $work/killed/[a-z.]*\.tmp\.$pid)" "$work/killed.err" &&
+  [ "$(ls "$work/killed" | grep -c "\.tmp\.$pid\$")" -eq "$left" ] && [ -e "$work/killed/notes.tmp.$$" ]; then
+  pass "leftovers of a killed run named once and kept: $(cat "$work/killed.err")"
+else
+  fail "leftovers of a killed run: status $status, $left left, $(cat "$work/killed.err")"
+fi
+"$bin" simulate --particles 200 --quiet --out "$work/clean" > /dev/null 2> "$work/clean.err"
+[ ! -s "$work/clean.err" ] && pass "no leftover warning in a clean folder" || fail "clean folder: $(cat "$work/clean.err")"
 
 # Ctrl-C with --checkpoint, then resume with another thread count: the hash of the run
 # without a break. A damaged checkpoint is one clear line.

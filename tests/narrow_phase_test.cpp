@@ -5,7 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
 #include <random>
+#include <stdexcept>
 #include <set>
 
 namespace fractal {
@@ -101,6 +104,20 @@ TEST(NarrowPhase, ContactAcrossTheBoundaryUsesTheNearImage) {
   const Contact d = first_contact(forest, 0, 1, {19.0, 0.0}, {1.0, 0.0}, 100.0, 20.0, scratch);
   ASSERT_TRUE(d.found());
   EXPECT_EQ(d.time, 0.0);  // touching the image at distance 1 and approaching it
+}
+
+// A path that reaches no countable set of images (an infinite horizon with a nonzero
+// relative velocity, as a speed whose square underflowed once made) is an error, not a loop
+// over 2^63 images; a long one that stays countable is still searched.
+TEST(NarrowPhase, AnEndlessRelativePathIsAnErrorNotAHang) {
+  ClusterForest forest(2);
+  NarrowPhaseScratch scratch;
+  const double inf = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(first_contact(forest, 0, 1, {3.0, 0.0}, {1e-300, 0.0}, inf, 20.0, scratch), std::logic_error);
+  EXPECT_THROW(first_contact(forest, 0, 1, {3.0, 0.0}, {1.0, 1.0}, 1e300, 20.0, scratch), std::logic_error);
+  const Contact c = first_contact(forest, 0, 1, {3.0, 0.5}, {-1e-3, 0.0}, 1e5, 20.0, scratch);
+  ASSERT_TRUE(c.found());
+  EXPECT_NEAR(c.time, (3.0 - std::sqrt(0.75)) / 1e-3, 1e-6);
 }
 
 // near_pairs against every particle pair in every image: each pair within the gap in some

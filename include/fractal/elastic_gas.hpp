@@ -25,6 +25,7 @@ class ElasticGas {
   // options.log_merges logs every collision (time and the two particles) for tests.
   // The state is taken by value (move it in); the cell-list gas frees it before its first
   // prediction.
+  // Throws std::invalid_argument for a state that require_supported() refuses.
   ElasticGas(ParticleState initial, SimulationOptions options = {});
   ~ElasticGas();
   ElasticGas(const ElasticGas&) = delete;

@@ -15,6 +15,10 @@ namespace fractal {
 // The name a file is written under before it is renamed to path (this process's own).
 std::string temporary_path(const std::string& path);
 
+// The temporaries in `directory` (not below it) that a killed process left: files named
+// NAME.tmp.PID, as temporary_path() names them, whose process no longer runs (and is not this
+// one), sorted. A folder that cannot be read has none.
+std::vector<std::string> leftover_temporaries(const std::string& directory);
 // Throws InputError naming the path if something other than a directory has that name.
 void check_directory_path(const std::string& directory);
 

@@ -30,6 +30,23 @@ struct MergeRecord {
 };
 static_assert(sizeof(MergeRecord) == 24);
 
+// The velocity components the engine supports: 0, or a magnitude from 1e-100 to 1e100 (NaN
+// and infinities never). Above, a speed's square overflows; below, it underflows, and a path
+// that moves has no finite contact time and no countable periodic images (a speed component
+// of 1e-300 hung the narrow phase).
+inline constexpr double kMaxSpeedComponent = 1e100;
+inline constexpr double kMinSpeedComponent = 1e-100;
+inline bool supported_speed_component(double v) {
+  const double a = v < 0.0 ? -v : v;
+  return v == 0.0 || (a >= kMinSpeedComponent && a <= kMaxSpeedComponent);
+}
+
+// Throws std::invalid_argument for a state the engine cannot run: a box size that is not
+// finite and positive, a position that is not finite, or a velocity component that
+// supported_speed_component() refuses (the message names the first such particle).
+// Simulation and ElasticGas check what they are built from with it.
+void require_supported(const ParticleState& state);
+
 inline double packing_fraction(std::size_t particles, double box_size) {
   return static_cast<double>(particles) * 3.14159265358979323846 / (4.0 * box_size * box_size);
 }

@@ -126,6 +126,7 @@ struct SimulationOptions {
 class Simulation {
  public:
   // The state is taken by value (move it in): it is freed before the initial prediction.
+  // Throws std::invalid_argument for a state that require_supported() refuses.
   Simulation(ParticleState initial, CollisionRule rule, SimulationOptions options = {});
   ~Simulation();
   Simulation(const Simulation&) = delete;

@@ -429,6 +429,22 @@ std::vector<std::string> fixed_output_paths(const SimulateOptions& o) {
   return paths;
 }
 
+// A run killed before its outputs went into place leaves them as NAME.tmp.PID (StagedFiles):
+// said once, so that a later run into the same folder does not leave them unexplained. They
+// are the user's to rename or remove; no run touches them.
+void warn_of_leftover_temporaries(const std::string& out) {
+  std::vector<std::string> left = leftover_temporaries(out);
+  const std::vector<std::string> below = leftover_temporaries(out + "/snapshots");
+  left.insert(left.end(), below.begin(), below.end());
+  if (left.empty()) return;
+  std::fprintf(stderr,
+               "fractal-ed: warning: %s holds %zu file%s that a killed run wrote but never put in place (such as %s); "
+               "this run leaves %s as %s\n",
+               escape_control_bytes(out).c_str(), left.size(), left.size() == 1 ? "" : "s",
+               escape_control_bytes(left.front()).c_str(), left.size() == 1 ? "it" : "them",
+               left.size() == 1 ? "it is" : "they are");
+}
+
 // Every path a run writes, checked before it starts: one that cannot take a file (a missing
 // directory, a directory in a file's place) would otherwise stop the run at its end.
 // --out is made first, so that a checkpoint may lie in it (a refused run removes the folder
@@ -439,6 +455,7 @@ std::vector<std::string> fixed_output_paths(const SimulateOptions& o) {
 void check_outputs(const SimulateOptions& o, bool check_checkpoint) {
   if (!o.snapshots_at_clusters.empty() || !o.snapshots_at_times.empty()) check_directory_path(o.out + "/snapshots");
   ensure_output_directory(o.out);
+  warn_of_leftover_temporaries(o.out);
   if (check_checkpoint && !o.checkpoint.empty()) check_writable("--checkpoint", o.checkpoint);
   for (const std::string& path : fixed_output_paths(o)) check_writable("--out", path);
 }
@@ -495,7 +512,10 @@ int finish_run(const SimulateOptions& o, SceneRun& r, double seconds) {
   }
   write_outputs(o, r, seconds);
   o.outputs->commit();
-  if (!checkpoint_error.empty()) throw InputError(checkpoint_error + " (the outputs are written)");
+  if (!checkpoint_error.empty()) {
+    throw InputError(checkpoint_error + (r.stop == StopReason::interrupted ? " (the run was interrupted; its outputs are written)"
+                                                                           : " (the outputs are written)"));
+  }
   return r.stop == StopReason::interrupted ? kInterruptedWithOutputs : 0;
 }
 
