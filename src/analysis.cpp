@@ -551,6 +551,7 @@ MassRadiusResult mass_radius_dimension(std::span<const ClusterShape> shapes, std
     if (s.size >= min_size && s.size <= max_size && !s.wraps_around && s.radius_of_gyration > 0.0) {
       rg.push_back(s.radius_of_gyration);
       size.push_back(static_cast<double>(s.size));
+      r.largest_used = std::max(r.largest_used, s.size);
     }
   }
   r.clusters = rg.size();

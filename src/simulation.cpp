@@ -872,6 +872,11 @@ struct Simulation::Engine {
   }
 
   void record_sample(double t) {
+    // The running kinetic energy loses about an ulp of the initial energy at each merge, which
+    // the last samples of a run would show as noise (a run to one cluster ended at
+    // -3.3e-16 a particle, where the sum over its clusters gives about 1e-34). Once few clusters
+    // are left it is summed again from them: O(N) at each of the last samples only.
+    if (live <= kExactKineticClusters) kinetic = kinetic_energy();
     series.push_back({.time = t,
                       .clusters = static_cast<std::uint32_t>(live),
                       .mean_cluster_size = static_cast<double>(n) / static_cast<double>(live),
@@ -1147,6 +1152,7 @@ struct Simulation::Engine {
   int sample_index = 0;
   bool stop_sample = false;  // the last sample marks where a phase stopped early
   double kinetic = 0.0;
+  static constexpr std::size_t kExactKineticClusters = 64;  // record_sample()
 
   Vec2 initial_momentum = Vec2::Zero();
   double momentum_scale = 0.0;

@@ -407,6 +407,19 @@ TEST(MassRadius, ClusterShapesAndTheFit) {
   // Rg of level l tends to c 3^l only as l grows: the exact log 5 / log 3 within 0.03.
   EXPECT_NEAR(mr.dimension, std::log(5.0) / std::log(3.0), 0.03);
   EXPECT_EQ(mass_radius_dimension(shapes, 100, 1000).clusters, 2u);  // 125 and 625
+  EXPECT_EQ(mr.largest_used, 3125u);
+  EXPECT_EQ(mass_radius_dimension(shapes, 100, 1000).largest_used, 625u);
+}
+
+// largest_used is the largest cluster fitted: not one that wraps around the box, which the fit
+// leaves out (the span of sizes a caller reports and tests is that of the fitted clusters).
+TEST(MassRadius, LargestUsedLeavesOutWhatTheFitLeavesOut) {
+  std::vector<ClusterShape> shapes = {{0, 60, 17.0, true}, {1, 10, 2.9, false}, {2, 12, 3.3, false},
+                                      {3, 14, 4.0, false}, {4, 3, 0.0, false}};
+  const auto mr = mass_radius_dimension(shapes, 10, UINT32_MAX);
+  EXPECT_EQ(mr.clusters, 3u);
+  EXPECT_EQ(mr.largest_used, 14u);
+  EXPECT_EQ(mass_radius_dimension(shapes, 20, UINT32_MAX).largest_used, 0u);
 }
 
 // A cluster whose unwrapped positions are handed in gets the shape it would have got.

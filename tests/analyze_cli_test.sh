@@ -30,11 +30,37 @@ assert fd["periodic"]["distances"] == "periodic"
 assert len(fd["fit_range"]) == 2 and fd["fit_points"] == len(fd["radii"]) - 2
 assert 0.5 < a["mean_cluster_size"]["z"] < 1.5 and 0.5 < a["kinetic_energy"]["delta"] < 2.5
 assert a["cluster_mass_radius"]["d_f"] is None  # one cluster left: nothing to fit
+assert fd["too_small"] is False and fd["centres_used"] == 8
+PY
+# A cluster under 100 particles is flagged too small (its numbers kept), and K above its size
+# uses each particle once: centres_used says how many.
+"$bin" simulate --particles 4000 --packing-fraction 0.01 --seed 7 --max-events 3000 --quiet --out "$work/small" \
+  > /dev/null 2>&1
+"$bin" analyze "$work/small" --centres 50 > /dev/null
+python3 - "$work/small/analysis.json" <<'PY' && pass "a small cluster is flagged too_small" || fail "too_small flag"
+import json, sys
+fd = json.load(open(sys.argv[1]))["fractal_dimension"]
+assert fd["cluster_size"] < 50 and fd["too_small"] is True, fd
+assert fd["centres"] == 50 and fd["centres_used"] == fd["cluster_size"] == len(fd["centre_indices"]), fd
 PY
 cp "$work/run/analysis.json" "$work/first.json"
 "$bin" analyze "$work/run" --centres 8 --seed 3 > /dev/null
 cmp -s "$work/run/analysis.json" "$work/first.json" && pass "analysis.json repeats byte for byte" ||
   fail "analysis.json differs between runs"
+# final.csv as other tools write it: a UTF-8 byte order mark, quoted header names, '+' signs.
+cp -r "$work/run" "$work/bom"
+python3 - "$work/bom/final.csv" <<'PY'
+import sys
+path = sys.argv[1]
+lines = open(path).read().splitlines()
+header = ",".join('"%s"' % name for name in lines[0].split(","))
+rows = [",".join(("+" + f if i in (1, 2) and not f.startswith("-") else f) for i, f in enumerate(l.split(","))) for l in lines[1:]]
+open(path, "w", encoding="utf-8-sig").write("\r\n".join([header] + rows) + "\r\n")
+PY
+"$bin" analyze "$work/bom" --centres 8 --seed 3 > /dev/null 2> "$work/bom.err" &&
+  cmp -s "$work/bom/analysis.json" "$work/first.json" && pass "final.csv with BOM, quoted header and '+' reads the same" ||
+  fail "final.csv with BOM/quotes/plus: $(cat "$work/bom.err")"
+
 
 # An output it cannot write is found before it writes the other: the earlier pair stays.
 cp -r "$work/run" "$work/blocked" && rm "$work/blocked/analysis.json" && mkdir "$work/blocked/analysis.json"

@@ -237,6 +237,21 @@ TEST(TimeSeries, WeightAverageIsAtLeastTheNumberAverageAndEndsAtN) {
   EXPECT_TRUE(strictly_above);  // unequal sizes along the way
 }
 
+// The kinetic energy a run subtracts merge by merge drifts by rounding, which the last samples
+// (little energy left) showed as noise: -3.3e-16 a particle at the end of a run to one
+// cluster, where the clusters' sum is about 1e-34. Those samples are the clusters' sum now.
+TEST(TimeSeries, KineticEnergyOfTheLastSamplesIsTheClustersSum) {
+  for (const std::uint64_t seed : {1, 2, 3, 4}) {
+    Simulation sim(random_scene(3000, 0.1, seed), CollisionRule::sticking);
+    ASSERT_EQ(sim.aggregate(), StopReason::done);
+    const auto& series = sim.time_series();
+    const double exact = sim.kinetic_energy() / 3000.0;
+    EXPECT_LT(exact, 1e-28) << "seed " << seed;  // the centre of mass is at rest
+    EXPECT_NEAR(series.back().kinetic_energy_per_particle, exact, 1e-30) << "seed " << seed;
+    for (const TimeSample& sample : series) EXPECT_GE(sample.kinetic_energy_per_particle, 0.0) << "seed " << seed;
+  }
+}
+
 TEST(TimeSeries, WeightAverageIsThatOfTheClustersPresent) {
   const ParticleState start = random_scene(800, 0.02, 6);
   for (const double stop : {20.0, 200.0, 2000.0}) {

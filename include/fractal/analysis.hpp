@@ -169,6 +169,7 @@ struct MassRadiusResult {
   std::uint32_t min_size = 0;
   std::uint32_t max_size = 0;
   std::size_t clusters = 0;  // clusters used
+  std::uint32_t largest_used = 0;  // the size of the largest of them (0 for none)
 };
 
 // Fits size ∝ Rg^d_f over the clusters with min_size <= size <= max_size that do not wrap

@@ -61,6 +61,7 @@ CsvColumns read_csv(const std::string& path, const std::vector<std::string>& nam
   std::vector<std::size_t> index_of(names.size(), SIZE_MAX);
   std::vector<std::string_view> fields;
   bool header_seen = false;
+  if (text.starts_with("\xEF\xBB\xBF")) pos = 3;  // a UTF-8 byte order mark, as --initial reads
   while (pos < text.size()) {
     std::size_t end = text.find('\n', pos);
     if (end == std::string::npos) end = text.size();
@@ -79,6 +80,9 @@ CsvColumns read_csv(const std::string& path, const std::vector<std::string>& nam
     if (!header_seen) {
       header_seen = true;
       width = fields.size();
+      for (std::string_view& name : fields) {  // "x" as R's write.csv and Python's csv quote names
+        if (name.size() >= 2 && name.front() == '"' && name.back() == '"') name = name.substr(1, name.size() - 2);
+      }
       for (std::size_t k = 0; k < names.size(); ++k) {
         for (std::size_t f = 0; f < fields.size(); ++f) {
           if (fields[f] == names[k]) index_of[k] = f;
@@ -91,11 +95,11 @@ CsvColumns read_csv(const std::string& path, const std::vector<std::string>& nam
       throw InputError(where + "expected " + std::to_string(width) + " fields, found " + std::to_string(fields.size()));
     }
     for (std::size_t k = 0; k < names.size(); ++k) {
-      const std::string_view field = fields[index_of[k]];
+      const std::string_view field = without_plus_sign(fields[index_of[k]]);
       double value = 0.0;
       const auto [ptr, ec] = std::from_chars(field.data(), field.data() + field.size(), value);
       if (ec != std::errc() || ptr != field.data() + field.size() || field.empty()) {
-        throw InputError(where + "column '" + names[k] + "': '" + std::string(field) + "' is not a number");
+        throw InputError(where + "column '" + names[k] + "': '" + escape_control_bytes(field.substr(0, 40)) + (field.size() > 40 ? "...' is not a number" : "' is not a number"));
       }
       if (!std::isfinite(value)) throw InputError(where + "column '" + names[k] + "' is not finite");
       out.column[k].push_back(value);
@@ -256,7 +260,7 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
 
   std::string mass_radius_text =
       obs.mass_radius_ok ? "Mass-radius over " + std::to_string(mr.clusters) + " clusters of " +
-                           std::to_string(mr.min_size) + "-" + std::to_string(obs.largest_size) +
+                           std::to_string(mr.min_size) + "-" + std::to_string(mr.largest_used) +
                            " particles: d_f = " + plus_minus(mr.dimension, mr.error) + ". "
                      : "Mass-radius over clusters: too few clusters left in final.csv. ";
   std::string series_text = tf.mean_cluster_size.valid()

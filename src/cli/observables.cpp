@@ -39,7 +39,6 @@ ordered_json dimension_json(const FractalDimensionResult& r) {
 
 struct MassRadius {
   MassRadiusResult fit;
-  std::uint32_t largest_size = 0;
   bool ok = false;
   ordered_json json;
 };
@@ -50,15 +49,17 @@ MassRadius mass_radius(const Configuration& c, std::uint32_t largest = UINT32_MA
                        const UnwrappedCluster& unwrapped = {}) {
   MassRadius m;
   const std::vector<ClusterShape> shapes = cluster_shapes(c.position, c.cluster_of, c.box_size, largest, unwrapped);
-  for (const ClusterShape& s : shapes) m.largest_size = std::max(m.largest_size, s.size);
-  m.fit = mass_radius_dimension(shapes, kMinMassRadiusSize, m.largest_size);
-  m.ok = m.fit.clusters >= kMinMassRadiusClusters && m.fit.fit.valid() && m.largest_size >= 4 * kMinMassRadiusSize;
+  // The span of sizes is that of the clusters fitted: not of one that closes around the box,
+  // which is left out (a box-closing chain of 60 beside chains of 10-14 was once reported as
+  // a fit over 10-60).
+  m.fit = mass_radius_dimension(shapes, kMinMassRadiusSize, UINT32_MAX);
+  m.ok = m.fit.clusters >= kMinMassRadiusClusters && m.fit.fit.valid() && m.fit.largest_used >= 4 * kMinMassRadiusSize;
   if (m.ok) {
     m.json = {{"d_f", m.fit.dimension},
               {"error", m.fit.error},
               {"clusters", m.fit.clusters},
               {"min_size", m.fit.min_size},
-              {"max_size", m.fit.max_size},
+              {"max_size", m.fit.largest_used},
               {"fit_range_radius_of_gyration", {m.fit.fit.x_min, m.fit.fit.x_max}},
               {"rule", "size = A Rg^d_f by least squares in log-log over every cluster of at least 10 "
                        "particles; Rg of the particle centres, unwrapped"}};
@@ -98,18 +99,19 @@ Observables measure_observables(const Configuration& c, const SeriesColumns& ser
 
   MassRadius m = o.largest.empty() ? mass_radius(c) : mass_radius(c, c.cluster_of[o.largest.front()], unwrapped);
   o.mass_radius = m.fit;
-  o.largest_size = m.largest_size;
   o.mass_radius_ok = m.ok;
 
   o.series = fit_time_series(series.time, series.clusters, series.mean_cluster_size, series.kinetic_energy, o.rule);
 
   ordered_json fractal = {
       {"method", "particles within radius r of K distinct random particles of the largest cluster; r log-spaced "
-                 "from 2 to the radius of gyration; least squares of log mean N(r) on log r leaving out the two "
+                 "from 2 to the larger of 4 and the radius of gyration (at most L/2 with periodic distances); least squares of log mean N(r) on log r leaving out the two "
                  "largest radii; error = spread of the per-centre slopes / sqrt(K), fit_error = regression error"},
       {"cluster", o.largest.empty() ? 0u : c.cluster_of[o.largest.front()]},
       {"cluster_size", o.largest.size()},
+      {"too_small", o.largest.size() < kMinFractalDimensionSize},
       {"centres", centres},
+      {"centres_used", o.fractal.all.centres.size()},
       {"seed", seed},
       {"radius_of_gyration", o.fractal.radius_of_gyration},
       {"max_radius", o.fractal.max_radius},

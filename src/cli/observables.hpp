@@ -34,7 +34,6 @@ struct Observables {
   FractalDimensionResult fractal;             // unwrapped distances (the cluster itself)
   FractalDimensionResult fractal_periodic;    // minimum-image distances (cluster and images)
   MassRadiusResult mass_radius;               // over the clusters of the configuration
-  std::uint32_t largest_size = 0;
   bool mass_radius_ok = false;                // enough clusters for a fit
   ScalingRangeRule rule;
   TimeSeriesFits series;
@@ -42,6 +41,11 @@ struct Observables {
   // kinetic_energy: the keys of analysis.json, in its order.
   nlohmann::ordered_json json;
 };
+
+// Below this many particles a cluster spans too little of a decade in r for its fractal
+// dimension to mean anything: the numbers are still given, flagged "too_small" in the JSON
+// (and simulate's banner says so instead of quoting them).
+inline constexpr std::size_t kMinFractalDimensionSize = 100;
 
 // `fractal-ed analyze`'s --centres and --seed defaults, which simulate uses for its summary.
 inline constexpr std::uint32_t kDefaultCentres = 10;

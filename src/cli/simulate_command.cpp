@@ -393,10 +393,9 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
   };
   write_output(o, dir + "summary.json", [&](std::ostream& out) { out << summary.dump(2) << '\n'; });
 
-  // Below ~100 particles a cluster spans too little of a decade in r for a dimension to mean
-  // anything (summary.json still has the numbers).
+  // (summary.json still has the numbers of a cluster too small for them, flagged too_small.)
   char dimension_buffer[64];
-  if (measured.largest.size() >= 100 && measured.fractal.all.fit.valid()) {
+  if (measured.largest.size() >= kMinFractalDimensionSize && measured.fractal.all.fit.valid()) {
     std::snprintf(dimension_buffer, sizeof dimension_buffer, "d_f = %.3f ± %.3f", measured.fractal.all.dimension,
                   measured.fractal.all.error);
   } else {
