@@ -4,7 +4,7 @@ bench/scaling.py prints (one or more files, one series each), with the growth ex
 series, an N^1.15 guide (issue 3's target) from each series' first point, and N log N and N^2
 guides; a single series also shows its two phases.
 Usage: bench/plot_scaling.py TABLE.md [TABLE.md ...] --out scaling.png"""
-import argparse, math, re
+import argparse, math, os, re, sys
 
 import matplotlib
 matplotlib.use("Agg")
@@ -15,7 +15,10 @@ def rows_of(path):
     nu = None
     rows = []
     whole = 3  # the column plotted as the run's time: "process s" (the whole process) when present
+    machine = None
     for line in open(path):
+        if line.startswith("Machine:") and machine is None:
+            machine = line.split(":", 1)[1].strip()
         m = re.search(r"--packing-fraction ([0-9.]+)", line)
         if m and nu is None:
             nu = float(m.group(1))
@@ -24,17 +27,27 @@ def rows_of(path):
             whole = cells.index("process s")
         if len(cells) > whole and cells[0].isdigit():
             rows.append((int(cells[0]), float(cells[1]), float(cells[2]), float(cells[whole])))
-    return nu, rows
+    return nu, rows, machine
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("tables", nargs="+")
-    p.add_argument("--out", default="bench/scaling.png")
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("tables", nargs="+", help="Markdown files holding a table that bench/scaling.py printed")
+    p.add_argument("--out", required=True, help="the PNG to write (drawn beside it, then renamed over it)")
     a = p.parse_args()
+    tables = []
+    for path in a.tables:
+        try:
+            table = rows_of(path)
+        except (OSError, UnicodeDecodeError) as e:
+            p.error("%s: %s" % (path, getattr(e, "strerror", None) or e))
+        except ValueError:
+            p.error("%s: a row of the table that is not numbers" % path)
+        if not table[1]:
+            p.error("%s: no table of bench/scaling.py in it (rows starting with N)" % path)
+        tables.append(table)
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    tables = [t for t in (rows_of(path) for path in a.tables) if t[1]]
-    for k, (nu, rows) in enumerate(tables):
+    for k, (nu, rows, _) in enumerate(tables):
         n = [r[0] for r in rows]
         n0, t0 = rows[0][0], rows[0][3]
         # Growth exponent of the whole run between the first and last sizes.
@@ -53,11 +66,22 @@ def main():
             ax.loglog(n, [t0 * (x / n0) ** 2 for x in n], "k-.", alpha=0.4, label="∝ N²")
     ax.set_xlabel("particles N")
     ax.set_ylabel("wall time [s]")
-    ax.set_title("fractal-ed simulate, whole run (2-core machine)")
+    machines = {m for _, _, m in tables if m}
+    ax.set_title("fractal-ed simulate, whole run" + (" (%s)" % machines.pop()[:60] if len(machines) == 1 else ""),
+                 fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(a.out, dpi=120)
+    temporary = "%s.tmp.%d" % (a.out, os.getpid())
+    try:
+        fig.savefig(temporary, dpi=120, format="png")
+        os.replace(temporary, a.out)
+    except OSError as e:
+        print("plot_scaling.py: error: cannot write %s: %s" % (a.out, e.strerror), file=sys.stderr)
+        sys.exit(2)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
 
 
 if __name__ == "__main__":

@@ -49,3 +49,6 @@ add_test(NAME cli_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_
 set_tests_properties(cli_test PROPERTIES LABELS cli)
 add_test(NAME analyze_cli_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/analyze_cli_test.sh $<TARGET_FILE:fractal-ed>)
 set_tests_properties(analyze_cli_test PROPERTIES LABELS cli)
+# The Python tools (paper-figures, plot-speedup) at a tiny size, as a user runs them.
+add_test(NAME tools_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools_test.sh $<TARGET_FILE:fractal-ed>)
+set_tests_properties(tools_test PROPERTIES LABELS cli)

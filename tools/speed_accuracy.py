@@ -58,6 +58,19 @@ def _write_csv(path, header, rows):
     os.replace(path + ".tmp", path)
 
 
+def save_figure(fig, path, dpi):
+    """Saves fig as PNG beside path and renames it over path, so that an interrupted or failed
+    save (Ctrl-C, a full disk) never leaves a half-written figure; closes fig."""
+    temporary = "%s.tmp.%d" % (path, os.getpid())
+    try:
+        fig.savefig(temporary, dpi=dpi, format="png")
+        os.replace(temporary, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(temporary):
+            os.remove(temporary)
+
+
 def _read_rows(path):
     with open(path) as f:
         return list(csv.DictReader(f))
@@ -286,8 +299,7 @@ def run(out, runner, parallel, particles, seeds, binary, log, timings):
     fig.suptitle("Speed against accuracy: d_f (top) and the disk contact-time solver (bottom)" if samples else
                  "Speed against accuracy of d_f", fontsize=12.5)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
-    fig.savefig(os.path.join(out, "speed_accuracy.png"), dpi=110)
-    plt.close(fig)
+    save_figure(fig, os.path.join(out, "speed_accuracy.png"), 110)
     timings["speed-accuracy solver + figure"] = time.monotonic() - t0
     return results_lines(rows, seeds, samples, costs, report, program is not None)
 

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <string>
 
 #include "fractal/initial_state.hpp"
@@ -30,10 +31,27 @@ struct Row {
   std::string hash;
 };
 
+// tools/plot-speedup: in the source tree this binary was built from, else in the tree the
+// binary lies in now (BUILD/fractal-ed two levels below the root, as the presets put it: a
+// moved or copied tree), else beside the binary. The first of them, when none exists.
+std::string plot_script() {
+  std::vector<std::string> places = {std::string(FRACTAL_SOURCE_DIR) + "/tools/plot-speedup"};
+  std::error_code ec;
+  const std::filesystem::path self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    places.push_back((self.parent_path() / "../../tools/plot-speedup").lexically_normal().string());
+    places.push_back((self.parent_path() / "plot-speedup").string());
+  }
+  for (const std::string& p : places) {
+    if (::access(p.c_str(), X_OK) == 0) return p;
+  }
+  return places.front();
+}
+
 // Runs tools/plot-speedup CSV PNG (its arguments passed as they are, through no shell);
 // returns "" or why it failed: the last line the script printed on stderr, or its status.
 std::string draw_plot(const std::string& csv, const std::string& png) {
-  const std::string script = std::string(FRACTAL_SOURCE_DIR) + "/tools/plot-speedup";
+  const std::string script = plot_script();
   int pipe_ends[2];
   if (::pipe(pipe_ends) != 0) return "cannot make a pipe";
   posix_spawn_file_actions_t actions;
@@ -51,7 +69,7 @@ std::string draw_plot(const std::string& csv, const std::string& png) {
   char buffer[4096];
   for (ssize_t got; (got = ::read(pipe_ends[0], buffer, sizeof buffer)) > 0;) said.append(buffer, static_cast<std::size_t>(got));
   ::close(pipe_ends[0]);
-  if (spawned != 0) return std::string("cannot run it: ") + std::strerror(spawned);
+  if (spawned != 0) return std::string("cannot run ") + script + ": " + std::strerror(spawned);
   int status = 0;
   if (::waitpid(child, &status, 0) < 0) return "lost its process";
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return "";
