@@ -81,6 +81,10 @@ constexpr std::uint64_t kProgressEvery = 4096;
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerParticle = 1000;
+// Nor may time stop: disks in contact everywhere (a square lattice at nu = pi/4) collide at
+// one time without end. This many events in a row at one time end the run as stalled.
+constexpr std::uint64_t kSameTimeEventsBase = 100'000;
+constexpr std::uint64_t kSameTimeEventsPerParticle = 100;
 // "GAS2": SimulationCounters (saved whole) gained dropped_stale_events.
 // "GAS3": the cells depend on the packing fraction (two-slot cells of one spacing from
 // kDenseFraction on), a "GAS2" state's disks name cells of the old layout; and
@@ -1086,18 +1090,23 @@ struct CellGasOf final : ElasticGas::CellGas {
   // crossings since the last collision and the stall limit.
   [[gnu::always_inline]] inline std::optional<StopReason> serial_step(const Entry& e, std::uint32_t hint) {
     const EventKind kind = process(serial, e, hint);
+    same_time = e.time == now ? same_time + 1 : 1;
     now = e.time;
     below_target -= serial.reached;
     serial.reached = 0;
     if (kind == EventKind::collision) since_contact = 0;
+    if (same_time > same_time_limit() && below_target > 0) return StopReason::stalled;
     if (kind != EventKind::crossing) return std::nullopt;
     if (++since_contact % kMotionCheckEvery == 0 && all_velocities_equal()) return StopReason::no_more_events;
     if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) return StopReason::stalled;
     return std::nullopt;
   }
 
+  std::uint64_t same_time_limit() const { return kSameTimeEventsBase + kSameTimeEventsPerParticle * n; }
+
   StopReason run() {
     since_contact = 0;
+    same_time = 0;
     return strips == 1 ? run_serial() : run_strips();
   }
 
@@ -1334,13 +1343,19 @@ struct CellGasOf final : ElasticGas::CellGas {
         const Record& x = lanes[s].records[at[s]++];
         ++events;
         ++round_events;
+        same_time = x.key.time == now ? same_time + 1 : 1;
         now = x.key.time;
         if (x.kind == EventKind::collision) {
           since_contact = 0;
           below_target -= x.reached;
           if (options.log_merges) log.push_back(lanes[s].own_log[log_at[s]++]);
           if (below_target == 0) break;
-        } else if (x.kind == EventKind::crossing) {
+        }
+        if (same_time > same_time_limit()) {  // as serial_step() checks it, before the crossing's checks
+          stop = StopReason::stalled;
+          break;
+        }
+        if (x.kind == EventKind::crossing) {
           ++since_contact;
           if (since_contact % kMotionCheckEvery == 0) {
             check_motion = true;
@@ -1379,7 +1394,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     const std::uint64_t stall = kStallEventsBase + kStallEventsPerParticle * n;
     if (reached >= below_target || counters.events + kept > options.max_events || crossings >= kMotionCheckEvery ||
         (since_contact + crossings) / kMotionCheckEvery != since_contact / kMotionCheckEvery ||
-        since_contact + crossings > stall) {
+        since_contact + crossings > stall || same_time + kept > same_time_limit()) {
       return false;
     }
     // The serial order's last event and last collision: the latest of the lanes' last ones.
@@ -1404,7 +1419,19 @@ struct CellGasOf final : ElasticGas::CellGas {
         }
       }
     }
-    if (last != nullptr) now = last->key.time;
+    if (last != nullptr) {
+      // Events in a row at the last one's time: all kept ones if time did not move, else
+      // those at its time (the last in their lanes: each lane's records are in key order).
+      if (last->key.time == now) {
+        same_time += kept;
+      } else {
+        same_time = 0;
+        for (const Lane& w : lanes) {
+          for (auto r = w.records.rbegin(); r != w.records.rend() && r->key.time == last->key.time; ++r) ++same_time;
+        }
+      }
+      now = last->key.time;
+    }
     if (options.log_merges) merge_logs();
     below_target -= reached;
     round_events += kept;
@@ -1630,6 +1657,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::mutex lane_error_mutex;
   std::exception_ptr lane_error;
   std::uint64_t since_contact = 0;
+  std::uint64_t same_time = 0;  // events in a row at the time `now` (as since_contact, from run())
   std::uint64_t rounds = 0, undone_rounds = 0, round_events = 0, undone_events = 0;
   ElasticGas::StripRuns strip_runs() const override { return {strips, rounds, undone_rounds, round_events, undone_events}; }
   std::uint64_t crossings_since_collision() const override { return since_contact; }
@@ -1668,6 +1696,9 @@ std::unique_ptr<ElasticGas::CellGas> load_cell_gas(ArchiveReader& in, Simulation
   const auto particles = in.value<std::uint64_t>();
   const std::int64_t cells = cells_per_axis_for(box, particles);
   if (cells == 0 || particles > UINT32_MAX - 1) throw ArchiveError("elastic gas: box and particle count do not fit a cell list");
+  // Every particle takes dozens of bytes: a count the bytes cannot hold is refused before
+  // anything is sized by it (a flipped byte asked for 68 GB).
+  if (particles > in.bytes_left()) throw ArchiveError("truncated (fewer bytes than particles)");
   if (is_dense(box, particles)) return CellGasOf<2>::load(in, std::move(options), box, particles, cells);
   return CellGasOf<5>::load(in, std::move(options), box, particles, cells);
 }
@@ -1677,8 +1708,10 @@ std::unique_ptr<ElasticGas::CellGas> load_cell_gas(ArchiveReader& in, Simulation
 // --- the public face ---------------------------------------------------------------------
 
 ElasticGas::ElasticGas(ParticleState initial, SimulationOptions options) {
+  if (initial.size() == 0) throw std::invalid_argument("an elastic gas needs at least one particle");
   if (initial.size() >= UINT32_MAX) throw std::invalid_argument("ElasticGas: too many particles");
   require_supported(initial);
+  require_supported(options);
   const std::int64_t cells = cells_per_axis_for(initial.box_size, initial.size());
   if (cells == 0) {
     general_ = std::make_unique<Simulation>(std::move(initial), CollisionRule::elastic, std::move(options));

@@ -59,6 +59,10 @@ Sizing sizing_for(std::size_t particles, double box) {
 // each refresh moves a cluster by a cell or two.
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerCluster = 1000;
+// The elastic rule also stalls when time stops: disks in contact everywhere (a square lattice
+// at nu = pi/4) collide at one time without end. This many events in a row at one time end it.
+constexpr std::uint64_t kSameTimeEventsBase = 100'000;
+constexpr std::uint64_t kSameTimeEventsPerCluster = 100;
 constexpr std::uint64_t kProgressEvery = 4096;
 // Re-predictions with less estimated work (candidates x log2 of the cluster size) than this
 // stay serial; see bench/RESULTS.md for the measurement behind it.
@@ -975,6 +979,7 @@ struct Simulation::Engine {
 
   StopReason run(bool (Engine::*finished)() const, const char* phase) {
     std::uint64_t since_contact = 0;
+    std::uint64_t same_time = 0;  // events in a row at the time `now` (not stale ones)
     std::uint64_t validated_at = counters.events;
     while (!(this->*finished)()) {
       if (options.validate_every != 0 && counters.events - validated_at >= options.validate_every) {
@@ -1006,6 +1011,7 @@ struct Simulation::Engine {
         continue;
       }
       if (rule == CollisionRule::sticking) sample_until(e.time);
+      same_time = e.time == now ? same_time + 1 : 1;
       now = e.time;
       if (e.kind == EventKind::refresh) {
         ++counters.refreshes;
@@ -1020,6 +1026,9 @@ struct Simulation::Engine {
       since_contact = 0;
       if (rule == CollisionRule::elastic) {
         collide_elastically(e);
+        if (same_time > kSameTimeEventsBase + kSameTimeEventsPerCluster * live && !(this->*finished)()) {
+          return StopReason::stalled;
+        }
       } else {
         merge(e);
         if (live <= cluster_threshold) take_cluster_snapshots();
@@ -1243,10 +1252,24 @@ void Simulation::Engine::validate() const {
   }
 }
 
+void require_supported(const SimulationOptions& options) {
+  const auto refuse = [](const std::string& what) { throw std::invalid_argument("unsupported simulation options: " + what); };
+  if (!(std::isfinite(options.first_sample_time) && options.first_sample_time > 0.0))
+    refuse("first_sample_time must be finite and positive");
+  if (options.samples_per_decade < 1 || options.samples_per_decade > kMaxSamplesPerDecade)
+    refuse("samples_per_decade must be from 1 to " + std::to_string(kMaxSamplesPerDecade));
+  if (!(options.near_list_skin >= 0.0 && options.near_list_skin <= kMaxNearListSkin))
+    refuse("near_list_skin must be from 0 to " + std::to_string(static_cast<int>(kMaxNearListSkin)) + " diameters");
+  for (const double t : options.snapshot_times) {
+    if (std::isnan(t)) refuse("a snapshot time is NaN");
+  }
+}
+
 Simulation::Simulation(ParticleState initial, CollisionRule rule, SimulationOptions options) {
   if (initial.size() == 0) throw std::invalid_argument("a simulation needs at least one particle");
   if (initial.size() >= kNull) throw std::invalid_argument("too many particles");
   require_supported(initial);
+  require_supported(options);
   engine_ = std::make_unique<Engine>(initial, rule, std::move(options));
   // Freed before the initial prediction, which is where a dense start's memory peaks: with
   // the state beside it, an N = 10^6, nu = 0.78 run peaked 32 MB higher.
@@ -1319,7 +1342,10 @@ std::uint32_t Simulation::largest_cluster() const {
   return best;
 }
 
-std::uint32_t Simulation::cluster_size(std::uint32_t cluster) const { return engine_->motion.at(cluster).size; }
+std::uint32_t Simulation::cluster_size(std::uint32_t cluster) const {
+  if (cluster >= engine_->n) throw std::invalid_argument("no such cluster");
+  return engine_->motion[cluster].size;
+}
 
 void Simulation::repredict_cluster(std::uint32_t cluster) {
   Engine& e = *engine_;
@@ -1387,6 +1413,11 @@ std::unique_ptr<Simulation> Simulation::load(std::string_view bytes, SimulationO
   std::unique_ptr<Simulation> sim(new Simulation());
   sim->engine_ = std::make_unique<Engine>(static_cast<std::size_t>(n), box, rule, std::move(options), Engine::Unpredicted{});
   sim->engine_->load(in);
+  try {
+    require_supported(sim->engine_->options);  // its sampling options come from the bytes
+  } catch (const std::invalid_argument& e) {
+    throw ArchiveError(e.what());
+  }
   return sim;
 }
 

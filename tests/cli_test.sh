@@ -219,6 +219,15 @@ status=$?
 [ "$status" -eq 2 ] && grep -q "error: .*run.ckpt: .*(the outputs are written)" "$work/ckfull.err" &&
   [ "$(grep -c error "$work/ckfull.err")" -eq 1 ] && [ -s "$work/ckfull/summary.json" ] && [ -s "$work/ckfull/final.csv" ] &&
   pass "a checkpoint that cannot be written costs no output" || fail "checkpoint failure at the stop: $(cat "$work/ckfull.err")"
+# The square lattice at nu = pi/4 exactly touches everywhere: its thermalization stalls (it
+# collided at t = 0 forever) with a warning, and the aggregation follows.
+timeout 120 "$bin" simulate --particles 400 --packing-fraction 0.7853981633974483 --quiet --out "$work/pi4" \
+  > /dev/null 2> "$work/pi4.err"
+status=$?
+[ "$status" -eq 0 ] && grep -q "warning: thermalization ended early (stalled)" "$work/pi4.err" &&
+  grep -q '"clusters": 1,' "$work/pi4/summary.json" && pass "a lattice in contact stalls, then aggregates" ||
+  fail "lattice in contact: status $status, $(cat "$work/pi4.err")"
+
 # Whether a run into folder $1 has begun its aggregation: its initial.csv is being written
 # (staged beside its name until the run ends) or in place.
 aggregating() { compgen -G "$1/initial.csv.tmp.*" > /dev/null || [ -s "$1/initial.csv" ]; }

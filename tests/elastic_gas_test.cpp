@@ -286,6 +286,16 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
   EXPECT_THROW(ElasticGas::load(saved.substr(0, saved.size() / 2), {}), ArchiveError);
   EXPECT_THROW(ElasticGas::load(saved + "x", {}), ArchiveError);
   EXPECT_THROW(ElasticGas::load("nonsense", {}), ArchiveError);
+  // A particle count the bytes cannot hold is refused before anything is sized by it (a
+  // flipped byte once asked for 68 GB). The count follows the format tag and the box.
+  std::string many = saved;
+  many[4 + 8 + 3] = '\x7f';  // 200 -> about 5.5e8 particles
+  try {
+    ElasticGas::load(many, {});
+    ADD_FAILURE() << "a count beyond the bytes was loaded";
+  } catch (const ArchiveError& e) {
+    EXPECT_NE(std::string(e.what()).find("fewer bytes than particles"), std::string::npos) << e.what();
+  }
   // A state of the format before the cells depended on the packing fraction ("GAS2").
   std::string earlier = saved;
   earlier[0] = '2';  // the tag's low byte: 0x47415333 -> 0x47415332
@@ -339,6 +349,39 @@ TEST(ElasticGas, ExactlySimultaneousCollisionsAreAllApplied) {
   const ParticleState after = gas.state();
   EXPECT_EQ(after.velocity[0], Vec2(-0.5, 0.0));
   EXPECT_EQ(after.velocity[1], Vec2(0.5, 0.0));
+}
+
+// Disks in contact everywhere (the square lattice at nu = pi/4, spacing 1) collide at t = 0
+// without end: time never moves, so neither the collision target nor the crossing stall ends
+// the run. It stalls after kSameTimeEventsBase + 100 N events at one time, at the same event
+// in one strip or several, and on the general engine (which ran forever too).
+TEST(ElasticGas, DisksInContactEverywhereStallInsteadOfCollidingForever) {
+  ParticleState s = make_lattice(400, box_size_for(400, kSquareLatticeLimit), Lattice::square);
+  assign_random_velocities(s, 3);
+  std::uint64_t serial_events = 0;
+  std::string serial_state;
+  for (const std::uint32_t strips : {1u, 2u}) {
+    SimulationOptions options;
+    options.gas_strips = strips;
+    ElasticGas gas(s, options);
+    ASSERT_TRUE(gas.uses_cell_list());
+    EXPECT_EQ(gas.strip_runs().strips, strips);
+    EXPECT_EQ(gas.thermalize(5), StopReason::stalled) << strips << " strips";
+    EXPECT_EQ(gas.time(), 0.0);
+    EXPECT_EQ(gas.counters().events, 100'000u + 100u * 400u + 1u) << strips << " strips";
+    const ParticleState after = gas.state();
+    const std::string bytes(reinterpret_cast<const char*>(after.velocity.data()), after.velocity.size() * sizeof(Vec2));
+    if (strips == 1) {
+      serial_events = gas.counters().events;
+      serial_state = bytes;
+    } else {
+      EXPECT_EQ(gas.counters().events, serial_events);
+      EXPECT_EQ(bytes, serial_state) << "the strips stalled elsewhere than the serial gas";
+    }
+  }
+  Simulation general(s, CollisionRule::elastic);
+  EXPECT_EQ(general.thermalize(5), StopReason::stalled);
+  EXPECT_EQ(general.time(), 0.0);
 }
 
 // A campaign of random gases (tests/campaign.hpp): 60 to 400 disks at packing fractions from

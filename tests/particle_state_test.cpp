@@ -25,7 +25,9 @@ ParticleState two_disks(Vec2 v0, Vec2 v1) {
   return s;
 }
 
-std::string refusal(const ParticleState& s) {
+// What require_supported() says of a state or of options ("" when it accepts them).
+template <class Checked>
+std::string refusal(const Checked& s) {
   try {
     require_supported(s);
   } catch (const std::invalid_argument& e) {
@@ -61,6 +63,68 @@ TEST(RequireSupported, NamesTheFirstParticleItRefusesAndWhy) {
   s = two_disks({0.5, 0.0}, {0.0, 0.0});
   s.velocity.pop_back();
   EXPECT_NE(refusal(s).find("differ in number"), std::string::npos);
+  // A box below a disk's diameter holds one particle at most (two hung in their images).
+  s = two_disks({0.5, 0.0}, {0.0, 0.0});
+  s.box_size = 0.9;
+  s.position = {{0.1, 0.1}, {0.5, 0.5}};
+  EXPECT_NE(refusal(s).find("smaller than a disk"), std::string::npos);
+  s.position.pop_back();
+  s.velocity.pop_back();
+  EXPECT_EQ(refusal(s), "");
+}
+
+// Options that sized no work sensibly: a sampling that never advanced (the time series grew
+// without end), near lists over whole clusters, a NaN among the snapshot times (sorted).
+TEST(RequireSupported, OptionsThatWouldHangOrExplodeAreRefused) {
+  EXPECT_EQ(refusal(SimulationOptions{}), "");
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  SimulationOptions o;
+  for (const double t : {0.0, -1.0, nan, std::numeric_limits<double>::infinity()}) {
+    o = {};
+    o.first_sample_time = t;
+    EXPECT_NE(refusal(o).find("first_sample_time"), std::string::npos) << t;
+  }
+  for (const int k : {0, -3, kMaxSamplesPerDecade + 1}) {
+    o = {};
+    o.samples_per_decade = k;
+    EXPECT_NE(refusal(o).find("samples_per_decade"), std::string::npos) << k;
+  }
+  o = {};
+  o.samples_per_decade = kMaxSamplesPerDecade;
+  EXPECT_EQ(refusal(o), "");
+  for (const double skin : {-1.0, nan, 1e3}) {
+    o = {};
+    o.near_list_skin = skin;
+    EXPECT_NE(refusal(o).find("near_list_skin"), std::string::npos) << skin;
+  }
+  o = {};
+  o.snapshot_times = {1.0, nan};
+  EXPECT_NE(refusal(o).find("NaN"), std::string::npos);
+  o = {};
+  o.samples_per_decade = -3;
+  EXPECT_THROW(Simulation(two_disks({0.5, 0.0}, {0.0, 0.0}), CollisionRule::sticking, o), std::invalid_argument);
+  ParticleState gas = make_lattice(400, box_size_for(400, 0.01), Lattice::square);
+  assign_random_velocities(gas, 1);
+  EXPECT_THROW(ElasticGas(gas, o), std::invalid_argument);
+}
+
+TEST(RequireSupported, SmallerMistakesSayWhatIsWrong) {
+  Simulation sim(two_disks({0.5, 0.0}, {0.0, 0.0}), CollisionRule::sticking);
+  EXPECT_EQ(sim.cluster_size(1), 1u);
+  try {
+    sim.cluster_size(1000);
+    ADD_FAILURE() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "no such cluster");
+  }
+  ParticleState empty;
+  empty.box_size = 10.0;
+  try {
+    ElasticGas gas(empty);
+    ADD_FAILURE() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("elastic gas needs at least one particle"), std::string::npos) << e.what();
+  }
 }
 
 // The engines refuse at construction (before, Simulation spun forever in aggregate()).

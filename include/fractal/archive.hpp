@@ -68,6 +68,7 @@ class ArchiveReader {
     return std::string(take(count), count);
   }
   bool at_end() const { return offset_ == bytes_.size(); }
+  std::size_t bytes_left() const { return bytes_.size() - offset_; }
 
  private:
   const char* take(std::size_t n) {

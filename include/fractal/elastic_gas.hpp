@@ -25,7 +25,8 @@ class ElasticGas {
   // options.log_merges logs every collision (time and the two particles) for tests.
   // The state is taken by value (move it in); the cell-list gas frees it before its first
   // prediction.
-  // Throws std::invalid_argument for a state that require_supported() refuses.
+  // Throws std::invalid_argument for a state or options that require_supported() refuses;
+  // the state must not overlap (as for Simulation).
   ElasticGas(ParticleState initial, SimulationOptions options = {});
   ~ElasticGas();
   ElasticGas(const ElasticGas&) = delete;

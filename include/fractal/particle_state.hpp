@@ -42,7 +42,8 @@ inline bool supported_speed_component(double v) {
 }
 
 // Throws std::invalid_argument for a state the engine cannot run: a box size that is not
-// finite and positive, a position that is not finite, or a velocity component that
+// finite and positive (or below 1, a disk's diameter, with two or more particles: a disk
+// would overlap its own image), a position that is not finite, or a velocity component that
 // supported_speed_component() refuses (the message names the first such particle).
 // Simulation and ElasticGas check what they are built from with it.
 void require_supported(const ParticleState& state);

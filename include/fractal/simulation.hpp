@@ -123,10 +123,24 @@ struct SimulationOptions {
   double near_list_skin = 0.5;
 };
 
+// The limits of the options that size work: sampling (a run takes about
+// samples_per_decade samples for each decade of time it spans) and near lists (every particle
+// pair within the skin is listed).
+inline constexpr int kMaxSamplesPerDecade = 1000;
+inline constexpr double kMaxNearListSkin = 2.0;
+// Throws std::invalid_argument for options the engine cannot run: first_sample_time not
+// finite and positive (the sampling never advanced, and the time series grew without end),
+// samples_per_decade outside 1 ... kMaxSamplesPerDecade, near_list_skin outside 0 ...
+// kMaxNearListSkin (or NaN), or a NaN snapshot time. Simulation and ElasticGas check theirs.
+void require_supported(const SimulationOptions& options);
+
 class Simulation {
  public:
   // The state is taken by value (move it in): it is freed before the initial prediction.
-  // Throws std::invalid_argument for a state that require_supported() refuses.
+  // Throws std::invalid_argument for a state or options that require_supported() refuses.
+  // The state must not overlap (make_lattice and read_initial_csv see to it; validate()
+  // reports an overlap): the constructor does not search for one, an O(N) pass with its own
+  // memory at the start of a run, where the dense runs' memory peaks.
   Simulation(ParticleState initial, CollisionRule rule, SimulationOptions options = {});
   ~Simulation();
   Simulation(const Simulation&) = delete;
