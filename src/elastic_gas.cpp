@@ -1587,6 +1587,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     shape.position.assign(particles, Vec2::Zero());
     shape.velocity.assign(particles, Vec2::Zero());
     const double now = in.value<double>();
+    if (!(std::isfinite(now) && now >= 0.0)) throw ArchiveError("elastic gas: malformed time");
     const auto target = in.value<std::uint32_t>();
     const auto counters = in.value<SimulationCounters>();
     options.log_merges = in.value<std::uint8_t>() != 0;
@@ -1612,7 +1613,11 @@ struct CellGasOf final : ElasticGas::CellGas {
       // The saved index is not trusted: it follows from the cell coordinates, and states saved
       // before the cells were stored in tiles (same format otherwise) index them row by row.
       d.cell = gas->cell_index(d.ix, d.iy);
-      if (!std::isfinite(d.anchor_time) ||
+      // What the paths are made of, as a run keeps it: an anchor in the box at a time not after
+      // now, and a speed the engine supports (a huge anchor time once hung nearest()).
+      const bool in_box = d.anchor.x() >= 0.0 && d.anchor.x() < box && d.anchor.y() >= 0.0 && d.anchor.y() < box;
+      if (!(std::isfinite(d.anchor_time) && d.anchor_time <= now) || !in_box ||
+          !supported_speed_component(d.velocity.x()) || !supported_speed_component(d.velocity.y()) ||
           (d.last_partner != kNone && d.last_partner >= particles) || (b.partner != kNone && b.partner >= particles)) {
         throw ArchiveError("elastic gas: malformed particle record");
       }

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <tuple>
 #include <vector>
 
@@ -287,14 +288,29 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
   EXPECT_THROW(ElasticGas::load(saved + "x", {}), ArchiveError);
   EXPECT_THROW(ElasticGas::load("nonsense", {}), ArchiveError);
   // A particle count the bytes cannot hold is refused before anything is sized by it (a
-  // flipped byte once asked for 68 GB). The count follows the format tag and the box.
+  // flipped byte once asked for 68 GB). The count follows the format tag, the cell-list tag
+  // and the box.
   std::string many = saved;
-  many[4 + 8 + 3] = '\x7f';  // 200 -> about 5.5e8 particles
+  many[4 + 1 + 8 + 2] = '\x7f';  // 200 -> about 8.3e6 particles
   try {
     ElasticGas::load(many, {});
     ADD_FAILURE() << "a count beyond the bytes was loaded";
   } catch (const ArchiveError& e) {
     EXPECT_NE(std::string(e.what()).find("fewer bytes than particles"), std::string::npos) << e.what();
+  }
+  // Paths the engine cannot run: disk 0's anchor time far after now (it hung nearest()), its
+  // anchor outside the box, its speed below the supported range. The disks follow the tag,
+  // cell-list tag, box, count, time, target, counters, the log flag and the vector's length.
+  const std::size_t disk0 = 4 + 1 + 8 + 8 + 8 + 4 + sizeof(SimulationCounters) + 1 + 8;
+  for (const auto& [offset, value] : {std::pair{32, 1e300}, std::pair{0, -5.0}, std::pair{16, 1e-300}}) {
+    std::string bad = saved;
+    std::memcpy(bad.data() + disk0 + offset, &value, sizeof value);
+    try {
+      ElasticGas::load(bad, {});
+      ADD_FAILURE() << "a path with " << value << " at byte " << offset << " of its disk was loaded";
+    } catch (const ArchiveError& e) {
+      EXPECT_NE(std::string(e.what()).find("malformed particle record"), std::string::npos) << e.what();
+    }
   }
   // A state of the format before the cells depended on the packing fraction ("GAS2").
   std::string earlier = saved;
