@@ -287,8 +287,34 @@ void ClusterForest::load(ArchiveReader& in) {
   in.vector(nodes_);
   in.vector(free_internal_);
   if (nodes_.size() < leaf_count_) throw ArchiveError("cluster trees: too few nodes");
+  std::vector<std::uint8_t> is_free(nodes_.size(), 0);
   for (const std::uint32_t f : free_internal_) {
-    if (f < leaf_count_ || f >= nodes_.size()) throw ArchiveError("cluster trees: bad free node");
+    if (f < leaf_count_ || f >= nodes_.size() || is_free[f]) throw ArchiveError("cluster trees: bad free node");
+    is_free[f] = 1;
+  }
+  // The links the searches follow without checks: every node a child or parent names is a
+  // node in use, child and parent links name each other, and heights fall by at least one
+  // along every child link (so that no walk down or up a tree can cycle), as validate() has
+  // them.
+  const auto in_use = [&](std::uint32_t k) { return k < nodes_.size() && !is_free[k]; };
+  for (std::uint32_t k = 0; k < nodes_.size(); ++k) {
+    if (is_free[k]) continue;
+    const Node& node = nodes_[k];
+    const bool well_formed = std::isfinite(node.centre.x()) && std::isfinite(node.centre.y()) &&
+                             node.radius >= kParticleRadius && std::isfinite(node.radius) &&
+                             (node.parent == kNull ||
+                              (in_use(node.parent) && !is_leaf(node.parent) &&
+                               (nodes_[node.parent].child1 == k || nodes_[node.parent].child2 == k)));
+    if (!well_formed) throw ArchiveError("cluster trees: malformed node " + std::to_string(k));
+    if (is_leaf(k)) {
+      if (node.height != 0) throw ArchiveError("cluster trees: malformed leaf " + std::to_string(k));
+      continue;
+    }
+    if (!in_use(node.child1) || !in_use(node.child2) || node.child1 == node.child2 ||
+        nodes_[node.child1].parent != k || nodes_[node.child2].parent != k ||
+        node.height != 1 + std::max(nodes_[node.child1].height, nodes_[node.child2].height) ||
+        nodes_[node.child1].height < 0 || nodes_[node.child2].height < 0)
+      throw ArchiveError("cluster trees: broken links at node " + std::to_string(k));
   }
 }
 

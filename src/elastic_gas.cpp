@@ -1613,10 +1613,10 @@ struct CellGasOf final : ElasticGas::CellGas {
       // The saved index is not trusted: it follows from the cell coordinates, and states saved
       // before the cells were stored in tiles (same format otherwise) index them row by row.
       d.cell = gas->cell_index(d.ix, d.iy);
-      // What the paths are made of, as a run keeps it: an anchor in the box at a time not after
+      // What the paths are made of, as a run keeps it: an anchor in the box at a time from 0 to
       // now, and a speed the engine supports (a huge anchor time once hung nearest()).
       const bool in_box = d.anchor.x() >= 0.0 && d.anchor.x() < box && d.anchor.y() >= 0.0 && d.anchor.y() < box;
-      if (!(std::isfinite(d.anchor_time) && d.anchor_time <= now) || !in_box ||
+      if (!(d.anchor_time >= 0.0 && d.anchor_time <= now) || !in_box ||
           !supported_speed_component(d.velocity.x()) || !supported_speed_component(d.velocity.y()) ||
           (d.last_partner != kNone && d.last_partner >= particles) || (b.partner != kNone && b.partner >= particles)) {
         throw ArchiveError("elastic gas: malformed particle record");

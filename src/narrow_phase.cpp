@@ -16,7 +16,11 @@ namespace fractal {
 namespace {
 
 using NodePair = NarrowPhaseScratch::NodePair;
+// Far more than any run reaches (a window bounds the path, and clusters span a few boxes at
+// most: tens of images a pair), far fewer than would hang a search (a damaged node's centre
+// at 10^6 boxes asked for 10^9).
 constexpr double kMaxImagesPerAxis = 1 << 20;
+constexpr double kMaxImages = 1 << 20;
 
 struct LaterEntry {
   bool operator()(const NodePair& x, const NodePair& y) const { return x.entry > y.entry; }
@@ -45,6 +49,9 @@ void root_pairs(const ClusterForest& forest, std::uint32_t root_a, std::uint32_t
   long kx0, kx1, ky0, ky1;
   image_range(-std::max(start.x(), end.x()) - reach, -std::min(start.x(), end.x()) + reach, box_size, kx0, kx1);
   image_range(-std::max(start.y(), end.y()) - reach, -std::min(start.y(), end.y()) + reach, box_size, ky0, ky1);
+  // (Both ranges within kMaxImagesPerAxis, their product fits a double exactly.)
+  if (static_cast<double>(kx1 - kx0 + 1) * static_cast<double>(ky1 - ky0 + 1) > kMaxImages)
+    throw std::logic_error("narrow phase: a relative path that reaches more periodic images than any run can");
   for (long kx = kx0; kx <= kx1; ++kx) {
     for (long ky = ky0; ky <= ky1; ++ky) {
       const Vec2 shift = offset + Vec2(static_cast<double>(kx) * box_size, static_cast<double>(ky) * box_size);

@@ -243,11 +243,51 @@ struct Simulation::Engine {
       if (m.size != 0 && (m.root >= forest.node_count() || first_member[p] >= n || last_member[p] >= n))
         throw ArchiveError("bad cluster record");
     }
+    // Each cluster's member list holds its size in particles, each of them its own, ending at
+    // its last member, and its tree holds as many leaves, each of them its own (a walk down
+    // it ends: heights fall along child links, as forest.load() checked; O(N) for all):
+    // what merges and searches rely on. Speeds as the constructor checks them.
+    std::uint64_t members = 0;
+    std::vector<std::uint32_t> stack;
+    for (std::uint32_t c = 0; c < n; ++c) {
+      const Motion& m = motion[c];
+      if (m.size == 0) continue;
+      if (!supported_speed_component(m.velocity.x()) || !supported_speed_component(m.velocity.y()) ||
+          !std::isfinite(m.anchor.x()) || !std::isfinite(m.anchor.y()) || !std::isfinite(m.anchor_time) ||
+          forest.node(m.root).parent != kNull)
+        throw ArchiveError("bad cluster record");
+      std::uint32_t p = first_member[c], count = 1;
+      for (;; p = next_member[p], ++count) {
+        if (cluster_of[p] != c || count > m.size) throw ArchiveError("bad member list");
+        if (next_member[p] == kNull) break;
+      }
+      if (count != m.size || p != last_member[c]) throw ArchiveError("bad member list");
+      std::uint32_t leaves = 0;
+      stack.assign(1, m.root);
+      while (!stack.empty()) {
+        const std::uint32_t k = stack.back();
+        stack.pop_back();
+        if (forest.is_leaf(k)) {
+          if (cluster_of[k] != c || ++leaves > m.size) throw ArchiveError("bad cluster tree");
+        } else {
+          stack.push_back(forest.node(k).child1);
+          stack.push_back(forest.node(k).child2);
+        }
+      }
+      if (leaves != m.size) throw ArchiveError("bad cluster tree");
+      members += count;
+    }
+    if (members != n) throw ArchiveError("bad member list");
+    // The sampling goes on from where it was: one sample per index taken, none before now's
+    // (a damaged index sampled 2^31 times before the next event).
+    if (sample_index < 0 || static_cast<std::size_t>(sample_index) > series.size() || !std::isfinite(next_sample) ||
+        !(next_sample >= 0.0))  // (0 before the aggregation's sampling begins)
+      throw ArchiveError("bad sampling state");
     for (const Event& e : queue.events()) {
       const bool contact = e.kind == EventKind::contact;
       if ((!contact && e.kind != EventKind::refresh) || e.cluster_a >= n ||
           (contact && (e.cluster_b >= n || e.particle_a >= n || e.particle_b >= n)) ||
-          (!contact && (e.refresh_a || e.refresh_b)))
+          (!contact && (e.refresh_a || e.refresh_b || e.cluster_b != kNull)) || std::isnan(e.time))
         throw ArchiveError("bad event");
     }
     size_squared_sum = 0;  // derived, not saved: the sum of the squared cluster sizes

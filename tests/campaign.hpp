@@ -20,6 +20,7 @@
 #include <string>
 #include <system_error>
 
+#include "fractal/archive.hpp"
 #include "fractal/initial_state.hpp"
 #include "fractal/particle_state.hpp"
 
@@ -103,6 +104,31 @@ inline ParticleState fitting_lattice(std::size_t n, double& nu, Lattice lattice)
       if (nu < 0.01) throw;
     }
   }
+}
+
+// Flips every byte of `bytes` in turn (XOR 0xff) and hands each damaged copy to `load`, which
+// returns the loaded object or throws ArchiveError; `run(object)` then runs it, where any
+// std::exception is fine (a check's) and only a crash (the sanitizer build sees memory
+// errors) or a hang is not. Returns how many copies `load` refused.
+template <class Load, class Run>
+std::size_t flip_every_byte(const std::string& bytes, Load&& load, Run&& run) {
+  std::size_t refused = 0;
+  for (std::size_t k = 0; k < bytes.size(); ++k) {
+    std::string damaged = bytes;
+    damaged[k] = static_cast<char>(damaged[k] ^ 0xff);
+    decltype(load(damaged)) loaded;
+    try {
+      loaded = load(damaged);
+    } catch (const ArchiveError&) {
+      ++refused;
+      continue;
+    }
+    try {
+      run(*loaded);
+    } catch (const std::exception&) {
+    }
+  }
+  return refused;
 }
 
 }  // namespace fractal::testing_campaign

@@ -209,6 +209,26 @@ TEST(SaveLoad, TruncatedStateIsAnArchiveError) {
   }
 }
 
+// Every byte of a saved aggregation flipped in turn (as a state damaged outside a checkpoint
+// file, whose checksum would catch it): each load is an ArchiveError or a state that runs.
+// Before load() checked the trees, member lists and speeds, flips made SEGVs in the tree
+// code, heap overflows in the narrow phase and endless loops. Only what the run may do
+// with a state that passed is checked here: run a bounded number of events without a crash
+// (the sanitizer build sees the memory errors) or a hang.
+TEST(SaveLoad, EveryFlippedByteIsAnErrorOrARunnableState) {
+  SimulationOptions first;
+  first.max_events = 40;
+  Simulation sim(scene(30, 0.2), CollisionRule::sticking, first);
+  sim.aggregate();
+  const std::string bytes = sim.save();
+  SimulationOptions options;
+  options.max_events = 1000;
+  const std::size_t refused = testing_campaign::flip_every_byte(
+      bytes, [&](const std::string& damaged) { return Simulation::load(damaged, options); },
+      [](Simulation& loaded) { loaded.aggregate(); });
+  EXPECT_GT(refused, bytes.size() / 4);  // the checks do refuse much of it
+}
+
 class CheckpointFile : public ::testing::Test {
  protected:
   void SetUp() override {

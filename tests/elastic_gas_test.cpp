@@ -323,6 +323,27 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
   }
 }
 
+// Every byte of a saved gas flipped in turn (damage outside a checkpoint file, whose checksum
+// would catch it): each load is an ArchiveError or a gas that runs a bounded number of events
+// without a crash (the sanitizer build sees memory errors) or a hang. Flipped anchor times
+// hung it before load() checked the paths.
+TEST(ElasticGas, EveryFlippedByteIsAnErrorOrARunnableGas) {
+  SimulationOptions first;
+  first.max_events = 40;
+  ParticleState start = make_lattice(60, 16.0, Lattice::square);
+  assign_random_velocities(start, 7);
+  ElasticGas gas(start, first);
+  ASSERT_TRUE(gas.uses_cell_list());
+  ASSERT_EQ(gas.thermalize(100), StopReason::max_events);
+  const std::string saved = gas.save();
+  SimulationOptions options;
+  options.max_events = 1000;
+  const std::size_t refused = testing_campaign::flip_every_byte(
+      saved, [&](const std::string& damaged) { return ElasticGas::load(damaged, options); },
+      [](ElasticGas& loaded) { loaded.thermalize(100); });
+  EXPECT_GT(refused, saved.size() / 10);
+}
+
 TEST(ElasticGas, TinyBoxRunsOnTheGeneralEngine) {
   ElasticGas gas(random_scene(12, 0.5, 2));  // L is about 4.3: fewer than five cells per axis
   EXPECT_FALSE(gas.uses_cell_list());

@@ -48,9 +48,16 @@ class ArchiveReader {
   template <class T>
   T value() {
     static_assert(std::is_standard_layout_v<T>);
-    T v;
-    std::memcpy(static_cast<void*>(&v), take(sizeof v), sizeof v);
-    return v;
+    if constexpr (std::is_same_v<T, bool>) {
+      // A byte other than 0 or 1 is no bool (reading it as one is undefined behaviour).
+      const auto byte = value<std::uint8_t>();
+      if (byte > 1) throw ArchiveError("malformed flag");
+      return byte == 1;
+    } else {
+      T v;
+      std::memcpy(static_cast<void*>(&v), take(sizeof v), sizeof v);
+      return v;
+    }
   }
   template <class T>
   void value(T& v) { v = value<T>(); }

@@ -70,7 +70,10 @@ class ElasticGas {
   bool uses_cell_list() const;
   void validate() const;
 
-  // The whole state; load() continues exactly as this gas would have.
+  // The whole state; load() continues exactly as this gas would have. load() throws
+  // ArchiveError for bytes that are not such a state as far as its checks reach (as
+  // Simulation::load(): sizes, indices, the particles' paths and speeds); a checkpoint file's
+  // checksum is what proves bytes unchanged.
   std::string save() const;
   static std::unique_ptr<ElasticGas> load(std::string_view bytes, SimulationOptions options);
 

@@ -187,7 +187,12 @@ class Simulation {
   // The whole state, from which load() continues exactly as this run would have: the same
   // events, the same bytes. Taken between events (after a phase stopped).
   std::string save() const;
-  // Throws ArchiveError (archive.hpp) for bytes that are not a state saved by save().
+  // Throws ArchiveError (archive.hpp) for bytes that are not a state saved by save() as far
+  // as the checks reach: the format, sizes and every index the run follows, the trees' links
+  // and heights, each cluster's members and leaves, the speeds and the sampling state. Bytes
+  // that pass may still hold a state no run makes (a damaged position, say), which runs
+  // without a crash or a hang but not as the saved run would; a checkpoint file's checksum
+  // (checkpoint.hpp) is what proves bytes unchanged.
   // Run-time options (progress, interrupt, limits, validation) come from `options`;
   // log_merges and the sampling grid come from the saved state.
   static std::unique_ptr<Simulation> load(std::string_view bytes, SimulationOptions options);
