@@ -319,6 +319,9 @@ done
   fail "a resume from another folder: same $same, $(cat "$work/d2/resume.err")"
 expect_error "checkpoint-every without a checkpoint" simulate --particles 300 --checkpoint-every 5 --out "$work/e"
 expect_error "speedup writes no merges.csv" speedup --particles 300 --log-merges --out "$work/e"
+expect_error "speedup takes no --threads" speedup --particles 300 --threads 2 --out "$work/e"
+grep -q "^fractal-ed: error: --threads is not a flag of speedup (it runs the scene at each count of --threads-list" "$work/err" &&
+  pass "speedup --threads names its reason" || fail "speedup --threads: $(cat "$work/err")"
 # A run refused for its input leaves no folder of its own behind.
 expect_error "NaN in initial, new --out" simulate --initial "$work/nan.csv" --box-size 10 --out "$work/nanout"
 [ ! -e "$work/nanout" ] && pass "a run refused for its --initial creates no folder" || fail "a refused run left --out"

@@ -12,6 +12,7 @@
 #include <csignal>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <stdexcept>
 #include <system_error>
@@ -443,6 +444,20 @@ int main(int argc, char** argv) {
     // A mistyped command ("simulat") is otherwise "A subcommand is required".
     if (argc > 1 && argv[1][0] != '-' && app.get_subcommands().empty()) {
       return fail(std::string("unknown command '") + argv[1] + "' (commands: simulate, resume, analyze, speedup; see fractal-ed --help)");
+    }
+    // simulate's flags that speedup does not take get their reason, not CLI11's "arguments
+    // were not expected: 2 --threads" (the extras listed backwards).
+    if (speed->parsed()) {
+      for (int k = 2; k < argc; ++k) {
+        const std::string_view arg = argv[k];
+        for (const char* flag : {"--threads", "--gas-strips", "--gas-filter-lanes", "--log-merges"}) {
+          if (arg == flag || (arg.starts_with(flag) && arg[std::strlen(flag)] == '=')) {
+            return fail(std::string(flag) + " is not a flag of speedup (it runs the scene at each count of "
+                        "--threads-list, with the default strips and filter, and logs no merges; see fractal-ed "
+                        "speedup --help)");
+          }
+        }
+      }
     }
     std::string where = sim->parsed()          ? "simulate "
                         : speed->parsed()        ? "speedup "
