@@ -6,8 +6,10 @@
 #include <spawn.h>
 #include <sys/wait.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -89,6 +91,14 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
   // rows[k]: the fastest run of threads_list[k]. Rounds alternate forward and backward
   // through the list, so that a drift of the machine's speed over the rounds falls on every
   // thread count alike.
+  {
+    // The task pool starts on its first use (its worker threads, its arena): done here,
+    // untimed, at the largest count, so that the start falls on no row (at N = 1 it was 63 %
+    // of the first row's time, counted as parallel prediction).
+    const int most = *std::max_element(threads_list.begin(), threads_list.end());
+    const tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(most));
+    tbb::parallel_for(0, 64 * most, [](int) {});
+  }
   std::vector<Row> rows(threads_list.size());
   std::string first_hash;
   int first_threads = 0;
