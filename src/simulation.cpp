@@ -262,11 +262,15 @@ struct Simulation::Engine {
         if (next_member[p] == kNull) break;
       }
       if (count != m.size || p != last_member[c]) throw ArchiveError("bad member list");
+      // (A root that forest.load() did not check, a free node, is caught by the bounds: a
+      // tree of S leaves has 2 S - 1 nodes.)
       std::uint32_t leaves = 0;
+      std::uint64_t visited = 0;
       stack.assign(1, m.root);
       while (!stack.empty()) {
         const std::uint32_t k = stack.back();
         stack.pop_back();
+        if (k >= forest.node_count() || ++visited > 2 * std::uint64_t{m.size}) throw ArchiveError("bad cluster tree");
         if (forest.is_leaf(k)) {
           if (cluster_of[k] != c || ++leaves > m.size) throw ArchiveError("bad cluster tree");
         } else {
