@@ -541,6 +541,10 @@ std::vector<ClusterShape> cluster_shapes(std::span<const Vec2> wrapped, std::spa
   return shapes;
 }
 
+bool mass_radius_fits(const ClusterShape& s, std::uint32_t min_size, std::uint32_t max_size) {
+  return s.size >= min_size && s.size <= max_size && !s.wraps_around && s.radius_of_gyration > 0.0;
+}
+
 MassRadiusResult mass_radius_dimension(std::span<const ClusterShape> shapes, std::uint32_t min_size,
                                        std::uint32_t max_size) {
   MassRadiusResult r;
@@ -548,7 +552,7 @@ MassRadiusResult mass_radius_dimension(std::span<const ClusterShape> shapes, std
   r.max_size = max_size;
   std::vector<double> rg, size;
   for (const ClusterShape& s : shapes) {
-    if (s.size >= min_size && s.size <= max_size && !s.wraps_around && s.radius_of_gyration > 0.0) {
+    if (mass_radius_fits(s, min_size, max_size)) {
       rg.push_back(s.radius_of_gyration);
       size.push_back(static_cast<double>(s.size));
       r.largest_used = std::max(r.largest_used, s.size);

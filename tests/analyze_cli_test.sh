@@ -86,6 +86,28 @@ assert [e["clusters"] for e in a["snapshots"]] == [100, 20]
 m = a["snapshots"][0]["cluster_mass_radius"]
 assert m["d_f"] is not None and m["clusters"] >= 5 and 1.1 < m["d_f"] < 2.0, m
 PY
+# clusters.csv holds what each mass-radius fit was made from: refitting its in_fit rows of a
+# snapshot by least squares in log-log gives that snapshot's d_f.
+python3 - "$work/snap" <<'PY' && pass "clusters.csv refits to the snapshots' d_f" || fail "clusters.csv"
+import csv, json, math, sys
+a = json.load(open(sys.argv[1] + "/analysis.json"))
+rows = list(csv.DictReader(open(sys.argv[1] + "/clusters.csv")))
+assert list(rows[0].keys()) == ["configuration", "cluster", "size", "radius_of_gyration", "wraps_around", "in_fit"]
+final = [r for r in rows if r["configuration"] == "final.csv"]
+assert len(final) == 1 and int(final[0]["size"]) == 3000, final
+for snap in a["snapshots"]:
+    mine = [r for r in rows if r["configuration"] == snap["csv"]]
+    assert len(mine) == snap["clusters"] and sum(int(r["size"]) for r in mine) == 3000, (snap["csv"], len(mine))
+    fit = [(math.log(float(r["radius_of_gyration"])), math.log(int(r["size"]))) for r in mine if r["in_fit"] == "1"]
+    m = snap["cluster_mass_radius"]
+    assert len(fit) == m["clusters"], (len(fit), m)
+    if m["d_f"] is None:
+        continue
+    mx = sum(x for x, _ in fit) / len(fit)
+    my = sum(y for _, y in fit) / len(fit)
+    slope = sum((x - mx) * (y - my) for x, y in fit) / sum((x - mx) ** 2 for x, _ in fit)
+    assert abs(slope - m["d_f"]) < 1e-9, (slope, m["d_f"])
+PY
 
 # A run stopped while many clusters are left: the mass-radius fit over them.
 "$bin" simulate --particles 3000 --packing-fraction 0.0078 --quiet --threads 1 --max-time 5000 --out "$work/early" \

@@ -172,6 +172,10 @@ struct MassRadiusResult {
   std::uint32_t largest_used = 0;  // the size of the largest of them (0 for none)
 };
 
+// Whether mass_radius_dimension(…, min_size, max_size) fits cluster s: its size in range, not
+// wrapping around the torus, Rg > 0.
+bool mass_radius_fits(const ClusterShape& s, std::uint32_t min_size, std::uint32_t max_size);
+
 // Fits size ∝ Rg^d_f over the clusters with min_size <= size <= max_size that do not wrap
 // around the torus (the caller picks
 // the range: small clusters are not yet fractal, the largest few are finite-size limited).

@@ -1,7 +1,8 @@
 // `fractal-ed analyze OUTDIR`: reads a run's outputs, measures the fractal dimension of the
 // largest cluster by the paper's counting method (centres anywhere, in the inner third and in
 // the outer third), the mass-radius relation over the clusters present, and the power laws
-// of the time series; writes OUTDIR/analysis.json and OUTDIR/mass_radius.csv atomically.
+// of the time series; writes OUTDIR/analysis.json, OUTDIR/mass_radius.csv and OUTDIR/clusters.csv
+// atomically.
 #include "analyze_command.hpp"
 
 #include <algorithm>
@@ -167,7 +168,7 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
   if (!fs::is_directory(out_dir, ec)) throw InputError(out_dir + ": no such directory");
   if (centres < 1) throw InputError("--centres must be at least 1");
   const std::string dir = out_dir + "/";
-  for (const char* name : {"mass_radius.csv", "analysis.json"}) check_writable("outdir", dir + name);  // before any is read
+  for (const char* name : {"mass_radius.csv", "clusters.csv", "analysis.json"}) check_writable("outdir", dir + name);  // before any is read
 
   // summary.json: the box and the run's parameters.
   const std::string summary_path = dir + "summary.json";
@@ -204,9 +205,12 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
     series_clusters[i] = static_cast<std::uint32_t>(ts.column[1][i]);
   }
 
+  // Every cluster's shape, of the final state and of each snapshot: clusters.csv, from which the
+  // mass-radius fits can be drawn again.
+  std::vector<std::pair<std::string, std::vector<ClusterShape>>> shapes(1, {"final.csv", {}});
   const Observables obs =
       measure_observables({fin.position, fin.cluster_of, box},
-                          {ts.column[0], series_clusters, ts.column[2], ts.column[3]}, centres, seed);
+                          {ts.column[0], series_clusters, ts.column[2], ts.column[3]}, centres, seed, &shapes[0].second);
   const FractalDimensionResult& fd = obs.fractal;
   const FractalDimensionResult& fd_periodic = obs.fractal_periodic;
   const MassRadiusResult& mr = obs.mass_radius;
@@ -239,7 +243,8 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
       for (const char* key : {"clusters", "time"}) {
         if (entry.contains(key)) item[key] = entry[key];
       }
-      item["cluster_mass_radius"] = cluster_mass_radius_json({snap.position, snap.cluster_of, box});
+      shapes.emplace_back(file, std::vector<ClusterShape>{});
+      item["cluster_mass_radius"] = cluster_mass_radius_json({snap.position, snap.cluster_of, box}, &shapes.back().second);
       snapshots.push_back(std::move(item));
     }
   }
@@ -255,6 +260,15 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
   };
   for (const auto& item : obs.json.items()) analysis[item.key()] = item.value();
   analysis["snapshots"] = std::move(snapshots);
+  staged.write(dir + "clusters.csv", [&](std::ostream& out) {
+    out << "configuration,cluster,size,radius_of_gyration,wraps_around,in_fit\n";
+    for (const auto& [configuration, list] : shapes) {
+      for (const ClusterShape& s : list) {
+        out << configuration << ',' << s.cluster << ',' << s.size << ',' << format_double(s.radius_of_gyration) << ','
+            << (s.wraps_around ? 1 : 0) << ',' << (in_mass_radius_fit(s) ? 1 : 0) << '\n';
+      }
+    }
+  });
   staged.write(dir + "analysis.json", [&](std::ostream& out) { out << analysis.dump(2) << '\n'; });
   staged.commit();
 
@@ -276,7 +290,7 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
   std::printf(
       "fractal-ed analyze %s: largest cluster %zu of %zu particles (radius of gyration %.4g d). Fractal dimension "
       "d_f = %s from %zu centres (%s distances, fit over r in [%.3g, %.3g] d, %zu radii; regression error %.3f); "
-      "inner third %s, outer third %s; periodic distances %s. %s%sWrote analysis.json and mass_radius.csv.\n",
+      "inner third %s, outer third %s; periodic distances %s. %s%sWrote analysis.json, mass_radius.csv and clusters.csv.\n",
       out_dir.c_str(), obs.largest.size(), n, fd.radius_of_gyration, plus_minus(fd.all.dimension, fd.all.error).c_str(),
       fd.all.centres.size(), fd.periodic_distances ? "periodic" : "unwrapped", fd.all.fit.x_min, fd.all.fit.x_max,
       fd.all.fit.points, fd.all.fit.exponent_error,

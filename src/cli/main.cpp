@@ -420,7 +420,8 @@ int main(int argc, char** argv) {
       "Recompute the observables of a finished run from OUTDIR/final.csv, summary.json and timeseries.csv: "
       "fractal dimension of the largest cluster (the paper's counting method; centres anywhere, in the inner and "
       "in the outer third), mass-radius over clusters (of the final state and of each snapshot in summary.json), "
-      "power laws of mean cluster size and kinetic energy. Writes OUTDIR/analysis.json and OUTDIR/mass_radius.csv; "
+      "power laws of mean cluster size and kinetic energy. Writes OUTDIR/analysis.json, OUTDIR/mass_radius.csv (N(r)) "
+      "and OUTDIR/clusters.csv (every cluster's size and Rg); "
       "with the default --centres and --seed the numbers equal summary.json's \"observables\".");
   analyze->add_option("outdir", analyze_dir, "Output directory of a simulate run")->required();
   analyze->add_option("--centres", analyze_centres, "Number K of randomly chosen centres per centre set")

@@ -10,9 +10,8 @@ namespace {
 
 using nlohmann::ordered_json;
 
-// Mass-radius over clusters: clusters of at least 10 particles (smaller ones are
-// lattice-like, not fractal), all sizes above; at least 5 of them spanning a factor of 4 in size.
-constexpr std::uint32_t kMinMassRadiusSize = 10;
+// Mass-radius over clusters: clusters of at least kMinMassRadiusSize particles, all sizes
+// above; at least 5 of them spanning a factor of 4 in size.
 constexpr std::size_t kMinMassRadiusClusters = 5;
 
 ordered_json fit_json(const PowerLawFit& f) {
@@ -46,9 +45,9 @@ struct MassRadius {
 // `largest` and `unwrapped`, when given: the largest cluster's id and its unwrapped members
 // (in particle-id order), so that it is not unwrapped twice.
 MassRadius mass_radius(const Configuration& c, std::uint32_t largest = UINT32_MAX,
-                       const UnwrappedCluster& unwrapped = {}) {
+                       const UnwrappedCluster& unwrapped = {}, std::vector<ClusterShape>* shapes_out = nullptr) {
   MassRadius m;
-  const std::vector<ClusterShape> shapes = cluster_shapes(c.position, c.cluster_of, c.box_size, largest, unwrapped);
+  std::vector<ClusterShape> shapes = cluster_shapes(c.position, c.cluster_of, c.box_size, largest, unwrapped);
   // The span of sizes is that of the clusters fitted: not of one that closes around the box,
   // which is left out (a box-closing chain of 60 beside chains of 10-14 was once reported as
   // a fit over 10-60).
@@ -69,6 +68,7 @@ MassRadius mass_radius(const Configuration& c, std::uint32_t largest = UINT32_MA
               {"reason", "needs at least 5 clusters of 10 or more particles, the largest of 40 or more (take a "
                          "snapshot while many clusters are left: simulate --snapshots-at-clusters 100)"}};
   }
+  if (shapes_out != nullptr) *shapes_out = std::move(shapes);
   return m;
 }
 
@@ -78,10 +78,14 @@ ordered_json exponent_json(const char* name, double value, const PowerLawFit& fi
 
 }  // namespace
 
-ordered_json cluster_mass_radius_json(const Configuration& configuration) { return mass_radius(configuration).json; }
+bool in_mass_radius_fit(const ClusterShape& shape) { return mass_radius_fits(shape, kMinMassRadiusSize, UINT32_MAX); }
+
+ordered_json cluster_mass_radius_json(const Configuration& configuration, std::vector<ClusterShape>* shapes) {
+  return mass_radius(configuration, UINT32_MAX, {}, shapes).json;
+}
 
 Observables measure_observables(const Configuration& c, const SeriesColumns& series, std::uint32_t centres,
-                                std::uint64_t seed) {
+                                std::uint64_t seed, std::vector<ClusterShape>* shapes) {
   Observables o;
   // Fractal dimension of the largest cluster: unwrapped distances (the cluster itself) and,
   // for comparison with dense runs, periodic distances (the cluster and its images).
@@ -97,7 +101,8 @@ Observables measure_observables(const Configuration& c, const SeriesColumns& ser
   options.distances = DistanceMode::periodic;
   o.fractal_periodic = fractal_dimension(cluster_position, unwrapped, c.box_size, options);
 
-  MassRadius m = o.largest.empty() ? mass_radius(c) : mass_radius(c, c.cluster_of[o.largest.front()], unwrapped);
+  MassRadius m = o.largest.empty() ? mass_radius(c, UINT32_MAX, {}, shapes)
+                                   : mass_radius(c, c.cluster_of[o.largest.front()], unwrapped, shapes);
   o.mass_radius = m.fit;
   o.mass_radius_ok = m.ok;
 

@@ -53,11 +53,20 @@ inline constexpr std::uint64_t kDefaultCentreSeed = 1;
 
 // The fractal dimension of the largest cluster (K = centres, mt19937_64(seed)), the
 // mass-radius fit over the configuration's clusters and the power laws of the time series.
+// With `shapes`, also every cluster's shape (cluster id order), as the mass-radius fit saw it.
 Observables measure_observables(const Configuration& configuration, const SeriesColumns& series,
-                                std::uint32_t centres, std::uint64_t seed);
+                                std::uint32_t centres, std::uint64_t seed,
+                                std::vector<ClusterShape>* shapes = nullptr);
 
 // Mass-radius over the clusters of one configuration (a snapshot, say) as JSON: d_f with its
-// error and fit range, or d_f null with the reason.
-nlohmann::ordered_json cluster_mass_radius_json(const Configuration& configuration);
+// error and fit range, or d_f null with the reason. With `shapes`, also every cluster's
+// shape (cluster id order), for analyze's clusters.csv.
+nlohmann::ordered_json cluster_mass_radius_json(const Configuration& configuration,
+                                                std::vector<ClusterShape>* shapes = nullptr);
+
+// The clusters the mass-radius fit takes: at least this many particles (smaller ones are
+// lattice-like, not fractal), not closing around the box (mass_radius_fits()).
+inline constexpr std::uint32_t kMinMassRadiusSize = 10;
+bool in_mass_radius_fit(const ClusterShape& shape);
 
 }  // namespace fractal::cli
