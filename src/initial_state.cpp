@@ -135,8 +135,6 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-constexpr double kMaxSpeed = kMaxSpeedComponent;  // supported_speed_component()'s limits
-constexpr double kMinSpeed = kMinSpeedComponent;
 constexpr double kMaxCoordinate = 1e9;
 
 // A field as it may appear in a one-line message: control bytes escaped, at most 40 bytes.
@@ -252,14 +250,18 @@ ParticleState read_initial_csv(const std::string& path, double box, std::string*
       if (!std::isfinite(value[k]))
         throw InputError(path + ":" + std::to_string(line_number) + ": column '" + names[k] + "' is not finite");
     }
-    // Beyond these, squared speeds overflow and positions lose every digit below the box.
-    if (std::abs(value[2]) > kMaxSpeed || std::abs(value[3]) > kMaxSpeed)
-      throw InputError(path + ":" + std::to_string(line_number) + ": speed component above " + format_number(kMaxSpeed));
-    for (const double v : {value[2], value[3]}) {
-      if (v != 0.0 && std::abs(v) < kMinSpeed)
-        throw InputError(path + ":" + std::to_string(line_number) + ": speed component " + format_number(v) +
-                         " below " + format_number(kMinSpeed) + " (other than 0)");
+    // The engine's rule (supported_speed_component()), its two reasons told apart.
+    if (!supported_speed_component(value[2]) || !supported_speed_component(value[3])) {
+      if (std::abs(value[2]) > kMaxSpeedComponent || std::abs(value[3]) > kMaxSpeedComponent)
+        throw InputError(path + ":" + std::to_string(line_number) + ": speed component above " +
+                         format_number(kMaxSpeedComponent));
+      for (const double v : {value[2], value[3]}) {
+        if (!supported_speed_component(v))
+          throw InputError(path + ":" + std::to_string(line_number) + ": speed component " + format_number(v) +
+                           " below " + format_number(kMinSpeedComponent) + " (other than 0)");
+      }
     }
+    // Beyond this, positions lose every digit below the box.
     if (std::abs(value[0]) > kMaxCoordinate * box || std::abs(value[1]) > kMaxCoordinate * box)
       throw InputError(path + ":" + std::to_string(line_number) + ": position more than " +
                        format_number(kMaxCoordinate) + " box sizes from the origin");

@@ -30,16 +30,18 @@ constexpr std::size_t kWriteBuffer = std::size_t{1} << 20;
 constexpr std::size_t kRowsPerBlock = 4096;
 constexpr std::size_t kBlocksPerWave = 16;  // about 6 MB of text at most
 
-std::string temporary_path(const std::string& path) { return path + ".tmp." + std::to_string(::getpid()); }
+std::string temporary_path(const std::string& path) {
+  return path + std::string(kTemporaryMark) + std::to_string(::getpid());
+}
 
 std::vector<std::string> leftover_temporaries(const std::string& directory) {
   std::vector<std::string> found;
   std::error_code ec;
   for (fs::directory_iterator it(directory, ec), end; !ec && it != end; it.increment(ec)) {
     const std::string name = it->path().filename().string();
-    const std::size_t mark = name.rfind(".tmp.");
+    const std::size_t mark = name.rfind(kTemporaryMark);
     if (mark == std::string::npos || mark == 0) continue;
-    const std::string_view digits = std::string_view(name).substr(mark + 5);
+    const std::string_view digits = std::string_view(name).substr(mark + kTemporaryMark.size());
     long pid = 0;
     const auto [end_of_digits, parse_error] = std::from_chars(digits.data(), digits.data() + digits.size(), pid);
     if (digits.empty() || parse_error != std::errc() || end_of_digits != digits.data() + digits.size() || pid <= 0 ||

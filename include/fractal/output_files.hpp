@@ -5,6 +5,7 @@
 #include <functional>
 #include <ostream>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fractal/particle_state.hpp"
@@ -12,7 +13,9 @@
 
 namespace fractal {
 
-// The name a file is written under before it is renamed to path (this process's own).
+// The name a file is written under before it is renamed to path (this process's own):
+// path, kTemporaryMark, then the process id.
+inline constexpr std::string_view kTemporaryMark = ".tmp.";
 std::string temporary_path(const std::string& path);
 
 // The temporaries in `directory` (not below it) that a killed process left: files named
