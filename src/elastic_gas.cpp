@@ -89,7 +89,8 @@ constexpr std::uint64_t kSameTimeEventsPerParticle = 100;
 // "GAS3": the cells depend on the packing fraction (two-slot cells of one spacing from
 // kDenseFraction on), a "GAS2" state's disks name cells of the old layout; and
 // SimulationCounters gained near_lists_built and near_list_pairs.
-constexpr std::uint32_t kFormat = 0x47415333;
+// "GAS4": the stall checks' counts (since_contact, same_time) are saved.
+constexpr std::uint32_t kFormat = 0x47415334;
 constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 
 // One particle, 64 bytes (one cache line): its straight path since its last collision and
@@ -1105,8 +1106,6 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::uint64_t same_time_limit() const { return kSameTimeEventsBase + kSameTimeEventsPerParticle * n; }
 
   StopReason run() {
-    since_contact = 0;
-    same_time = 0;
     return strips == 1 ? run_serial() : run_strips();
   }
 
@@ -1572,6 +1571,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     out.value(now);
     out.value(target);
     out.value(counters);
+    out.value(since_contact);
+    out.value(same_time);
     out.value<std::uint8_t>(options.log_merges ? 1 : 0);
     out.vector(disks);
     out.vector(best);
@@ -1590,10 +1591,14 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (!(std::isfinite(now) && now >= 0.0)) throw ArchiveError("elastic gas: malformed time");
     const auto target = in.value<std::uint32_t>();
     const auto counters = in.value<SimulationCounters>();
+    const auto since_contact = in.value<std::uint64_t>();
+    const auto same_time = in.value<std::uint64_t>();
     options.log_merges = in.value<std::uint8_t>() != 0;
     auto gas = std::make_unique<CellGasOf>(shape, std::move(options), cells);
     gas->now = now;
     gas->counters = counters;
+    gas->since_contact = since_contact;
+    gas->same_time = same_time;
     std::vector<Disk> disks;
     in.vector(disks);
     in.vector(gas->best);
@@ -1661,8 +1666,11 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::atomic<bool> helpers_stop{false};
   std::mutex lane_error_mutex;
   std::exception_ptr lane_error;
+  // The stall checks' counts, kept from one thermalize() call to the next and saved, so that
+  // a resumed run stops where the run without a break does: crossings since the last
+  // collision, and events in a row at the time `now`.
   std::uint64_t since_contact = 0;
-  std::uint64_t same_time = 0;  // events in a row at the time `now` (as since_contact, from run())
+  std::uint64_t same_time = 0;
   std::uint64_t rounds = 0, undone_rounds = 0, round_events = 0, undone_events = 0;
   ElasticGas::StripRuns strip_runs() const override { return {strips, rounds, undone_rounds, round_events, undone_events}; }
   std::uint64_t crossings_since_collision() const override { return since_contact; }
@@ -1797,8 +1805,9 @@ std::string ElasticGas::save() const {
 std::unique_ptr<ElasticGas> ElasticGas::load(std::string_view bytes, SimulationOptions options) {
   ArchiveReader in(bytes);
   const auto format = in.value<std::uint32_t>();
-  if (format == 0x47415332) {
-    throw ArchiveError("elastic-gas state of an earlier format (GAS2, other cells); this build reads GAS3");
+  if (format == 0x47415332 || format == 0x47415333) {
+    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + (format == 0x47415332 ? "GAS2" : "GAS3") +
+                       "); this build reads GAS4");
   }
   if (format != kFormat) throw ArchiveError("not an elastic-gas state (wrong format tag)");
   const auto tag = in.value<std::uint8_t>();

@@ -196,6 +196,8 @@ struct Simulation::Engine {
     out.value(initial_momentum);
     out.value(momentum_scale);
     out.value(validated_energy);
+    out.value(since_contact);
+    out.value(same_time);
   }
 
   void load(ArchiveReader& in) {
@@ -230,6 +232,8 @@ struct Simulation::Engine {
     in.value(initial_momentum);
     in.value(momentum_scale);
     in.value(validated_energy);
+    in.value(since_contact);
+    in.value(same_time);
     if (!in.at_end()) throw ArchiveError("trailing bytes after the state");
     if (motion.size() != n || cluster_of.size() != n || next_member.size() != n || first_member.size() != n ||
         last_member.size() != n ||
@@ -1022,8 +1026,6 @@ struct Simulation::Engine {
   }
 
   StopReason run(bool (Engine::*finished)() const, const char* phase) {
-    std::uint64_t since_contact = 0;
-    std::uint64_t same_time = 0;  // events in a row at the time `now` (not stale ones)
     std::uint64_t validated_at = counters.events;
     while (!(this->*finished)()) {
       if (options.validate_every != 0 && counters.events - validated_at >= options.validate_every) {
@@ -1210,6 +1212,11 @@ struct Simulation::Engine {
   Vec2 initial_momentum = Vec2::Zero();
   double momentum_scale = 0.0;
   mutable double validated_energy = kNever;
+  // The stall checks' counts (run()), kept from one call to the next and saved, so that a
+  // resumed run stops where the run without a break does: refreshes since the last
+  // collision, and events in a row at the time `now` (not stale ones).
+  std::uint64_t since_contact = 0;
+  std::uint64_t same_time = 0;
 
   // Snapshots (SimulationOptions::snapshot_*): run-time options, not part of the saved state.
   std::vector<std::uint32_t> cluster_marks;
@@ -1430,7 +1437,8 @@ namespace {
 // 6: broad-phase cells list their first clusters inline (BroadPhase::Cell; entries hold
 // three values).
 // 7: SimulationCounters gained near_lists_built and near_list_pairs.
-constexpr std::uint32_t kStateFormat = 7;
+// 8: the stall checks' counts (Engine::since_contact, same_time) are saved.
+constexpr std::uint32_t kStateFormat = 8;
 }
 
 std::string Simulation::save() const {

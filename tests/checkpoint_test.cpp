@@ -55,6 +55,58 @@ TEST(SaveLoad, ContinuingFromAnyStopGivesTheSameRun) {
   }
 }
 
+// Runs whose stall checks end them, stopped part way (max_events) and continued from the
+// saved bytes, stop at the same event as without the break: the checks' counts travel with
+// the state (they started again at each load, so a resumed run stopped later, at another
+// time). Disks in contact everywhere collide at t = 0 without end (the gas on its cell list,
+// in one strip or two, and on the general engine); three clusters of one velocity only
+// refresh, until the motion check ends the aggregation.
+template <class Run, class Load>
+void expect_a_break_moves_no_stall(std::uint64_t stop_after, Run run, Load load) {
+  SimulationOptions unlimited;
+  auto whole = load(nullptr, unlimited);
+  const StopReason reason = run(*whole);
+  ASSERT_TRUE(reason == StopReason::stalled || reason == StopReason::no_more_events) << to_string(reason);
+  const std::uint64_t events = whole->counters().events;
+  ASSERT_GT(events, stop_after);
+  SimulationOptions limited;
+  limited.max_events = stop_after;
+  auto first = load(nullptr, limited);
+  ASSERT_EQ(run(*first), StopReason::max_events);
+  const std::string bytes = first->save();
+  auto rest = load(&bytes, unlimited);
+  EXPECT_EQ(run(*rest), reason);
+  EXPECT_EQ(rest->counters().events, events) << "the resumed run stalled at another event";
+  EXPECT_EQ(rest->time(), whole->time());
+}
+
+TEST(SaveLoad, AResumedRunStallsWhereTheRunWithoutABreakDoes) {
+  ParticleState touching = make_lattice(400, box_size_for(400, kSquareLatticeLimit), Lattice::square);
+  assign_random_velocities(touching, 3);
+  const auto thermalize = [](auto& gas) { return gas.thermalize(5); };
+  for (const std::uint32_t strips : {1u, 2u}) {
+    SCOPED_TRACE(std::to_string(strips) + " strips");
+    expect_a_break_moves_no_stall(90'000, thermalize, [&](const std::string* bytes, SimulationOptions o) {
+      o.gas_strips = strips;
+      return bytes != nullptr ? ElasticGas::load(*bytes, o) : std::make_unique<ElasticGas>(touching, o);
+    });
+  }
+  SCOPED_TRACE("general engine");
+  expect_a_break_moves_no_stall(90'000, thermalize, [&](const std::string* bytes, SimulationOptions o) {
+    return bytes != nullptr ? Simulation::load(*bytes, o) : std::make_unique<Simulation>(touching, CollisionRule::elastic, o);
+  });
+  ParticleState together;
+  together.box_size = 30.0;
+  together.position = {Vec2(5, 5), Vec2(15, 5), Vec2(5, 15)};
+  together.velocity.assign(3, Vec2(0.3, 0.2));
+  expect_a_break_moves_no_stall(
+      40'000, [](Simulation& sim) { return sim.aggregate(); },
+      [&](const std::string* bytes, SimulationOptions o) {
+        return bytes != nullptr ? Simulation::load(*bytes, o)
+                                : std::make_unique<Simulation>(together, CollisionRule::sticking, o);
+      });
+}
+
 // A campaign (tests/campaign.hpp): random aggregations of 300 to 5000 particles at packing
 // fractions from 0.005 to 0.7 (square or hexagonal lattice), each stopped one to three times
 // at random events, saved and loaded under a thread limit drawn for each leg (1, 2, 4 or 8;

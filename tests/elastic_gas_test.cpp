@@ -300,8 +300,9 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
   }
   // Paths the engine cannot run: disk 0's anchor time far after now (it hung nearest()), its
   // anchor outside the box, its speed below the supported range. The disks follow the tag,
-  // cell-list tag, box, count, time, target, counters, the log flag and the vector's length.
-  const std::size_t disk0 = 4 + 1 + 8 + 8 + 8 + 4 + sizeof(SimulationCounters) + 1 + 8;
+  // cell-list tag, box, count, time, target, counters, the two stall counts, the log flag and
+  // the vector's length.
+  const std::size_t disk0 = 4 + 1 + 8 + 8 + 8 + 4 + sizeof(SimulationCounters) + 8 + 8 + 1 + 8;
   for (const auto& [offset, value] : {std::pair{32, 1e300}, std::pair{0, -5.0}, std::pair{16, 1e-300}}) {
     std::string bad = saved;
     std::memcpy(bad.data() + disk0 + offset, &value, sizeof value);
@@ -312,14 +313,17 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
       EXPECT_NE(std::string(e.what()).find("malformed particle record"), std::string::npos) << e.what();
     }
   }
-  // A state of the format before the cells depended on the packing fraction ("GAS2").
-  std::string earlier = saved;
-  earlier[0] = '2';  // the tag's low byte: 0x47415333 -> 0x47415332
-  try {
-    ElasticGas::load(earlier, {});
-    ADD_FAILURE() << "a GAS2 state was loaded";
-  } catch (const ArchiveError& e) {
-    EXPECT_NE(std::string(e.what()).find("earlier format"), std::string::npos) << e.what();
+  // States of the formats before the cells depended on the packing fraction ("GAS2") and
+  // before the stall counts were saved ("GAS3").
+  for (const char digit : {'2', '3'}) {
+    std::string earlier = saved;
+    earlier[0] = digit;  // the tag's low byte: 0x47415334 -> 0x4741533N
+    try {
+      ElasticGas::load(earlier, {});
+      ADD_FAILURE() << "a GAS" << digit << " state was loaded";
+    } catch (const ArchiveError& e) {
+      EXPECT_NE(std::string(e.what()).find(std::string("earlier format (GAS") + digit), std::string::npos) << e.what();
+    }
   }
 }
 

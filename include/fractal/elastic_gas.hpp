@@ -60,8 +60,8 @@ class ElasticGas {
     std::uint64_t undone_events = 0;  // events run in rounds and undone (run again later)
   };
   StripRuns strip_runs() const;
-  // Cell crossings since the last collision in the current thermalize() call, as its stall
-  // and motion checks count them (the cell list only; 0 on the general engine).
+  // Cell crossings since the last collision (over thermalize() calls, and saved), as the
+  // stall and motion checks count them (the cell list only; 0 on the general engine).
   std::uint64_t crossings_since_collision() const;
   // How many candidates the cell list's filter tests at once: 4 (AVX), 2, or 0 where the
   // general engine runs the gas. The same run either way; only its speed differs.
