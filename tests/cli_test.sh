@@ -147,6 +147,9 @@ expect_error "negative analyze seed" analyze "$work/e" --seed -3
 expect_error "seed with --initial" simulate --initial "$work/run/initial.csv" --box-size "$box" --seed 3 --out "$work/e"
 expect_error "empty thread count" speedup --particles 10 --threads-list 1,,2 --out "$work/e"
 expect_error "zero thread count" speedup --particles 10 --threads-list 0,2 --out "$work/e"
+expect_error "thread count listed twice" speedup --particles 10 --threads-list 1,2,02 --out "$work/e"
+grep -q "^fractal-ed: error: --threads-list 1,2,02: 2 is listed twice$" "$work/err" &&
+  pass "a twice-listed thread count is named" || fail "a twice-listed thread count: $(cat "$work/err")"
 mkdir -p "$work/spdir/speedup.csv"
 expect_error "speedup.csv is a folder" speedup --particles 10 --threads-list 1,2 --out "$work/spdir"
 # A path the run cannot write is found before it starts, and an earlier run's outputs in the
@@ -519,13 +522,17 @@ fi
 [ "$(wc -l < "$work/speed/speedup.csv")" -eq 4 ] && pass "speedup.csv has 3 rows" || fail "speedup.csv rows"
 head -1 "$work/speed/speedup.csv" | grep -q "threads,thermalize_seconds,aggregate_seconds,total_seconds,speedup,efficiency" &&
   pass "speedup.csv header" || fail "speedup.csv header"
+# Each row names the scene it timed (and the machine's thread count).
+head -1 "$work/speed/speedup.csv" | grep -q ",runs,particles,box_size,packing_fraction,seed,lattice,hardware_threads$" &&
+  [ "$(cut -d, -f12,15,16 "$work/speed/speedup.csv" | sort -u | tr '\n' ' ')" = "500,1,square particles,seed,lattice " ] &&
+  pass "speedup.csv names the scene" || fail "speedup.csv scene: $(cut -d, -f12- "$work/speed/speedup.csv" | tr '\n' ' ')"
 [ -s "$work/speed/speedup.png" ] && pass "speedup.png drawn" || fail "speedup.png missing"
 grep -q "for every thread count" "$work/speed.out" && pass "speedup reports equal hashes" || fail "speedup report"
 expect_error "bad threads list" speedup --threads-list 1,0 --out "$work/e"
 # --repeat: every round is checked and counted, one row per thread count.
 "$bin" speedup --particles 300 --packing-fraction 0.2 --threads-list 1,2 --repeat 3 --out "$work/speed3" \
   > "$work/speed3.out" 2> "$work/speed3.err" && [ "$(wc -l < "$work/speed3/speedup.csv")" -eq 3 ] &&
-  [ "$(grep -c "round" "$work/speed3.err")" -eq 6 ] && tail -1 "$work/speed3/speedup.csv" | grep -q ',3$' &&
+  [ "$(grep -c "round" "$work/speed3.err")" -eq 6 ] && [ "$(tail -1 "$work/speed3/speedup.csv" | cut -d, -f11)" = 3 ] &&
   grep -q "fastest of 3 runs" "$work/speed3.out" && pass "speedup --repeat 3" || fail "speedup --repeat 3"
 expect_error "bad repeat" speedup --repeat 0 --out "$work/e"
 # The plot script gets --out as it is, through no shell: quotes and $(...) are only a name.

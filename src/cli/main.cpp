@@ -6,6 +6,7 @@
 #include <malloc.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <atomic>
 #include <charconv>
 #include <cmath>
@@ -506,7 +507,13 @@ int main(int argc, char** argv) {
       if (const std::string error = speedup_flags.finish(); !error.empty()) return fail(error);
       if (!threads_list_text.empty()) {
         threads_list.clear();
-        for (const std::string& v : split_commas(threads_list_text)) threads_list.push_back(std::stoi(v));
+        for (const std::string& v : split_commas(threads_list_text)) {
+          const int t = std::stoi(v);
+          // (a count run twice would be a row compared with itself, and the baseline's twin)
+          if (std::find(threads_list.begin(), threads_list.end(), t) != threads_list.end())
+            return fail("--threads-list " + threads_list_text + ": " + std::to_string(t) + " is listed twice");
+          threads_list.push_back(t);
+        }
       }
       return fractal::cli::run_speedup(speedup_flags.options, threads_list, speedup_repeat);
     }

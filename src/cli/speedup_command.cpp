@@ -15,6 +15,7 @@
 #include <cstring>
 #include <filesystem>
 #include <string>
+#include <thread>
 
 #include "fractal/initial_state.hpp"
 #include "fractal/output_files.hpp"
@@ -100,6 +101,8 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
     tbb::parallel_for(0, 64 * most, [](int) {});
   }
   std::vector<Row> rows(threads_list.size());
+  std::size_t particles = 0;
+  double box_size = 0.0;
   std::string first_hash;
   int first_threads = 0;
   for (int round = 0; round < repeat; ++round) {
@@ -112,6 +115,8 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
       ProgressLine progress(!scene.quiet);
       const auto start = std::chrono::steady_clock::now();
       SceneRun r = run_scene(o, progress);
+      particles = r.particles;
+      box_size = r.box_size;
       const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       const Row row{t, r.thermalize_seconds, r.aggregate_seconds, total,
                     r.thermal_parallel_seconds + r.sim->parallel_seconds(), r.sim->state_hash()};
@@ -135,8 +140,16 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
   const double fraction = base.total > 0 ? base.parallel / base.total : 0.0;
   const std::string csv = scene.out + "/speedup.csv";
   write_atomically(csv, [&](std::ostream& out) {
+    // The scene on every row (a table read alone, or several concatenated, names what it
+    // timed), and the threads the machine has: efficiency past them measures oversubscription.
+    const std::string scene_columns = std::to_string(particles) + ',' + format_double(box_size) + ',' +
+                                      format_double(packing_fraction(particles, box_size)) + ',' +
+                                      (scene.initial_file.empty() ? std::to_string(scene.seed) + ',' + to_string(scene.lattice)
+                                                                  : std::string(",")) +
+                                      ',' + std::to_string(std::thread::hardware_concurrency());
     out << "threads,thermalize_seconds,aggregate_seconds,total_seconds,speedup,efficiency,parallel_seconds,"
-           "parallel_fraction,amdahl_limit,state_hash,runs\n";
+           "parallel_fraction,amdahl_limit,state_hash,runs,particles,box_size,packing_fraction,seed,"
+           "lattice,hardware_threads\n";
     for (const Row& r : rows) {
       const double speedup = base.total / r.total;
       const double amdahl = 1.0 / ((1.0 - fraction) + fraction / r.threads * base.threads);
@@ -144,7 +157,7 @@ int run_speedup(const SimulateOptions& scene, const std::vector<int>& threads_li
           << format_double(r.total) << ',' << format_double(speedup) << ','
           << format_double(speedup * base.threads / r.threads) << ',' << format_double(r.parallel) << ','
           << format_double(r.total > 0 ? r.parallel / r.total : 0.0) << ',' << format_double(amdahl) << ','
-          << r.hash << ',' << repeat << '\n';
+          << r.hash << ',' << repeat << ',' << scene_columns << '\n';
     }
   });
   std::printf("threads  thermalize_s  aggregate_s  total_s  speedup  efficiency  parallel_fraction\n");
