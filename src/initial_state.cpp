@@ -67,7 +67,8 @@ ParticleState make_lattice(std::size_t n, double box, Lattice lattice) {
   if (n > 1 && layout.nearest < 1.0) {
     const double nu = packing_fraction(n, box);
     const std::string limit = lattice == Lattice::square
-                                  ? "; the square lattice holds up to pi/4 = 0.7854"
+                                  ? "; the square lattice holds up to pi/4 = 0.7854 at best, less where N is not a "
+                                    "square number (ceil(sqrt N) columns)"
                                   : "; a hexagonal lattice holds up to pi/(2 sqrt 3) = 0.9069 at best, less where its "
                                     "rows do not fit the square box evenly";
     const std::string hint = lattice == Lattice::square && nu <= kHexagonalLatticeLimit

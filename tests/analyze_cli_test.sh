@@ -36,7 +36,9 @@ PY
 # uses each particle once: centres_used says how many.
 "$bin" simulate --particles 4000 --packing-fraction 0.01 --seed 7 --max-events 3000 --quiet --out "$work/small" \
   > /dev/null 2>&1
-"$bin" analyze "$work/small" --centres 50 > /dev/null
+"$bin" analyze "$work/small" --centres 50 > "$work/small.out"
+grep -q "Fractal dimension: too small for d_f (under 100 particles)\." "$work/small.out" && ! grep -q "Fractal dimension d_f" "$work/small.out" &&
+  pass "analyze's banner says too small" || fail "analyze banner for a small cluster: $(cat "$work/small.out")"
 python3 - "$work/small/analysis.json" <<'PY' && pass "a small cluster is flagged too_small" || fail "too_small flag"
 import json, sys
 fd = json.load(open(sys.argv[1]))["fractal_dimension"]
@@ -94,15 +96,16 @@ a = json.load(open(sys.argv[1] + "/analysis.json"))
 rows = list(csv.DictReader(open(sys.argv[1] + "/clusters.csv")))
 assert list(rows[0].keys()) == ["configuration", "cluster", "size", "radius_of_gyration", "wraps_around", "in_fit"]
 final = [r for r in rows if r["configuration"] == "final.csv"]
-assert len(final) == 1 and int(final[0]["size"]) == 3000, final
+assert len(final) == 1 and int(final[0]["size"]) == 3000 and final[0]["in_fit"] == "0", final  # one cluster: no fit
 for snap in a["snapshots"]:
     mine = [r for r in rows if r["configuration"] == snap["csv"]]
     assert len(mine) == snap["clusters"] and sum(int(r["size"]) for r in mine) == 3000, (snap["csv"], len(mine))
     fit = [(math.log(float(r["radius_of_gyration"])), math.log(int(r["size"]))) for r in mine if r["in_fit"] == "1"]
     m = snap["cluster_mass_radius"]
-    assert len(fit) == m["clusters"], (len(fit), m)
-    if m["d_f"] is None:
+    if m["d_f"] is None:  # no fit made: no cluster is in one
+        assert not fit, (snap["csv"], len(fit))
         continue
+    assert len(fit) == m["clusters"], (len(fit), m)
     mx = sum(x for x, _ in fit) / len(fit)
     my = sum(y for _, y in fit) / len(fit)
     slope = sum((x - mx) * (y - my) for x, y in fit) / sum((x - mx) ** 2 for x, _ in fit)

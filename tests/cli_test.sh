@@ -64,6 +64,12 @@ cmp -s "$work/run/merges.csv" "$work/again/merges.csv" && pass "--initial reprod
 h1=$(python3 -c "import json;print(json.load(open('$work/run/summary.json'))['state_hash'])")
 h2=$(python3 -c "import json;print(json.load(open('$work/again/summary.json'))['state_hash'])")
 [ "$h1" = "$h2" ] && pass "--initial reproduces the hash" || fail "hash differs"
+# No elastic phase ran there (nor with --thermalize-collisions 0): thermalize_stop says so.
+"$bin" simulate --particles 50 --thermalize-collisions 0 --quiet --out "$work/k0" > /dev/null
+[ "$(python3 -c "import json;print(json.load(open('$work/again/summary.json'))['thermalize_stop'])")" = skipped ] &&
+  [ "$(python3 -c "import json;print(json.load(open('$work/k0/summary.json'))['thermalize_stop'])")" = skipped ] &&
+  [ "$(python3 -c "import json;print(json.load(open('$work/run/summary.json'))['thermalize_stop'])")" = done ] &&
+  pass "thermalize_stop is skipped where no elastic phase ran" || fail "thermalize_stop without an elastic phase"
 # Its id column places the rows: the same file with its rows reversed is the same run.
 { head -1 "$work/run/initial.csv"; tail -n +2 "$work/run/initial.csv" | tac; } > "$work/reversed.csv"
 "$bin" simulate --initial "$work/reversed.csv" --box-size "$box" --quiet --out "$work/reversed" > /dev/null
@@ -461,11 +467,39 @@ wait "$pid"
 status=$?
 grep -q "fractal-ed resume" "$work/cut.err" && [ "$status" -eq 130 ] && pass "SIGINT names the resume command" ||
   fail "SIGINT with checkpoint: status $status, $(cat "$work/cut.err")"
+wall() { python3 -c "import json;w=json.load(open('$1/summary.json'))['wall_seconds'];print(w['$2'])"; }
+cut_aggregate=$(wall "$work/cut" aggregate)
 "$bin" resume "$work/run.ckpt" --threads 2 --quiet > /dev/null
+# The resumed run's wall times cover both processes: its aggregation the interrupted one's
+# and its own, its total at least that (the total was the resumed process's alone).
+python3 -c "import sys; a, t, before = map(float, sys.argv[1:]); sys.exit(not (a > before and t >= a))" \
+  "$(wall "$work/cut" aggregate)" "$(wall "$work/cut" total)" "$cut_aggregate" &&
+  pass "a resumed run's wall times cover both processes" ||
+  fail "resumed wall times: aggregate $(wall "$work/cut" aggregate), total $(wall "$work/cut" total), before $cut_aggregate"
 h1=$(python3 -c "import json;print(json.load(open('$work/whole/summary.json'))['state_hash'])")
 h2=$(python3 -c "import json;print(json.load(open('$work/cut/summary.json'))['state_hash'])")
 [ "$h1" = "$h2" ] && pass "resume reproduces the uninterrupted hash" || fail "resume hash $h2 != $h1"
 grep -q '"resumed": true' "$work/cut/summary.json" && pass "summary says resumed" || fail "resumed flag"
+# A periodic checkpoint in the middle of the aggregation records the time it has run so far
+# (it recorded the aggregation's time before it began: 0).
+"$bin" simulate --particles 300000 --thermalize-collisions 0 --quiet --threads 1 --checkpoint "$work/every.ckpt" \
+  --checkpoint-every 0.2 --out "$work/every" > /dev/null 2>&1 &
+pid=$!
+# (the checkpoint is renamed into place whole: read while the run goes on, up to a minute on
+# a loaded machine)
+ran=""
+for _ in $(seq 1 600); do
+  ran=$(grep -a -o '"aggregate_seconds":[0-9.e+-]*' "$work/every.ckpt" 2> /dev/null | cut -d: -f2)
+  awk -v a="$ran" 'BEGIN { exit !(a + 0 > 0.1) }' && break
+  sleep 0.1
+done
+kill -KILL "$pid" 2> /dev/null
+wait "$pid" 2> /dev/null
+ran=$(grep -a -o '"aggregate_seconds":[0-9.e+-]*' "$work/every.ckpt" | cut -d: -f2)
+total=$(grep -a -o '"total_seconds":[0-9.e+-]*' "$work/every.ckpt" | cut -d: -f2)
+python3 -c "import sys; a, t = map(float, sys.argv[1:]); sys.exit(not (a > 0.1 and t >= a))" "$ran" "$total" &&
+  pass "a periodic checkpoint records the aggregation's time so far ($ran s of $total s)" ||
+  fail "a periodic checkpoint's times: aggregate '$ran', total '$total'"
 # A resume whose --max-time lies before the checkpoint's time runs nothing, and says so.
 "$bin" simulate --particles 300 --max-time 20 --checkpoint "$work/t20.ckpt" --quiet --out "$work/t20" > /dev/null 2>&1
 "$bin" resume "$work/t20.ckpt" --max-time 1 --quiet --out "$work/t20b" > /dev/null 2> "$work/t20b.err" &&

@@ -49,6 +49,12 @@ PY
 grep -q "^1 runs simulated" "$work/figs/RESULTS.md" && grep -q '"stop": "done"' "$summary" &&
   pass "an interrupted run is run again, not reused" || fail "interrupted run: $(grep "runs simulated" "$work/figs/RESULTS.md")"
 
+# Another build (here the same binary with one more byte: another SHA-256) reuses none of them.
+cp "$bin" "$work/other-build" && printf x >> "$work/other-build"
+"$root/tools/paper-figures" --binary "$work/other-build" "${pf[@]:3}" "$work/figs" > "$work/pf4.log" 2>&1
+grep -q "^[1-9][0-9]* runs simulated, 0 reused" "$work/figs/RESULTS.md" &&
+  pass "another build's runs are not reused" || fail "another build: $(grep "runs simulated" "$work/figs/RESULTS.md")"
+
 expect_tool_error "paper-figures --particles 1" "${pf[@]:0:3}" --particles 1 "$work/e"
 expect_tool_error "paper-figures bad density" "${pf[@]:0:3}" --densities 0.1,x "$work/e"
 expect_tool_error "paper-figures density above packing" "${pf[@]:0:3}" --densities 0.95 "$work/e"

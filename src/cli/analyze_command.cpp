@@ -205,12 +205,18 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
     series_clusters[i] = static_cast<std::uint32_t>(ts.column[1][i]);
   }
 
-  // Every cluster's shape, of the final state and of each snapshot: clusters.csv, from which the
-  // mass-radius fits can be drawn again.
-  std::vector<std::pair<std::string, std::vector<ClusterShape>>> shapes(1, {"final.csv", {}});
+  // Every cluster's shape, of the final state and of each snapshot, and whether a mass-radius
+  // fit was made over them: clusters.csv, from which the fits can be drawn again.
+  struct Shapes {
+    std::string configuration;
+    std::vector<ClusterShape> clusters;
+    bool fitted = false;
+  };
+  std::vector<Shapes> shapes(1, {"final.csv", {}, false});
   const Observables obs =
       measure_observables({fin.position, fin.cluster_of, box},
-                          {ts.column[0], series_clusters, ts.column[2], ts.column[3]}, centres, seed, &shapes[0].second);
+                          {ts.column[0], series_clusters, ts.column[2], ts.column[3]}, centres, seed, &shapes[0].clusters);
+  shapes[0].fitted = obs.mass_radius_ok;
   const FractalDimensionResult& fd = obs.fractal;
   const FractalDimensionResult& fd_periodic = obs.fractal_periodic;
   const MassRadiusResult& mr = obs.mass_radius;
@@ -243,8 +249,9 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
       for (const char* key : {"clusters", "time"}) {
         if (entry.contains(key)) item[key] = entry[key];
       }
-      shapes.emplace_back(file, std::vector<ClusterShape>{});
-      item["cluster_mass_radius"] = cluster_mass_radius_json({snap.position, snap.cluster_of, box}, &shapes.back().second);
+      Shapes& these = shapes.emplace_back(Shapes{file, {}, false});
+      item["cluster_mass_radius"] = cluster_mass_radius_json({snap.position, snap.cluster_of, box}, &these.clusters);
+      these.fitted = !item["cluster_mass_radius"]["d_f"].is_null();
       snapshots.push_back(std::move(item));
     }
   }
@@ -262,10 +269,10 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
   analysis["snapshots"] = std::move(snapshots);
   staged.write(dir + "clusters.csv", [&](std::ostream& out) {
     out << "configuration,cluster,size,radius_of_gyration,wraps_around,in_fit\n";
-    for (const auto& [configuration, list] : shapes) {
-      for (const ClusterShape& s : list) {
-        out << configuration << ',' << s.cluster << ',' << s.size << ',' << format_double(s.radius_of_gyration) << ','
-            << (s.wraps_around ? 1 : 0) << ',' << (in_mass_radius_fit(s) ? 1 : 0) << '\n';
+    for (const Shapes& these : shapes) {
+      for (const ClusterShape& s : these.clusters) {
+        out << these.configuration << ',' << s.cluster << ',' << s.size << ',' << format_double(s.radius_of_gyration)
+            << ',' << (s.wraps_around ? 1 : 0) << ',' << (these.fitted && in_mass_radius_fit(s) ? 1 : 0) << '\n';
       }
     }
   });
@@ -287,16 +294,25 @@ int run_analyze(const std::string& out_dir, std::uint32_t centres, std::uint64_t
                                       std::to_string(tf.mean_cluster_size.points) + " samples: " +
                                       obs.rule.describe() + "). "
                                 : "Time series: too few samples in the scaling range (" + obs.rule.describe() + "). ";
+  // (analysis.json still has the numbers of a cluster too small for them, flagged too_small.)
+  std::string dimension_text = std::string("Fractal dimension: ") + kTooSmallForFractalDimension + ". ";
+  if (fractal_dimension_reportable(obs)) {
+    char buffer[512];
+    std::snprintf(buffer, sizeof buffer,
+                  "Fractal dimension d_f = %s from %zu centres (%s distances, fit over r in [%.3g, %.3g] d, %zu radii; "
+                  "regression error %.3f); inner third %s, outer third %s; periodic distances %s. ",
+                  plus_minus(fd.all.dimension, fd.all.error).c_str(), fd.all.centres.size(),
+                  fd.periodic_distances ? "periodic" : "unwrapped", fd.all.fit.x_min, fd.all.fit.x_max,
+                  fd.all.fit.points, fd.all.fit.exponent_error,
+                  plus_minus(fd.inner_third.dimension, fd.inner_third.error).c_str(),
+                  plus_minus(fd.outer_third.dimension, fd.outer_third.error).c_str(),
+                  plus_minus(fd_periodic.all.dimension, fd_periodic.all.error).c_str());
+    dimension_text = buffer;
+  }
   std::printf(
-      "fractal-ed analyze %s: largest cluster %zu of %zu particles (radius of gyration %.4g d). Fractal dimension "
-      "d_f = %s from %zu centres (%s distances, fit over r in [%.3g, %.3g] d, %zu radii; regression error %.3f); "
-      "inner third %s, outer third %s; periodic distances %s. %s%sWrote analysis.json, mass_radius.csv and clusters.csv.\n",
-      out_dir.c_str(), obs.largest.size(), n, fd.radius_of_gyration, plus_minus(fd.all.dimension, fd.all.error).c_str(),
-      fd.all.centres.size(), fd.periodic_distances ? "periodic" : "unwrapped", fd.all.fit.x_min, fd.all.fit.x_max,
-      fd.all.fit.points, fd.all.fit.exponent_error,
-      plus_minus(fd.inner_third.dimension, fd.inner_third.error).c_str(),
-      plus_minus(fd.outer_third.dimension, fd.outer_third.error).c_str(),
-      plus_minus(fd_periodic.all.dimension, fd_periodic.all.error).c_str(), mass_radius_text.c_str(),
+      "fractal-ed analyze %s: largest cluster %zu of %zu particles (radius of gyration %.4g d). %s%s%sWrote "
+      "analysis.json, mass_radius.csv and clusters.csv.\n",
+      out_dir.c_str(), obs.largest.size(), n, fd.radius_of_gyration, dimension_text.c_str(), mass_radius_text.c_str(),
       series_text.c_str());
   return 0;
 }

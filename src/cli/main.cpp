@@ -273,7 +273,8 @@ struct SceneFlags {
         ->transform(whole(0, UINT64_MAX));
     // By name: CLI11 2.1 prints a uint8_t enum's values as raw bytes.
     auto* lattice = cmd->add_option("--lattice", lattice_name,
-                                    "Initial lattice: square (holds nu <= pi/4) or hexagonal (nu <= pi/(2 sqrt 3))")
+                                    "Initial lattice: square (holds nu <= pi/4 at best, less where N is not a square "
+                                    "number) or hexagonal (nu <= pi/(2 sqrt 3) at best)")
                         ->transform(CLI::IsMember({"square", "hexagonal"}, CLI::ignore_case))
                         ->default_str("square");
     auto* thermalize = cmd->add_option("--thermalize-collisions", o.thermalize_collisions,

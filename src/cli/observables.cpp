@@ -61,7 +61,7 @@ MassRadius mass_radius(const Configuration& c, std::uint32_t largest = UINT32_MA
               {"max_size", m.fit.largest_used},
               {"fit_range_radius_of_gyration", {m.fit.fit.x_min, m.fit.fit.x_max}},
               {"rule", "size = A Rg^d_f by least squares in log-log over every cluster of at least 10 "
-                       "particles; Rg of the particle centres, unwrapped"}};
+                       "particles that does not wrap around the box; Rg of the particle centres, unwrapped"}};
   } else {
     m.json = {{"d_f", nullptr},
               {"clusters", m.fit.clusters},

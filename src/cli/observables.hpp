@@ -44,8 +44,13 @@ struct Observables {
 
 // Below this many particles a cluster spans too little of a decade in r for its fractal
 // dimension to mean anything: the numbers are still given, flagged "too_small" in the JSON
-// (and simulate's banner says so instead of quoting them).
+// (and the banners of simulate and analyze say so instead of quoting them).
 inline constexpr std::size_t kMinFractalDimensionSize = 100;
+// Whether a banner quotes the largest cluster's d_f (see kMinFractalDimensionSize).
+inline bool fractal_dimension_reportable(const Observables& o) {
+  return o.largest.size() >= kMinFractalDimensionSize && o.fractal.all.fit.valid();
+}
+inline constexpr const char* kTooSmallForFractalDimension = "too small for d_f (under 100 particles)";
 
 // `fractal-ed analyze`'s --centres and --seed defaults, which simulate uses for its summary.
 inline constexpr std::uint32_t kDefaultCentres = 10;

@@ -160,10 +160,11 @@ SimulationOptions aggregation_options(const SimulateOptions& o, SceneRun& r, Pro
 // Runs (or continues) the elastic phase in r.gas to its end; the aggregation's initial state
 // then replaces r.initial, unless the phase was interrupted (r.gas is kept for a checkpoint).
 void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progress) {
-  const auto t0 = Clock::now();
+  r.phase_started = Clock::now();
   r.thermal_stop = r.gas->thermalize(o.thermalize_collisions);
   progress.finish_phase();
-  r.thermalize_seconds += seconds_since(t0);
+  r.thermalize_seconds += seconds_since(r.phase_started);
+  r.phase_started = {};
   r.thermal_counters = r.gas->counters();
   r.thermal_strips = r.gas->strip_runs();
   r.gas_filter_lanes = r.gas->filter_lanes();
@@ -219,7 +220,7 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
   if (on_initial) on_initial(r.initial);
 
   // 3. Aggregation.
-  const auto t1 = Clock::now();
+  r.phase_started = Clock::now();
   SimulationOptions options = aggregation_options(o, r, progress);
   options.progress = report;
   // Written out already: the engine takes the state and frees it before its first prediction.
@@ -227,7 +228,8 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
   r.initial = ParticleState{};
   r.stop = r.sim->aggregate();
   progress.finish_phase();
-  r.aggregate_seconds = seconds_since(t1);
+  r.aggregate_seconds += seconds_since(r.phase_started);
+  r.phase_started = {};
   warn_if_unfinished(r);
 }
 
@@ -240,8 +242,12 @@ void warn_if_unfinished(const SceneRun& r) {
 
 namespace {
 
-// The run's parameters and thermalization record, as a checkpoint carries them.
+// The run's parameters and thermalization record, as a checkpoint carries them. Its times
+// cover the run so far, a phase still running included (a periodic checkpoint).
 nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
+  const bool running = r.phase_started != Clock::time_point{};
+  const double in_phase = running ? seconds_since(r.phase_started) : 0.0;
+  const bool aggregating = r.sim != nullptr;
   nlohmann::json c = {{"particles", r.particles},
                       {"box_size", r.box_size},
                       {"seed", o.seed},
@@ -254,9 +260,13 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
                       {"log_merges", o.log_merges},
                       {"mean_speed_initial", r.mean_speed_initial},
                       {"thermalize_stop", static_cast<int>(r.thermal_stop)},
-                      {"thermalize_seconds", r.thermalize_seconds},
-                      {"thermal_parallel_seconds", r.thermal_parallel_seconds},
-                      {"aggregate_seconds", r.aggregate_seconds},
+                      {"thermalize_seconds", r.thermalize_seconds + (aggregating ? 0.0 : in_phase)},
+                      {"thermal_parallel_seconds",
+                       r.thermal_parallel_seconds + (running && !aggregating ? r.gas->parallel_seconds() : 0.0)},
+                      {"aggregate_seconds", r.aggregate_seconds + (aggregating ? in_phase : 0.0)},
+                      {"aggregate_parallel_seconds",
+                       r.aggregate_parallel_seconds + (aggregating ? r.sim->parallel_seconds() : 0.0)},
+                      {"total_seconds", r.earlier_seconds + seconds_since(r.started)},
                       {"phase", r.sim ? "aggregate" : "thermalize"},
                       {"snapshots_at_clusters", o.snapshots_at_clusters},
                       {"snapshots_at_times", o.snapshots_at_times},
@@ -336,7 +346,7 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
   const std::string hash = sim.state_hash();
   const double final_time = sim.time();
   const std::size_t clusters = sim.cluster_count();
-  const double parallel_seconds = r.thermal_parallel_seconds + sim.parallel_seconds();
+  const double parallel_seconds = r.thermal_parallel_seconds + r.aggregate_parallel_seconds + sim.parallel_seconds();
   // The engine is done with: free it before measuring, so that the observables reuse its
   // memory instead of adding to the peak (`sim` is not used below this line).
   r.sim.reset();
@@ -347,7 +357,8 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
       {"computed_by",
        "fractal-ed simulate from the final state and the time series, with the defaults of fractal-ed analyze "
        "(--centres 10 --seed 1); `fractal-ed analyze OUTDIR` recomputes the same numbers from the files and also "
-       "writes the N(r) table mass_radius.csv, which is not repeated here"}};
+       "writes the N(r) table mass_radius.csv and every cluster's size and Rg, clusters.csv, which are not repeated "
+       "here"}};
   for (const auto& item : measured.json.items()) observables[item.key()] = item.value();
   observables["snapshots"] = r.snapshot_mass_radius;
   const double observables_seconds = seconds_since(observables_start);
@@ -364,7 +375,8 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
       {"lattice", o.initial_file.empty() ? to_string(o.lattice) : "file"},
       {"initial_file", o.initial_file},
       {"thermalize_collisions", o.initial_file.empty() ? o.thermalize_collisions : 0},
-      {"thermalize_stop", to_string(r.thermal_stop)},
+      // ("skipped": no elastic phase ran, with --initial or --thermalize-collisions 0)
+      {"thermalize_stop", o.initial_file.empty() && o.thermalize_collisions > 0 ? to_string(r.thermal_stop) : "skipped"},
       {"mean_speed_initial", r.mean_speed_initial},
       {"final_time", final_time},
       {"clusters", clusters},
@@ -395,23 +407,23 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
 
   // (summary.json still has the numbers of a cluster too small for them, flagged too_small.)
   char dimension_buffer[64];
-  if (measured.largest.size() >= kMinFractalDimensionSize && measured.fractal.all.fit.valid()) {
+  if (fractal_dimension_reportable(measured)) {
     std::snprintf(dimension_buffer, sizeof dimension_buffer, "d_f = %.3f ± %.3f", measured.fractal.all.dimension,
                   measured.fractal.all.error);
   } else {
-    std::snprintf(dimension_buffer, sizeof dimension_buffer, "too small for d_f (under 100 particles)");
+    std::snprintf(dimension_buffer, sizeof dimension_buffer, "%s", kTooSmallForFractalDimension);
   }
   const std::string dimension_text = dimension_buffer;
   const std::string start_text =
       o.initial_file.empty() ? std::string(to_string(o.lattice)) + " start, seed " + std::to_string(o.seed) : "file start";
   std::printf(
       "fractal-ed %s: %zu particle%s in a box of side %.6g (packing fraction %.4g, %s). "
-      "Thermalization: %llu elastic collisions in %.2f s. Aggregation: %llu merges to %zu cluster%s at time %.6g "
+      "Thermalization: %llu elastic collisions in %.2f s. Aggregation: %llu merge%s to %zu cluster%s at time %.6g "
       "in %.2f s (%llu events, %llu stale). Largest cluster: %zu particle%s, %s. Peak memory %.1f MB; "
       "state hash %s; outputs in %s\n",
       FRACTAL_VERSION, r.particles, r.particles == 1 ? "" : "s", r.box_size, nu, start_text.c_str(),
       static_cast<unsigned long long>(t.elastic_collisions),
-      r.thermalize_seconds, static_cast<unsigned long long>(c.merges), clusters,
+      r.thermalize_seconds, static_cast<unsigned long long>(c.merges), c.merges == 1 ? "" : "s", clusters,
       clusters == 1 ? "" : "s", final_time, r.aggregate_seconds, static_cast<unsigned long long>(c.events),
       static_cast<unsigned long long>(c.stale_events), measured.largest.size(), measured.largest.size() == 1 ? "" : "s",
       dimension_text.c_str(),
@@ -509,7 +521,7 @@ int finish_run(const SimulateOptions& o, SceneRun& r, double seconds) {
       checkpoint_error = e.what();
     }
   }
-  write_outputs(o, r, seconds);
+  write_outputs(o, r, r.earlier_seconds + seconds);  // (a resumed run: its earlier processes' too)
   o.outputs->commit();
   if (!checkpoint_error.empty()) {
     throw InputError(checkpoint_error + (r.stop == StopReason::interrupted ? " (the run was interrupted; its outputs are written)"
@@ -649,10 +661,11 @@ int resume_run(const std::string& path, const Checkpoint& checkpoint, const std:
     std::fprintf(stderr, "fractal-ed: warning: the checkpoint is at time %.6g, past --max-time %.6g: nothing is run, "
                  "the outputs show the checkpoint's state\n", r.sim->time(), o.max_time);
   }
-  const auto t0 = Clock::now();
+  r.phase_started = Clock::now();
   r.stop = r.sim->aggregate();
   progress.finish_phase();
-  r.aggregate_seconds += seconds_since(t0);
+  r.aggregate_seconds += seconds_since(r.phase_started);
+  r.phase_started = {};
   warn_if_unfinished(r);
   return finish_run(o, r, seconds_since(start));
 }
@@ -664,6 +677,7 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   const Checkpoint checkpoint = read_checkpoint(path);
   SimulateOptions o;
   SceneRun r;
+  r.started = start;
   std::string phase;
   std::string c_out_absolute;  // the context's out_absolute, if it has one
   try {
@@ -682,6 +696,8 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
     r.thermalize_seconds = c.at("thermalize_seconds").get<double>();
     r.thermal_parallel_seconds = c.at("thermal_parallel_seconds").get<double>();
     r.aggregate_seconds = c.at("aggregate_seconds").get<double>();
+    r.aggregate_parallel_seconds = c.at("aggregate_parallel_seconds").get<double>();
+    r.earlier_seconds = c.at("total_seconds").get<double>();
     phase = c.at("phase").get<std::string>();
     o.snapshots_at_clusters = c.at("snapshots_at_clusters").get<std::vector<std::uint32_t>>();
     o.snapshots_at_times = c.at("snapshots_at_times").get<std::vector<double>>();

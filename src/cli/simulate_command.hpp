@@ -7,6 +7,7 @@
 #include <string>
 
 #include <atomic>
+#include <chrono>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -77,6 +78,13 @@ struct SceneRun {
   double thermalize_seconds = 0.0;
   double aggregate_seconds = 0.0;
   double thermal_parallel_seconds = 0.0;
+  double aggregate_parallel_seconds = 0.0;  // the earlier processes' (a resumed run), from the checkpoint
+  // Wall time of the run's earlier processes, each up to the checkpoint the next resumed
+  // from; this process's start; and the running phase's start (time_point{} between phases):
+  // what a checkpoint taken in the middle of a phase records of its times.
+  double earlier_seconds = 0.0;
+  std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
+  std::chrono::steady_clock::time_point phase_started{};
   std::size_t particles = 0;
   double box_size = 0.0;
   double mean_speed_initial = 0.0;
