@@ -1,5 +1,8 @@
-// Microbenchmarks of the engine's kernels: contact time, narrow phase between clusters of
-// S particles, event-queue push/pop, and a whole small aggregation.
+// Microbenchmarks of the engine's kernels, each through the library's own code: the contact
+// time (random inputs, most of them receding, and contacts only), the gas's candidate
+// filter, the narrow phase between clusters of S particles, the aggregation's event queue
+// and the gas's calendar at 10^6 events, a broad-phase refresh, the re-prediction of a
+// merged cluster, and whole small aggregations and elastic phases.
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 
@@ -19,6 +22,16 @@
 namespace fractal {
 namespace {
 
+// contact_time() over 1024 (separation, relative velocity) pairs, round and round.
+void time_contact_times(benchmark::State& state, const std::vector<Vec2>& r, const std::vector<Vec2>& v) {
+  std::size_t i = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(contact_time(r[i & 1023], v[i & 1023]));
+    ++i;
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+}
+
 void BM_ContactTime(benchmark::State& state) {
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> u(-3, 3);
@@ -27,14 +40,28 @@ void BM_ContactTime(benchmark::State& state) {
     r[i] = {u(rng), u(rng)};
     v[i] = {u(rng), u(rng)};
   }
-  std::size_t i = 0;
-  for (auto _ : state) {
-    benchmark::DoNotOptimize(contact_time(r[i & 1023], v[i & 1023]));
-    ++i;
-  }
-  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+  time_contact_times(state, r, v);
 }
 BENCHMARK(BM_ContactTime);
+
+// The same kernel on contacts only (approaching pairs that touch, at distances 1 to 4): the
+// square root and the division every time. Of BM_ContactTime's random inputs about 1 in 8
+// gets that far; the rest leave at the receding or the missing test.
+void BM_ContactTimeHit(benchmark::State& state) {
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(-3, 3);
+  std::vector<Vec2> r, v;
+  while (r.size() < 1024) {
+    const Vec2 ri(u(rng), u(rng)), vi(u(rng), u(rng));
+    const double t = contact_time(ri, vi);
+    if (ri.norm() > 1.0 && std::isfinite(t) && t > 0.0) {
+      r.push_back(ri);
+      v.push_back(vi);
+    }
+  }
+  time_contact_times(state, r, v);
+}
+BENCHMARK(BM_ContactTimeHit);
 
 // The gas's candidate filter (which of a cell's candidates can touch at all): pairs of the
 // same random relative paths as BM_ContactTime, two lanes (SSE2) or, where the CPU runs AVX,
@@ -73,7 +100,10 @@ void BM_ContactFilter(benchmark::State& state) {
 }
 BENCHMARK(BM_ContactFilter)->Arg(2)->Arg(4);
 
-// Two random-walk clusters of S particles each, approaching each other.
+// Two random-walk clusters of S particles each, approaching each other. Their trees are
+// built by insertions and, from 64 particles on, rebuilt, as the engine holds a cluster's
+// tree once its size passes a power of two (Simulation's merge). The calls cycle through 64
+// approach directions, so that they do not all walk one path through the same nodes.
 void BM_NarrowPhase(benchmark::State& state) {
   const auto s = static_cast<std::size_t>(state.range(0));
   ClusterForest forest(2 * s);
@@ -91,12 +121,25 @@ void BM_NarrowPhase(benchmark::State& state) {
       forest.set_offset(id, p);
       if (k > 0) roots[c] = forest.merge(roots[c], id, Vec2::Zero());
     }
+    if (s >= 64) roots[c] = forest.rebuild(roots[c]);
     extent = std::max(extent, forest.node(roots[c]).radius);
   }
-  const Vec2 offset(2.5 * extent, 0.3 * extent);
+  // Cluster 1 at 2.5 extents from cluster 0 in direction phi, moving towards it with a miss
+  // of 0.3 extents across (so that the first contact is off the line of centres).
+  struct Approach {
+    Vec2 offset, velocity;
+  };
+  std::vector<Approach> approaches;
+  for (int k = 0; k < 64; ++k) {
+    const double phi = 6.283185307179586 * k / 64.0;
+    const Vec2 along(std::cos(phi), std::sin(phi)), across(-std::sin(phi), std::cos(phi));
+    approaches.push_back({(2.5 * along + 0.3 * across) * extent, -along});
+  }
   NarrowPhaseScratch scratch;
+  std::size_t k = 0;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(first_contact(forest, roots[0], roots[1], offset, {-1.0, 0.0}, 10 * extent, 1e9, scratch));
+    const Approach& a = approaches[k++ & 63];
+    benchmark::DoNotOptimize(first_contact(forest, roots[0], roots[1], a.offset, a.velocity, 10 * extent, 1e9, scratch));
   }
   state.counters["node_pairs_per_call"] =
       static_cast<double>(scratch.node_pairs) / static_cast<double>(state.iterations());
@@ -158,19 +201,24 @@ BENCHMARK(BM_ElasticGas)->Args({10000, 78, 4})->Args({10000, 78, 2})->Args({1000
     ->Args({100000, 78, 4})->Args({100000, 78, 2})->Args({100000, 3000, 4})->Args({100000, 3000, 2})
     ->Unit(benchmark::kMillisecond)->Iterations(1);
 
-// A window refresh in the broad phase: one cluster's swept box removed, re-inserted one
-// cell further on, and the clusters sharing its cells queried, in a grid of 10^6 single
-// particles (one per cell, as the engine sizes it) at random places.
+// The broad phase's part of a window refresh: one cluster's swept box removed, re-inserted
+// a window further on, and the clusters sharing its cells queried (not the rest of a refresh
+// event: the narrow phase against those candidates, the push of its events), in a grid of N
+// single particles at random places, sized as the engine sizes a dilute scene (mean spacing
+// 10 d, as at nu = 0.0078: cells of 1.3 spacings, a window of 1.5 cells; Simulation's
+// kDiluteSizing).
 void BM_BroadPhaseRefresh(benchmark::State& state) {
   const auto n = static_cast<std::uint32_t>(state.range(0));
-  const double box = std::sqrt(static_cast<double>(n)) * 10.0;  // spacing 10 d, as at nu = 0.0078
-  const double cell = box / std::sqrt(static_cast<double>(n));
+  const double spacing = 10.0;
+  const double box = std::sqrt(static_cast<double>(n)) * spacing;
+  const double cell = 1.3 * spacing;
+  const double window = 1.5 * cell;
   BroadPhase grid(box, cell, n);
   std::mt19937_64 rng(4);
   std::uniform_real_distribution<double> where(0.0, box);
   std::vector<Vec2> at(n);
   const auto swept = [&](std::uint32_t c) {
-    return Box{Vec2(at[c].x() - 0.5, at[c].y() - 0.5), Vec2(at[c].x() + 0.5 + cell, at[c].y() + 0.5)};
+    return Box{Vec2(at[c].x() - 0.5, at[c].y() - 0.5), Vec2(at[c].x() + 0.5 + window, at[c].y() + 0.5)};
   };
   for (std::uint32_t c = 0; c < n; ++c) {
     at[c] = {where(rng), where(rng)};
@@ -183,7 +231,7 @@ void BM_BroadPhaseRefresh(benchmark::State& state) {
   for (auto _ : state) {
     const std::uint32_t c = pick(rng);
     grid.remove(c);
-    at[c].x() = wrap(at[c].x() + cell, box);
+    at[c].x() = wrap(at[c].x() + window, box);
     const Box b = swept(c);
     grid.insert(c, {&b, 1});
     found.clear();

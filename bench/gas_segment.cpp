@@ -1,11 +1,13 @@
 // Wall time of a segment of the elastic gas, for A/B comparisons of the event loop: builds
 // the gas from a state (the square lattice of `simulate`, or a CSV with header x,y,vx,vy such
 // as a run's initial.csv, which is thermalized), runs SKIP events untimed, then times EVENTS
-// more. One line on stdout: seconds, ns per event, collisions in the timed segment.
+// more. One line on stdout: seconds, ns per event, collisions in the timed segment (with
+// more than one strip, a second line: the rounds and the events they kept and undid).
 //
 //   gas_segment N NU SKIP EVENTS                 lattice of N disks at packing fraction NU, seed 1
 //   gas_segment --initial FILE BOX SKIP EVENTS   a state from a CSV in a box of side BOX
-//   gas_segment --strips S ...                   the gas in S strips (default: one per thread)
+//   gas_segment --strips S ...                   the gas in S strips (default: one per thread, each
+//                                                at least 64 rows of cells: small boxes run one)
 //
 // With strips, the clock starts at the first round boundary at or after SKIP events.
 //

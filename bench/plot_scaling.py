@@ -1,8 +1,8 @@
 #!/usr/bin/python3
 """Plots whole-run wall time against N on log-log axes from the Markdown tables that
-bench/scaling.py prints (one or more files, one series each), with the growth exponent of each
-series, an N^1.15 guide (issue 3's target) from each series' first point, and N log N and N^2
-guides; a single series also shows its two phases.
+bench/scaling.py prints (one or more files, each with one or more series), with the growth
+exponent of each series, an N^1.15 guide (issue 3's target) from each series' first point,
+and N log N and N^2 guides; a single series also shows its two phases.
 Usage: bench/plot_scaling.py TABLE.md [TABLE.md ...] --out scaling.png"""
 import argparse, math, os, re, sys
 
@@ -11,14 +11,23 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 
-def rows_of(path):
-    nu = None
-    rows = []
-    whole = 3  # the column plotted as the run's time: "process s" (the whole process) when present
+def series_of(path):
+    """The series in a file that bench/scaling.py wrote: [(nu, rows, machine)], one per
+    "Series ν = …" block (a table of an older scaling.py, without them: one series, its ν
+    from the command line)."""
+    series = []
     machine = None
+    nu = None
+    rows = None
+    whole = 3  # the column plotted as the run's time: "process s" (the whole process) when present
     for line in open(path):
         if line.startswith("Machine:") and machine is None:
             machine = line.split(":", 1)[1].strip()
+        m = re.match(r"Series ν = ([0-9.eE+-]+)", line)
+        if m:
+            nu, rows = float(m.group(1)), []
+            series.append((nu, rows))
+            continue
         m = re.search(r"--packing-fraction ([0-9.]+)", line)
         if m and nu is None:
             nu = float(m.group(1))
@@ -26,8 +35,11 @@ def rows_of(path):
         if "process s" in cells:
             whole = cells.index("process s")
         if len(cells) > whole and cells[0].isdigit():
+            if rows is None:
+                rows = []
+                series.append((nu, rows))
             rows.append((int(cells[0]), float(cells[1]), float(cells[2]), float(cells[whole])))
-    return nu, rows, machine
+    return [(nu, rows, machine) for nu, rows in series if rows]
 
 
 def main():
@@ -38,14 +50,14 @@ def main():
     tables = []
     for path in a.tables:
         try:
-            table = rows_of(path)
+            found = series_of(path)
         except (OSError, UnicodeDecodeError) as e:
             p.error("%s: %s" % (path, getattr(e, "strerror", None) or e))
         except ValueError:
             p.error("%s: a row of the table that is not numbers" % path)
-        if not table[1]:
+        if not found:
             p.error("%s: no table of bench/scaling.py in it (rows starting with N)" % path)
-        tables.append(table)
+        tables.extend(found)
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for k, (nu, rows, _) in enumerate(tables):
         n = [r[0] for r in rows]

@@ -52,3 +52,10 @@ set_tests_properties(analyze_cli_test PROPERTIES LABELS cli)
 # The Python tools (paper-figures, plot-speedup) at a tiny size, as a user runs them.
 add_test(NAME tools_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools_test.sh $<TARGET_FILE:fractal-ed>)
 set_tests_properties(tools_test PROPERTIES LABELS cli)
+# The benchmark programs and scripts at tiny sizes (they are never timed here).
+if(FRACTAL_BUILD_BENCHMARKS)
+  add_test(NAME bench_smoke_test
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/bench_smoke_test.sh $<TARGET_FILE:fractal-ed> $<TARGET_FILE:engine_bench>
+                   $<TARGET_FILE:gas_segment> $<TARGET_FILE:load_latency>)
+  set_tests_properties(bench_smoke_test PROPERTIES LABELS cli)
+endif()
