@@ -262,7 +262,7 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
                       {"thermalize_stop", static_cast<int>(r.thermal_stop)},
                       {"thermalize_seconds", r.thermalize_seconds + (aggregating ? 0.0 : in_phase)},
                       {"thermal_parallel_seconds",
-                       r.thermal_parallel_seconds + (running && !aggregating ? r.gas->parallel_seconds() : 0.0)},
+                       r.thermal_parallel_seconds + (running && !aggregating && r.gas ? r.gas->parallel_seconds() : 0.0)},
                       {"aggregate_seconds", r.aggregate_seconds + (aggregating ? in_phase : 0.0)},
                       {"aggregate_parallel_seconds",
                        r.aggregate_parallel_seconds + (aggregating ? r.sim->parallel_seconds() : 0.0)},
