@@ -6,6 +6,7 @@
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 
+#include <bit>
 #include <cmath>
 #include <random>
 
@@ -100,10 +101,12 @@ void BM_ContactFilter(benchmark::State& state) {
 }
 BENCHMARK(BM_ContactFilter)->Arg(2)->Arg(4);
 
-// Two random-walk clusters of S particles each, approaching each other. Their trees are
-// built by insertions and, from 64 particles on, rebuilt, as the engine holds a cluster's
-// tree once its size passes a power of two (Simulation's merge). The calls cycle through 64
-// approach directions, so that they do not all walk one path through the same nodes.
+// Two random-walk clusters of S particles each, approaching each other. Their trees grow by
+// insertions and are rebuilt whenever the size reaches a power of two from 64 on, as the
+// engine rebuilds a cluster's tree when its size passes one (Simulation's merge; here one
+// particle joins at a time): at S = 10^5, rebuilt at 65 536, then 34 464 insertions. The
+// calls cycle through 64 approach directions, so that they do not all walk one path through
+// the same nodes.
 void BM_NarrowPhase(benchmark::State& state) {
   const auto s = static_cast<std::size_t>(state.range(0));
   ClusterForest forest(2 * s);
@@ -120,8 +123,8 @@ void BM_NarrowPhase(benchmark::State& state) {
       const auto id = static_cast<std::uint32_t>(c * s + k);
       forest.set_offset(id, p);
       if (k > 0) roots[c] = forest.merge(roots[c], id, Vec2::Zero());
+      if (k + 1 >= 64 && std::has_single_bit(k + 1)) roots[c] = forest.rebuild(roots[c]);
     }
-    if (s >= 64) roots[c] = forest.rebuild(roots[c]);
     extent = std::max(extent, forest.node(roots[c]).radius);
   }
   // Cluster 1 at 2.5 extents from cluster 0 in direction phi, moving towards it with a miss

@@ -15,7 +15,8 @@ import argparse, re, subprocess, sys
 RULES = [
     ("gas: calendar (event list)", r"ParticleEventCalendar"),
     ("gas: candidates (filter, cells offered)", r"CellGasOf<\d+u>::(may_touch|offer_cells|predict_neighbourhood)"),
-    ("gas: strips' waits", r"sched_yield|run_strips\(\)::\{lambda|__schedule|futex"),
+    # (either phase: the strips' spins and yields, and the task pool's idle workers)
+    ("threads waiting (the gas's strips, the task pool)", r"sched_yield|run_strips\(\)::\{lambda|__schedule|futex"),
     ("gas: event loop (collisions, crossings, rounds, undo log)", r"CellGasOf"),
     ("aggregation: event queue", r"EventQueue|vector<fractal::Event"),
     ("aggregation: broad phase (grid)", r"BroadPhase|keep_distinct|footprint_into"),
@@ -24,7 +25,7 @@ RULES = [
      r"contact_time"),
     ("aggregation: merging (trees, member lists)", r"ClusterForest|Engine::merge"),
     ("aggregation: event loop, refreshes, predictions", r"Simulation::Engine"),
-    ("start, observables, output files", r"count_within|unwrap_cluster|analysis|to_chars|write_|ostream|spatial_order|"
+    ("start, observables, output files (and memory copies, sorts)", r"count_within|unwrap_cluster|analysis|to_chars|write_|ostream|spatial_order|"
      r"make_lattice|introsort|fractal_dimension|mass_radius|cluster_shapes|largest_cluster|strtod|from_chars|"
      r"memmove|memset|memcpy"),
     ("kernel (page faults, interrupts, other)", r"^\[k\]"),

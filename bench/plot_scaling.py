@@ -12,33 +12,31 @@ import matplotlib.pyplot as plt
 
 
 def series_of(path):
-    """The series in a file that bench/scaling.py wrote: [(nu, rows, machine)], one per
-    "Series ν = …" block (a table of an older scaling.py, without them: one series, its ν
-    from the command line)."""
+    """The series in a file that bench/scaling.py wrote: [(nu, rows, machine)], one per table
+    (its ν from the "Series ν = …" line before it, or in a table of an older scaling.py from
+    the last --packing-fraction named before it). Each table's header says which column is the
+    whole process's time ("process s"; older tables without it: "total s")."""
     series = []
     machine = None
     nu = None
     rows = None
-    whole = 3  # the column plotted as the run's time: "process s" (the whole process) when present
+    whole = 3
     for line in open(path):
         if line.startswith("Machine:") and machine is None:
             machine = line.split(":", 1)[1].strip()
-        m = re.match(r"Series ν = ([0-9.eE+-]+)", line)
+        m = re.match(r"Series ν = ([0-9.eE+-]+)", line) or re.search(r"--packing-fraction ([0-9.]+)", line)
         if m:
-            nu, rows = float(m.group(1)), []
-            series.append((nu, rows))
-            continue
-        m = re.search(r"--packing-fraction ([0-9.]+)", line)
-        if m and nu is None:
             nu = float(m.group(1))
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if "process s" in cells:
-            whole = cells.index("process s")
-        if len(cells) > whole and cells[0].isdigit():
-            if rows is None:
-                rows = []
-                series.append((nu, rows))
+        if cells and cells[0] == "N":  # a table's header: a new series
+            whole = next((cells.index(name) for name in ("process s", "total s") if name in cells), 3)
+            rows = []
+            series.append((nu, rows))
+            continue
+        if rows is not None and len(cells) > whole and cells[0].isdigit():
             rows.append((int(cells[0]), float(cells[1]), float(cells[2]), float(cells[whole])))
+        elif not line.lstrip().startswith("|"):
+            rows = None  # the table has ended
     return [(nu, rows, machine) for nu, rows in series if rows]
 
 

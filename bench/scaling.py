@@ -60,16 +60,28 @@ class RunFailed(Exception):
 def run(cmd, out):
     timed = ["/usr/bin/time", "-v"] + cmd
     start = time.monotonic()
-    proc = subprocess.run(timed, capture_output=True, text=True)
+    try:
+        proc = subprocess.run(timed, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise RunFailed("/usr/bin/time not found (Debian: apt-get install time)")
     process = time.monotonic() - start  # /usr/bin/time's own clock has 10 ms steps
     if proc.returncode != 0:
-        said = [l for l in proc.stderr.splitlines() if l.startswith("fractal-ed")] or proc.stderr.splitlines()[:1]
+        lines = proc.stderr.splitlines()
+        said = ([l for l in lines if l.startswith("fractal-ed: error")] or [l for l in lines if l.startswith("fractal-ed")]
+                or lines[:1])
         raise RunFailed(f"{shlex.join(cmd)} failed (status {proc.returncode}): {said[0] if said else ''}")
-    rss_kb = next(int(l.split(":")[1]) for l in proc.stderr.splitlines() if "Maximum resident" in l)
-    faults = next(int(l.split(":")[1]) for l in proc.stderr.splitlines() if "Minor (reclaiming a frame)" in l)
+    try:
+        rss_kb = next(int(l.split(":")[1]) for l in proc.stderr.splitlines() if "Maximum resident" in l)
+        faults = next(int(l.split(":")[1]) for l in proc.stderr.splitlines() if "Minor (reclaiming a frame)" in l)
+    except StopIteration:
+        raise RunFailed("/usr/bin/time -v printed no peak memory or page faults (GNU time needed)")
     # `process` is the whole process (start-up, observables and output files included):
     # summary.json's total stops when the outputs start being written.
-    summary = json.load(open(os.path.join(out, "summary.json")))
+    try:
+        summary = json.load(open(os.path.join(out, "summary.json")))
+        summary["wall_seconds"]["total"]
+    except (OSError, ValueError, KeyError) as e:
+        raise RunFailed(f"{shlex.join(cmd)}: its summary.json cannot be read ({e})")
     return summary, rss_kb * 1024, process, faults
 
 
@@ -110,14 +122,22 @@ def table(nu, seed, threads, rows):
 
 def put_into(path, section):
     """Puts `section` into a RESULTS.md-style file as its newest section (before its first '## '
-    heading), written beside it and renamed over it."""
+    heading, or at its end), written beside it and renamed over it (over the file a link
+    names, keeping its mode)."""
+    path = os.path.realpath(path)
     text = open(path, encoding="utf-8").read()
-    at = text.find("\n## ")
-    at = len(text) if at < 0 else at + 1
+    if text.startswith("## "):
+        at = 0
+    elif "\n## " in text:
+        at = text.index("\n## ") + 1
+    else:
+        text = text.rstrip("\n") + "\n\n"
+        at = len(text)
     temporary = f"{path}.tmp.{os.getpid()}"
     try:
         with open(temporary, "w", encoding="utf-8") as f:
             f.write(text[:at] + section + "\n" + text[at:])
+        os.chmod(temporary, os.stat(path).st_mode & 0o7777)
         os.replace(temporary, path)
     finally:
         if os.path.exists(temporary):
@@ -155,13 +175,15 @@ def main():
         p.error("need sizes >= 1, --threads >= 1 and packing fractions between 0 and 0.907")
     if not os.access(a.binary, os.X_OK):
         p.error(f"--binary {a.binary}: not an executable (build with cmake --preset release && cmake --build --preset release)")
-    if a.results and not os.access(a.results, os.W_OK):
-        p.error(f"--results {a.results}: not a file that can be written")
+    if a.results and not (os.path.isfile(a.results) and os.access(a.results, os.W_OK) and
+                          os.access(os.path.dirname(os.path.realpath(a.results)), os.W_OK)):
+        p.error(f"--results {a.results}: not a file that can be written (in a folder that can be written)")
     version, digest = identify(a.binary)
     started = datetime.datetime.now().astimezone()
     series = []  # (nu, rows)
     failure = None
-    with tempfile.TemporaryDirectory() as work:
+    # (ignore_cleanup_errors: after a Ctrl-C the interrupted fractal-ed may still be writing)
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as work:
         try:
             for nu in fractions:
                 rows = []

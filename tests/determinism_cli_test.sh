@@ -13,7 +13,7 @@ for t in 1 2 3 4 8 2l; do
   lanes=()
   [ "$t" = 2l ] && lanes=(--gas-filter-lanes 2)  # two threads, the filter two lanes wide
   "$bin" simulate --particles 3000 --packing-fraction 0.4 --seed 3 --thermalize-collisions 5 --threads "${t%l}" \
-    --gas-strips "${t%l}" "${lanes[@]}" --log-merges --snapshots-at-clusters 3000,300,5 --snapshots-at-times 2.5 --quiet --out "$work/t$t" > /dev/null ||
+    --gas-strips "${t%l}" ${lanes[@]+"${lanes[@]}"} --log-merges --snapshots-at-clusters 3000,300,5 --snapshots-at-times 2.5 --quiet --out "$work/t$t" > /dev/null ||
     { echo "FAIL: run with $t threads"; exit 1; }
   python3 - "$work/t$t/summary.json" > "$work/t$t/summary.stable.json" <<'PY'
 import json, sys
@@ -26,6 +26,13 @@ for phase in s["counters"].values():
 print(json.dumps(s, indent=1, sort_keys=True))
 PY
 done
+# The two-lane run is a comparison only where the others ran four lanes (a CPU with AVX).
+lanes_of() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['gas_filter_lanes'])" "$1/summary.json"; }
+if [ "$(lanes_of "$work/t2l")" = 2 ] && [ "$(lanes_of "$work/t1")" = 4 ]; then
+  echo "ok: the runs filtered four lanes wide, the 2l run two"
+else
+  echo "note: filter lanes $(lanes_of "$work/t1") and $(lanes_of "$work/t2l"): this CPU runs two lanes only, so the 2l run compares two with two"
+fi
 for t in 2 3 4 8 2l; do
   with="$t threads"
   [ "$t" = 2l ] && with="2 threads and a two-lane filter"

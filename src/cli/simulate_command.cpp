@@ -696,8 +696,10 @@ int run_resume(const std::string& path, const ResumeOverrides& overrides) {
     r.thermalize_seconds = c.at("thermalize_seconds").get<double>();
     r.thermal_parallel_seconds = c.at("thermal_parallel_seconds").get<double>();
     r.aggregate_seconds = c.at("aggregate_seconds").get<double>();
-    r.aggregate_parallel_seconds = c.at("aggregate_parallel_seconds").get<double>();
-    r.earlier_seconds = c.at("total_seconds").get<double>();
+    // (Absent from the contexts of earlier builds: their states, where this build reads them,
+    // lose only the earlier processes' total and their aggregation's parallel time.)
+    r.aggregate_parallel_seconds = c.value("aggregate_parallel_seconds", 0.0);
+    r.earlier_seconds = c.value("total_seconds", r.thermalize_seconds + r.aggregate_seconds);
     phase = c.at("phase").get<std::string>();
     o.snapshots_at_clusters = c.at("snapshots_at_clusters").get<std::vector<std::uint32_t>>();
     o.snapshots_at_times = c.at("snapshots_at_times").get<std::vector<double>>();
