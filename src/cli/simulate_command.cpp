@@ -157,14 +157,23 @@ SimulationOptions aggregation_options(const SimulateOptions& o, SceneRun& r, Pro
   return options;
 }
 
+// Runs one phase (`run` returns its stop) with r.phase_started set, which a checkpoint taken
+// inside it reads, and adds its wall time to `seconds`.
+template <class Run>
+StopReason timed_phase(SceneRun& r, double& seconds, ProgressLine& progress, Run&& run) {
+  r.phase_started = Clock::now();
+  const StopReason stop = run();
+  progress.finish_phase();
+  seconds += seconds_since(r.phase_started);
+  r.phase_started = {};
+  return stop;
+}
+
 // Runs (or continues) the elastic phase in r.gas to its end; the aggregation's initial state
 // then replaces r.initial, unless the phase was interrupted (r.gas is kept for a checkpoint).
 void thermalize_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progress) {
-  r.phase_started = Clock::now();
-  r.thermal_stop = r.gas->thermalize(o.thermalize_collisions);
-  progress.finish_phase();
-  r.thermalize_seconds += seconds_since(r.phase_started);
-  r.phase_started = {};
+  r.thermal_stop =
+      timed_phase(r, r.thermalize_seconds, progress, [&] { return r.gas->thermalize(o.thermalize_collisions); });
   r.thermal_counters = r.gas->counters();
   r.thermal_strips = r.gas->strip_runs();
   r.gas_filter_lanes = r.gas->filter_lanes();
@@ -219,17 +228,15 @@ void aggregate_scene(const SimulateOptions& o, SceneRun& r, ProgressLine& progre
   r.mean_speed_initial = mean_speed(r.initial);
   if (on_initial) on_initial(r.initial);
 
-  // 3. Aggregation.
-  r.phase_started = Clock::now();
-  SimulationOptions options = aggregation_options(o, r, progress);
-  options.progress = report;
-  // Written out already: the engine takes the state and frees it before its first prediction.
-  r.sim = std::make_unique<Simulation>(std::move(r.initial), CollisionRule::sticking, options);
-  r.initial = ParticleState{};
-  r.stop = r.sim->aggregate();
-  progress.finish_phase();
-  r.aggregate_seconds += seconds_since(r.phase_started);
-  r.phase_started = {};
+  // 3. Aggregation (its time from the engine's construction, its initial prediction).
+  r.stop = timed_phase(r, r.aggregate_seconds, progress, [&] {
+    SimulationOptions options = aggregation_options(o, r, progress);
+    options.progress = report;
+    // Written out already: the engine takes the state and frees it before its first prediction.
+    r.sim = std::make_unique<Simulation>(std::move(r.initial), CollisionRule::sticking, options);
+    r.initial = ParticleState{};
+    return r.sim->aggregate();
+  });
   warn_if_unfinished(r);
 }
 
@@ -661,11 +668,7 @@ int resume_run(const std::string& path, const Checkpoint& checkpoint, const std:
     std::fprintf(stderr, "fractal-ed: warning: the checkpoint is at time %.6g, past --max-time %.6g: nothing is run, "
                  "the outputs show the checkpoint's state\n", r.sim->time(), o.max_time);
   }
-  r.phase_started = Clock::now();
-  r.stop = r.sim->aggregate();
-  progress.finish_phase();
-  r.aggregate_seconds += seconds_since(r.phase_started);
-  r.phase_started = {};
+  r.stop = timed_phase(r, r.aggregate_seconds, progress, [&] { return r.sim->aggregate(); });
   warn_if_unfinished(r);
   return finish_run(o, r, seconds_since(start));
 }
