@@ -157,6 +157,10 @@ SimulationOptions aggregation_options(const SimulateOptions& o, SceneRun& r, Pro
   return options;
 }
 
+// Whether a scene has an elastic phase: not with --initial (its velocities are used as given)
+// nor with --thermalize-collisions 0.
+bool runs_elastic_phase(const SimulateOptions& o) { return o.initial_file.empty() && o.thermalize_collisions > 0; }
+
 // Runs one phase (`run` returns its stop) with r.phase_started set, which a checkpoint taken
 // inside it reads, and adds its wall time to `seconds`.
 template <class Run>
@@ -209,7 +213,7 @@ SceneRun run_scene(const SimulateOptions& o, ProgressLine& progress,
   r.particles = r.initial.size();
   r.box_size = r.initial.box_size;
   if (on_start) on_start(r.particles);
-  if (o.initial_file.empty() && o.thermalize_collisions > 0) {
+  if (runs_elastic_phase(o)) {
     r.order = spatial_order(r.initial);
     // The gas holds the state from here; one copy at a time (32 bytes a particle each).
     ParticleState start = reordered(r.initial, r.order);
@@ -382,8 +386,7 @@ void write_outputs(const SimulateOptions& o, SceneRun& r, double total_seconds) 
       {"lattice", o.initial_file.empty() ? to_string(o.lattice) : "file"},
       {"initial_file", o.initial_file},
       {"thermalize_collisions", o.initial_file.empty() ? o.thermalize_collisions : 0},
-      // ("skipped": no elastic phase ran, with --initial or --thermalize-collisions 0)
-      {"thermalize_stop", o.initial_file.empty() && o.thermalize_collisions > 0 ? to_string(r.thermal_stop) : "skipped"},
+      {"thermalize_stop", runs_elastic_phase(o) ? to_string(r.thermal_stop) : "skipped"},
       {"mean_speed_initial", r.mean_speed_initial},
       {"final_time", final_time},
       {"clusters", clusters},
