@@ -8,7 +8,12 @@
 // with the particles it was chosen among that have not collided since (it was the first of
 // them), and those that have collided predicted their new paths themselves, so it may wait
 // until its time to be re-predicted.
-// Disks in cells that are not neighbours are more than one cell side (> 1) apart.
+// A disk's cell is the one it is listed in. In a dilute gas it may run up to a margin past
+// that cell's sides (its crossing, an event, lists it in the next cell there), and a sweep
+// every so often lists every disk in the cell it lies in, one step at a time, each step a
+// crossing's work done without an event of its own (most disks change cells there; see
+// sweep()). Disks in cells that are not neighbours are more than a cell side less two margins
+// (> 1) apart.
 #include "fractal/elastic_gas.hpp"
 
 #include <tbb/global_control.h>
@@ -74,6 +79,14 @@ constexpr double kCellSpacings = 1.5;
 constexpr double kDenseFraction = 0.15;
 constexpr double kDenseCellSpacings = 1.0;
 
+// The dilute gas's crossings come in sweeps (see sweep()): a disk stays listed in its cell
+// until it has run kMarginShare of the spare width (a cell side less a diameter, halved) past
+// the cell's side, or until the next sweep, which lists every disk in the cell it lies in;
+// sweeps come every kSweepShare of that margin run at the gas's rms speed. Disks listed in
+// cells that are not neighbours are then still more than a diameter apart.
+constexpr double kMarginShare = 0.9;
+constexpr double kSweepShare = 0.75;
+
 // Cells per side of a tile of the cell array (see cell_index).
 constexpr std::uint32_t kTile = 4;
 
@@ -90,7 +103,9 @@ constexpr std::uint64_t kSameTimeEventsPerParticle = 100;
 // kDenseFraction on), a "GAS2" state's disks name cells of the old layout; and
 // SimulationCounters gained near_lists_built and near_list_pairs.
 // "GAS4": the stall checks' counts (since_contact, same_time) are saved.
-constexpr std::uint32_t kFormat = 0x47415334;
+// "GAS5": dilute gases list disks in cells with a margin and sweeps (sweep_every, next_sweep
+// saved); a "GAS4" state's events were made without them.
+constexpr std::uint32_t kFormat = 0x47415335;
 constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 
 // One particle, 64 bytes (one cache line): its straight path since its last collision and
@@ -308,6 +323,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         id_of(n) {
     serial.counters = &counters;
     serial.log = &log;
+    if (kSlots > 2) margin = std::max(0.0, kMarginShare * (0.5 * (cell_side - kMinCellSide)));
     tabulate_parts();
     choose_strips();
     // Particles are stored cell by cell (row-major over cells, input order within a cell),
@@ -524,17 +540,27 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   Vec2 position_at(const Disk& d, double t) const { return d.anchor + d.velocity * (t - d.anchor_time); }
 
-  // Times at which the path leaves its cell through a vertical / horizontal side.
+  // Times at which the path runs the margin past its cell's vertical / horizontal sides
+  // (its crossings: it is listed in the next cell then).
   double crossing_x(const Disk& d) const {
-    if (d.velocity.x() > 0.0) return d.anchor_time + ((d.ix + 1) * cell_side - d.anchor.x()) / d.velocity.x();
-    if (d.velocity.x() < 0.0) return d.anchor_time + (d.ix * cell_side - d.anchor.x()) / d.velocity.x();
+    if (d.velocity.x() > 0.0) return d.anchor_time + ((d.ix + 1) * cell_side + margin - d.anchor.x()) / d.velocity.x();
+    if (d.velocity.x() < 0.0) return d.anchor_time + (d.ix * cell_side - margin - d.anchor.x()) / d.velocity.x();
     return kNever;
   }
   double crossing_y(const Disk& d) const {
-    if (d.velocity.y() > 0.0) return d.anchor_time + ((d.iy + 1) * cell_side - d.anchor.y()) / d.velocity.y();
-    if (d.velocity.y() < 0.0) return d.anchor_time + (d.iy * cell_side - d.anchor.y()) / d.velocity.y();
+    if (d.velocity.y() > 0.0) return d.anchor_time + ((d.iy + 1) * cell_side + margin - d.anchor.y()) / d.velocity.y();
+    if (d.velocity.y() < 0.0) return d.anchor_time + (d.iy * cell_side - margin - d.anchor.y()) / d.velocity.y();
     return kNever;
   }
+  // Whether the path lies beyond its cell and margin at time t (sure to cross before t).
+  bool beyond_margin_at(const Disk& d, double t) const {
+    const Vec2 x = position_at(d, t);
+    return x.x() > (d.ix + 1) * cell_side + margin || x.x() < d.ix * cell_side - margin ||
+           x.y() > (d.iy + 1) * cell_side + margin || x.y() < d.iy * cell_side - margin;
+  }
+  // Whether the path's next crossing is an event: it comes before the next sweep (which
+  // would list the disk in its cell instead). Without sweeps, always.
+  bool crossing_due(const Disk& d) const { return next_sweep == kNever || beyond_margin_at(d, next_sweep); }
 
   // Whether the path leaves its cell through a vertical side (else a horizontal one): what
   // cross() follows, and what interior() and an event's hint decide by.
@@ -763,11 +789,13 @@ struct CellGasOf final : ElasticGas::CellGas {
     best[i] = found;
   }
 
-  // i's event: its best contact or its next crossing, whichever comes first.
+  // i's event: its best contact or its next crossing (when due before the next sweep),
+  // whichever comes first.
   // With `hint`, also the event's hint for the calendar (hint_of), from the same crossing times.
   Entry event_of(double now, std::uint32_t i, std::uint32_t* hint = nullptr) const {
     const Disk& d = disks[i];
-    const double cx = crossing_x(d), cy = crossing_y(d);
+    const bool due = crossing_due(d);
+    const double cx = due ? crossing_x(d) : kNever, cy = due ? crossing_y(d) : kNever;
     const Entry crossing{std::max(now, std::min(cx, cy)), i, kNone};
     const Entry contact_event{best[i].time, i, best[i].partner};
     const bool contact = best[i].partner != kNone && contact_event.before(crossing);
@@ -838,6 +866,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   const Entry& earliest() const { return queues[earliest_strip()].top(); }
 
   void predict_all() override {
+    start_sweeps();
     for (std::uint32_t p = 0; p < n; ++p) {
       std::uint32_t near[9];  // (offer_cells() fetches nothing itself)
       neighbourhood_of(disks[p], near);
@@ -874,10 +903,17 @@ struct CellGasOf final : ElasticGas::CellGas {
     ++w.counters->refreshes;
     save_disk(w, i);
     save_best(w, i);
-    Disk& d = disks[i];
+    const Disk& d = disks[i];
     const std::uint32_t side = hint == kNoHint ? 0 : hint & 7;
     const bool along_x = side != 0 ? side_along_x(side) : crosses_along_x(d);
     const int step = side != 0 ? side_step(side) : crossing_step(d, along_x);
+    step_cell(w, i, along_x, step, side == 0);
+    schedule(w, i);
+  }
+  // i listed in the next cell along x or y (step +1 or -1), and predicted against the row of
+  // cells it newly neighbours. `fetch`: those cells were not fetched before.
+  [[gnu::always_inline]] inline void step_cell(Lane& w, std::uint32_t i, bool along_x, int step, bool fetch) {
+    Disk& d = disks[i];
     const std::int32_t ix = along_x ? d.ix + step : d.ix, iy = along_x ? d.iy : d.iy + step;
     const std::uint32_t entered = cell_index(ix, iy);
     std::uint32_t beyond[3];
@@ -886,8 +922,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     // beyond) were fetched together before it ran, by prefetch_for() from the event's hint:
     // fetching them here again cost 4 % of a dilute event's instructions. Only an event
     // without a side in its hint (the first after assign(), or boxes too large for hints)
-    // fetches them here.
-    if (side == 0) {
+    // and a sweep's step fetch them here.
+    if (fetch) {
       prefetch_cell(d.cell);
       prefetch_cell(entered);
       for (const std::uint32_t c : beyond) prefetch_cell(c);
@@ -898,8 +934,112 @@ struct CellGasOf final : ElasticGas::CellGas {
     d.cell = entered;
     link(w, i);
     predict_entered(w, i, beyond);
-    schedule(w, i);
   }
+
+  // --- sweeps --------------------------------------------------------------------------
+
+  // The first sweep's time and the time between sweeps (none without a margin or motion).
+  void start_sweeps() {
+    double sum = 0.0;
+    for (const Disk& d : disks) sum += d.velocity.squaredNorm();
+    const double rms = std::sqrt(sum / static_cast<double>(n));
+    if (!(margin > 0.0 && rms > 0.0)) return;
+    sweep_every = kSweepShare * margin / rms;
+    next_sweep = now + sweep_every;
+  }
+
+  // The sweep at next_sweep (before any event at or after its time): every disk is listed in
+  // the cell it lies in, stepping there as crossings do (each step predicts it against a row
+  // of new neighbours), and gets its event again where that changes (it stepped, or its next
+  // crossing falls before the next sweep now, or fell before this one). Steps count as
+  // crossings (refreshes, and in the checks of the crossings since the last collision).
+  std::optional<StopReason> sweep() {
+    Lane& w = serial;
+    const double t = next_sweep;
+    w.now = t;
+    now = t;
+    same_time = 0;
+    next_sweep = t + sweep_every;
+    std::uint64_t stepped = 0;
+    // Tile by tile in memory order (the cells a step reads lie in the tile or next to it):
+    // the disks that may step or have a crossing due, found from the cells' copies of the
+    // paths (the disks of the others are not read; the tolerance keeps every disk whose
+    // exact test in sweep_disk() might differ), and then, a tile later (their disks fetched
+    // meanwhile), those disks. A disk stepped into a tile not yet swept is swept again there,
+    // and changes nothing.
+    const double tolerance = 1e-9 * std::max(1.0, box);
+    const std::uint32_t per_tile = kTile * kTile;
+    const std::uint32_t tile_count = static_cast<std::uint32_t>(cells.size() / per_tile);
+    swept.clear();  // the disks found in the tile before, then those of this one
+    for (std::uint32_t tile = 0; tile <= tile_count; ++tile) {
+      const std::size_t found = swept.size();
+      if (tile < tile_count) {
+        const std::uint32_t wx0 = (tile % static_cast<std::uint32_t>(tiles)) * kTile;
+        const std::uint32_t wy0 = (tile / static_cast<std::uint32_t>(tiles)) * kTile;
+        for (std::uint32_t k = 0; k < per_tile; ++k) {
+          // Two tiles ahead, and in the tile row above (which the steps up read).
+          const std::size_t c = tile * per_tile + k;
+          if (c + 2 * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + 2 * per_tile));
+          if (c + (tiles + 2) * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + (tiles + 2) * per_tile));
+          const Cell& cell = cells[c];
+          if (cell.count == 0) continue;
+          const double x0 = (wx0 + k % kTile) * cell_side, y0 = (wy0 + k / kTile) * cell_side;
+          for (std::uint32_t s = 0; s < cell.count; ++s) {
+            const double dt = t - cell.anchor_time[s];
+            const double dx = nearest(cell.anchor_x[s] + cell.velocity_x[s] * dt - x0);
+            const double dy = nearest(cell.anchor_y[s] + cell.velocity_y[s] * dt - y0);
+            const double ex = dx + cell.velocity_x[s] * sweep_every, ey = dy + cell.velocity_y[s] * sweep_every;
+            const bool stays = dx >= tolerance && dx <= cell_side - tolerance && dy >= tolerance &&
+                               dy <= cell_side - tolerance && ex >= tolerance - margin && ex <= cell_side + margin - tolerance &&
+                               ey >= tolerance - margin && ey <= cell_side + margin - tolerance;
+            if (stays) continue;
+            const std::uint32_t p = cell.particle[s];
+            swept.push_back(p);
+            __builtin_prefetch(&disks[p]);
+            __builtin_prefetch(&best[p]);
+          }
+          for (std::uint32_t q = cell.overflow; q != kNone; q = disks[q].next) swept.push_back(q);
+        }
+        // In index order, so that no sweep depends on the order of a cell's list, which is
+        // not part of the state (a load lists the disks in index order).
+        std::sort(swept.begin() + static_cast<std::ptrdiff_t>(found), swept.end());
+      }
+      for (std::size_t k = 0; k < found; ++k) stepped += sweep_disk(w, swept[k], t);
+      swept.erase(swept.begin(), swept.begin() + static_cast<std::ptrdiff_t>(found));
+    }
+    counters.refreshes += stepped;
+    if (stepped == 0) return std::nullopt;
+    const std::uint64_t before = since_contact;
+    since_contact += stepped;
+    if (since_contact / kMotionCheckEvery != before / kMotionCheckEvery && all_velocities_equal()) {
+      return StopReason::no_more_events;
+    }
+    if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) return StopReason::stalled;
+    return std::nullopt;
+  }
+  // One disk of a sweep at time t listed in the cell it lies in, its event made again where
+  // that changes; returns its steps.
+  [[gnu::always_inline]] inline std::uint64_t sweep_disk(Lane& w, std::uint32_t p, double t) {
+    const Disk& d = disks[p];
+    const Vec2 x = position_at(d, t);
+    const auto cx = static_cast<std::int64_t>(floor_of(x.x() / cell_side));
+    const auto cy = static_cast<std::int64_t>(floor_of(x.y() / cell_side));
+    // Its event before the sweep, unless a crossing: its best contact or none.
+    const bool was_due = beyond_margin_at(d, t);
+    const BestContact had = best[p];
+    std::uint64_t steps = 0;
+    for (; d.ix != cx; ++steps) step_cell(w, p, true, cx > d.ix ? 1 : -1, true);
+    for (; d.iy != cy; ++steps) step_cell(w, p, false, cy > d.iy ? 1 : -1, true);
+    // (A disk that stepped into another strip has its event moved to that strip's calendar.)
+    const BestContact& has = best[p];
+    if (was_due || crossing_due(d) || has.time != had.time || has.partner != had.partner ||
+        (strips > 1 && steps != 0 && strip_of(p) != holder[p])) {
+      schedule(w, p);
+    }
+    return steps;
+  }
+  // Whether the sweep comes before event e.
+  bool sweep_before(const Entry& e) const { return next_sweep != kNever && e.time >= next_sweep; }
 
   // Moves a particle's anchor to now (wrapped); its cell is recomputed from the new anchor.
   [[gnu::always_inline]] inline void anchor(Lane& w, std::uint32_t p) {
@@ -1124,6 +1264,11 @@ struct CellGasOf final : ElasticGas::CellGas {
         return StopReason::interrupted;
       }
       const Entry e = queue.top();
+      if (sweep_before(e)) {
+        if (const auto stop = sweep()) return *stop;
+        guessed = kNone;
+        continue;
+      }
       if (e.time == kNever) return StopReason::no_more_events;
       prefetch_for(queue, e, guessed);
       if (options.progress && (counters.events + 1) % kProgressEvery == 0) {
@@ -1179,13 +1324,17 @@ struct CellGasOf final : ElasticGas::CellGas {
       for (;;) {
         const ParticleEventCalendar& queue = queues[earliest_strip()];
         const Entry e = queue.top();
+        if (sweep_before(e)) {
+          if (const auto stop = sweep()) return *stop;
+          break;
+        }
         if (e.time == kNever) return StopReason::no_more_events;
         std::uint32_t unguessed = kNone;  // (its cells, which the event itself does not fetch)
         prefetch_for(queue, e, unguessed);
         if (const auto stop = serial_step(e, queue.top_hint())) return *stop;
         if (below_target == 0 || counters.events >= options.max_events) break;
         const Entry& next = earliest();
-        if (next.time == kNever || interior(next, holder[next.owner])) break;
+        if (next.time == kNever || sweep_before(next) || interior(next, holder[next.owner])) break;
       }
       if (below_target == 0 || counters.events >= options.max_events) continue;
       if (const auto stop = round()) return *stop;
@@ -1297,7 +1446,7 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // A round of the strips in parallel; a stop reason when the run ends within it.
   std::optional<StopReason> round() {
-    stop_time.store(kNever, std::memory_order_relaxed);
+    stop_time.store(next_sweep, std::memory_order_relaxed);  // (no lane runs into the next sweep)
     const std::uint64_t id = round_started.load(std::memory_order_relaxed) + 1;
     lanes_done.store(0, std::memory_order_relaxed);
     lane_claims.store((id & 0xffffffffu) << 32, std::memory_order_relaxed);
@@ -1518,13 +1667,20 @@ struct CellGasOf final : ElasticGas::CellGas {
     for (std::uint32_t p = 0; p < n; ++p) {
       const Disk& d = disks[p];
       const Vec2 x = position_at(d, now);
-      if (x.x() < d.ix * cell_side - slack || x.x() > (d.ix + 1) * cell_side + slack ||
-          x.y() < d.iy * cell_side - slack || x.y() > (d.iy + 1) * cell_side + slack) {
-        throw std::logic_error("particle " + std::to_string(p) + " outside its cell");
+      const double reach = margin + slack;
+      if (x.x() < d.ix * cell_side - reach || x.x() > (d.ix + 1) * cell_side + reach ||
+          x.y() < d.iy * cell_side - reach || x.y() > (d.iy + 1) * cell_side + reach) {
+        throw std::logic_error("particle " + std::to_string(p) + " outside its cell and margin");
       }
       if (d.cell != cell_index(d.ix, d.iy)) throw std::logic_error("cell index and cell coordinates disagree");
       const Entry& e = pending[p];
       if (e.time < now) throw std::logic_error("an event lies in the past");
+      // Its event is what event_of() makes of it now (a sweep that kept an event kept the
+      // right one).
+      const Entry due = event_of(now, p);
+      if (e.time != due.time || e.partner != due.partner) {
+        throw std::logic_error("particle " + std::to_string(p) + " has an event other than its best contact or crossing");
+      }
       for (std::int64_t dy = -1; dy <= 1; ++dy) {
         for (std::int64_t dx = -1; dx <= 1; ++dx) {
           for_each_in_cell(cells[cell_index(d.ix + dx, d.iy + dy)], [&](const Path& b) {
@@ -1573,6 +1729,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     out.value(counters);
     out.value(since_contact);
     out.value(same_time);
+    out.value(sweep_every);
+    out.value(next_sweep);
     out.value<std::uint8_t>(options.log_merges ? 1 : 0);
     out.vector(disks);
     out.vector(best);
@@ -1593,8 +1751,19 @@ struct CellGasOf final : ElasticGas::CellGas {
     const auto counters = in.value<SimulationCounters>();
     const auto since_contact = in.value<std::uint64_t>();
     const auto same_time = in.value<std::uint64_t>();
+    const auto sweep_every = in.value<double>();
+    const auto next_sweep = in.value<double>();
     options.log_merges = in.value<std::uint8_t>() != 0;
     auto gas = std::make_unique<CellGasOf>(shape, std::move(options), cells);
+    // Sweeps as a run keeps them: none (no margin or no motion), or every positive interval
+    // with the next one not yet run.
+    const bool sweeps = next_sweep != kNever;
+    if (sweeps != (gas->margin > 0.0 && sweep_every > 0.0) || !(sweep_every >= 0.0 && sweep_every < kNever) ||
+        (sweeps && !(next_sweep >= now && next_sweep < kNever))) {
+      throw ArchiveError("elastic gas: malformed sweep times");
+    }
+    gas->sweep_every = sweep_every;
+    gas->next_sweep = next_sweep;
     gas->now = now;
     gas->counters = counters;
     gas->since_contact = since_contact;
@@ -1643,6 +1812,12 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::int64_t m;  // cells per axis
   std::int64_t tiles;  // tiles of kTile x kTile cells per axis (the last ones partly outside the box)
   double cell_side;
+  // How far a disk may run past its cell's sides before it is listed in the next cell (0: it
+  // is listed there when it crosses; the crowded gas), the time between sweeps and the next
+  // sweep's time (kNever: no sweeps).
+  double margin = 0.0;
+  double sweep_every = 0.0;
+  double next_sweep = kNever;
   double now = 0.0;
   std::vector<Disk> disks;
   std::vector<Cell> cells;
@@ -1660,6 +1835,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   Lane serial;
   std::atomic<double> stop_time{kNever};
   std::vector<std::size_t> merge_at, merge_log_at;  // scratch of round()
+  std::vector<std::uint32_t> swept;  // scratch of sweep()
   std::atomic<std::uint64_t> round_started{0};
   std::atomic<std::uint64_t> lane_claims{0};  // (round << 32) + lanes claimed
   std::atomic<std::uint32_t> lanes_done{0};
@@ -1805,9 +1981,9 @@ std::string ElasticGas::save() const {
 std::unique_ptr<ElasticGas> ElasticGas::load(std::string_view bytes, SimulationOptions options) {
   ArchiveReader in(bytes);
   const auto format = in.value<std::uint32_t>();
-  if (format == 0x47415332 || format == 0x47415333) {
-    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + (format == 0x47415332 ? "GAS2" : "GAS3") +
-                       "); this build reads GAS4");
+  if (format >= 0x47415332 && format <= 0x47415334) {
+    const char name[5] = {'G', 'A', 'S', static_cast<char>(format & 0xff), '\0'};
+    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + name + "); this build reads GAS5");
   }
   if (format != kFormat) throw ArchiveError("not an elastic-gas state (wrong format tag)");
   const auto tag = in.value<std::uint8_t>();

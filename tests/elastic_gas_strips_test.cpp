@@ -2,6 +2,7 @@
 // of strips, on any number of threads, must give the serial run bit for bit (every collision,
 // the state, the counters), also where the run stops inside a round (the collision target,
 // max_events, a gas without collisions) and in scenes made to break a parallel gas.
+#include <algorithm>
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 #include <tbb/task_arena.h>
@@ -136,7 +137,9 @@ TEST(ElasticGasStrips, MaxEventsStopsWhereTheSerialLoopStops) {
 TEST(ElasticGasStrips, CrossingsSinceTheLastCollisionAreCountedAsSerially) {
   for (const double nu : {0.01, 0.2}) {
     const ParticleState start = random_scene(3000, nu, 4);
-    for (std::uint64_t max_events = 5000; max_events < 35000; max_events += 487) {
+    const std::uint64_t whole_run = run(start, 1, 1, 5).counters.events;
+    ASSERT_GT(whole_run, 6000u);
+    for (std::uint64_t max_events = 5000; max_events < std::min<std::uint64_t>(35000, whole_run); max_events += 487) {
       SCOPED_TRACE("nu " + std::to_string(nu) + " max_events " + std::to_string(max_events));
       const GasRun serial = run(start, 1, 1, 5, max_events);
       ASSERT_EQ(serial.stop, StopReason::max_events);

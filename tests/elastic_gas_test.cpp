@@ -241,24 +241,43 @@ TEST(ElasticGas, DenseHexagonalStartStaysFreeOfOverlaps) {
   EXPECT_EQ(gas.thermalize(10), StopReason::done);
 }
 
+// A run broken by a save and a load every few thousand events ends as the run without a
+// break, bit for bit: a load lists the disks in their cells in index order, where the run
+// had them in the order they came, so nothing may depend on that order (the sweeps take the
+// disks of a tile in index order). Dilute, with sweeps, and at nu = 0.1 (the same layout,
+// more stepping disks a sweep).
 TEST(ElasticGas, SaveAndLoadContinueBitForBit) {
-  const ParticleState start = random_scene(3000, 0.1, 7);
-  SimulationOptions stop_early;
-  stop_early.max_events = 20000;
-  ElasticGas first(start, stop_early);
-  ASSERT_EQ(first.thermalize(10), StopReason::max_events);
-  const std::string saved = first.save();
-  auto resumed = ElasticGas::load(saved, {});
-  ElasticGas straight(start);
-  ASSERT_EQ(straight.thermalize(10), StopReason::done);
-  ASSERT_EQ(resumed->thermalize(10), StopReason::done);
-  const ParticleState a = straight.state(), b = resumed->state();
-  EXPECT_EQ(straight.time(), resumed->time());
-  EXPECT_EQ(straight.counters().elastic_collisions, resumed->counters().elastic_collisions);
-  EXPECT_EQ(straight.counters().events, resumed->counters().events);
-  for (std::size_t p = 0; p < a.size(); ++p) {
-    ASSERT_EQ(a.position[p], b.position[p]) << p;
-    ASSERT_EQ(a.velocity[p], b.velocity[p]) << p;
+  for (const double nu : {0.01, 0.1}) {
+    SCOPED_TRACE("nu " + std::to_string(nu));
+    const ParticleState start = random_scene(3000, nu, 7);
+    ElasticGas straight(start);
+    ASSERT_EQ(straight.thermalize(10), StopReason::done);
+    std::string saved = ElasticGas(start).save();
+    std::unique_ptr<ElasticGas> resumed;
+    int loads = 0;
+    for (std::uint64_t until = 3001;; until += 3001) {
+      SimulationOptions stop;
+      stop.max_events = until;
+      resumed = ElasticGas::load(saved, stop);
+      ++loads;
+      const StopReason reason = resumed->thermalize(10);
+      if (reason == StopReason::done) break;
+      ASSERT_EQ(reason, StopReason::max_events);
+      saved = resumed->save();
+    }
+    EXPECT_GT(loads, 5);
+    const ParticleState a = straight.state(), b = resumed->state();
+    EXPECT_EQ(straight.time(), resumed->time());
+    EXPECT_EQ(straight.counters().elastic_collisions, resumed->counters().elastic_collisions);
+    EXPECT_EQ(straight.counters().events, resumed->counters().events);
+    EXPECT_EQ(straight.counters().refreshes, resumed->counters().refreshes);
+    EXPECT_EQ(straight.counters().predictions, resumed->counters().predictions);
+    EXPECT_EQ(straight.counters().candidate_pairs, resumed->counters().candidate_pairs);
+    EXPECT_EQ(straight.counters().node_pairs, resumed->counters().node_pairs);
+    for (std::size_t p = 0; p < a.size(); ++p) {
+      ASSERT_EQ(a.position[p], b.position[p]) << p;
+      ASSERT_EQ(a.velocity[p], b.velocity[p]) << p;
+    }
   }
 }
 
@@ -300,24 +319,34 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
   }
   // Paths the engine cannot run: disk 0's anchor time far after now (it hung nearest()), its
   // anchor outside the box, its speed below the supported range. The disks follow the tag,
-  // cell-list tag, box, count, time, target, counters, the two stall counts, the log flag and
-  // the vector's length.
-  const std::size_t disk0 = 4 + 1 + 8 + 8 + 8 + 4 + sizeof(SimulationCounters) + 8 + 8 + 1 + 8;
-  for (const auto& [offset, value] : {std::pair{32, 1e300}, std::pair{0, -5.0}, std::pair{16, 1e-300}}) {
+  // cell-list tag, box, count, time, target, counters, the two stall counts, the two sweep
+  // times, the log flag and the vector's length.
+  const std::size_t sweeps = 4 + 1 + 8 + 8 + 8 + 4 + sizeof(SimulationCounters) + 8 + 8;
+  const std::size_t disk0 = sweeps + 8 + 8 + 1 + 8;
+  // The value at byte `at` replaced: refused with `message`.
+  const auto expect_refused = [&](std::size_t at, double value, const std::string& message) {
     std::string bad = saved;
-    std::memcpy(bad.data() + disk0 + offset, &value, sizeof value);
+    std::memcpy(bad.data() + at, &value, sizeof value);
     try {
       ElasticGas::load(bad, {});
-      ADD_FAILURE() << "a path with " << value << " at byte " << offset << " of its disk was loaded";
+      ADD_FAILURE() << value << " at byte " << at << " was loaded";
     } catch (const ArchiveError& e) {
-      EXPECT_NE(std::string(e.what()).find("malformed particle record"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
     }
+  };
+  for (const auto& [offset, value] : {std::pair{32, 1e300}, std::pair{0, -5.0}, std::pair{16, 1e-300}}) {
+    expect_refused(disk0 + offset, value, "malformed particle record");
   }
-  // States of the formats before the cells depended on the packing fraction ("GAS2") and
-  // before the stall counts were saved ("GAS3").
-  for (const char digit : {'2', '3'}) {
+  // Sweep times a run cannot have: a negative interval, the next sweep before now, none
+  // while the gas moves in cells with a margin.
+  for (const auto& [offset, value] : {std::pair{0, -1.0}, std::pair{8, -1.0}, std::pair{8, kNever}}) {
+    expect_refused(sweeps + offset, value, "malformed sweep times");
+  }
+  // States of the formats before the cells depended on the packing fraction ("GAS2"),
+  // before the stall counts were saved ("GAS3") and before the sweeps ("GAS4").
+  for (const char digit : {'2', '3', '4'}) {
     std::string earlier = saved;
-    earlier[0] = digit;  // the tag's low byte: 0x47415334 -> 0x4741533N
+    earlier[0] = digit;  // the tag's low byte: 0x47415335 -> 0x4741533N
     try {
       ElasticGas::load(earlier, {});
       ADD_FAILURE() << "a GAS" << digit << " state was loaded";
@@ -354,6 +383,24 @@ TEST(ElasticGas, TinyBoxRunsOnTheGeneralEngine) {
   EXPECT_EQ(gas.thermalize(3), StopReason::done);
   auto again = ElasticGas::load(gas.save(), {});
   EXPECT_EQ(again->time(), gas.time());
+}
+
+// In a dilute gas disks change cells mostly in the sweeps, not as events of their own: a
+// collision costs fewer than two events (the others: crossings of disks that run past their
+// cell's margin before the next sweep, and stale contacts), where a crossing event for each
+// cell entered cost about seven (N = 10^6, nu = 0.0078). The crowded gas has no sweeps.
+TEST(ElasticGas, DiluteGasesChangeCellsInSweeps) {
+  {
+    ElasticGas gas(random_scene(5000, 0.01, 2));
+    ASSERT_EQ(gas.thermalize(3), StopReason::done);
+    const SimulationCounters& c = gas.counters();
+    EXPECT_GT(c.refreshes, 3 * c.elastic_collisions);  // disks change cells often,
+    EXPECT_LT(c.events, 2 * c.elastic_collisions);     // mostly not in events
+  }
+  ElasticGas crowded(random_scene(5000, 0.3, 2));
+  ASSERT_EQ(crowded.thermalize(3), StopReason::done);
+  const SimulationCounters& c = crowded.counters();
+  EXPECT_EQ(c.events, c.elastic_collisions + c.stale_events + c.refreshes);  // every crossing an event
 }
 
 TEST(ElasticGas, EqualVelocitiesNeverCollide) {

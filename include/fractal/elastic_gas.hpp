@@ -2,9 +2,10 @@
 // a single particle there, so the cluster machinery (trees, windows, refresh events) is
 // replaced by a cell list with cell-crossing events and one event per particle
 // (ParticleEventCalendar). Invariant: each particle's event is the earlier of its next cell
-// crossing and the first contact with any particle it has seen since its last collision
-// (the best one kept, checked by collision counters when it comes due), which makes the
-// sequence of collisions exactly that of an all-pairs search.
+// crossing (in a dilute gas, only one that comes before the next sweep of the cells, which
+// lists every disk in its cell) and the first contact with any particle it has seen since
+// its last collision (the best one kept, checked by collision counters when it comes due),
+// which makes the sequence of collisions exactly that of an all-pairs search.
 #pragma once
 
 #include <cstdint>
@@ -44,7 +45,7 @@ class ElasticGas {
   // The gas is spent afterwards: thermalize(), validate(), save() and take_state() then
   // throw std::logic_error.
   ParticleState take_state();
-  const SimulationCounters& counters() const;  // refreshes count cell crossings
+  const SimulationCounters& counters() const;  // refreshes count cell crossings (a sweep's steps included)
   double parallel_seconds() const;
   double kinetic_energy() const;
   // Collisions so far (time, lower particle, higher particle), when options.log_merges.
