@@ -977,9 +977,10 @@ struct CellGasOf final : ElasticGas::CellGas {
         const std::uint32_t wx0 = (tile % static_cast<std::uint32_t>(tiles)) * kTile;
         const std::uint32_t wy0 = (tile / static_cast<std::uint32_t>(tiles)) * kTile;
         for (std::uint32_t k = 0; k < per_tile; ++k) {
-          // Two tiles ahead, and in the tile row above (which the steps up read).
+          // Two tiles ahead in the tile row above (which the steps up read; the sweep reaches
+          // it a row of tiles later, still in the cache), and in the first row this one.
           const std::size_t c = tile * per_tile + k;
-          if (c + 2 * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + 2 * per_tile));
+          if (tile < tiles && c + 2 * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + 2 * per_tile));
           if (c + (tiles + 2) * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + (tiles + 2) * per_tile));
           const Cell& cell = cells[c];
           if (cell.count == 0) continue;
@@ -997,6 +998,7 @@ struct CellGasOf final : ElasticGas::CellGas {
             swept.push_back(p);
             __builtin_prefetch(&disks[p]);
             __builtin_prefetch(&best[p]);
+            if (strips == 1) queues[0].prefetch_update(p);
           }
           for (std::uint32_t q = cell.overflow; q != kNone; q = disks[q].next) swept.push_back(q);
         }
@@ -1217,6 +1219,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       // instead of each line when the disk that names it has arrived.
       __builtin_prefetch(&disks[e.owner]);
       prefetch_hinted(queue.top_hint(), e.partner);
+      prefetch_updates(queue, e);
     }  // (a right guess fetched all of it, the partner's lines included, one event ago)
     guessed = kNone;
     if (const Entry* next = queue.runner_up()) {
@@ -1224,8 +1227,16 @@ struct CellGasOf final : ElasticGas::CellGas {
       __builtin_prefetch(&disks[next->owner]);
       __builtin_prefetch(&best[next->owner]);
       prefetch_hinted(queue.runner_up_hint(), next->partner);
+      prefetch_updates(queue, *next);
     }
   }
+  // The calendar's generations that e's updates read (in a dilute gas, whose sweeps run
+  // through all the cells, they have left the cache).
+  [[gnu::always_inline]] inline void prefetch_updates(const ParticleEventCalendar& queue, const Entry& e) const {
+    queue.prefetch_update(e.owner);
+    if (e.partner != kNone) queue.prefetch_update(e.partner);
+  }
+
 
   // e in the serial loop, and its checks: after a crossing, the one every kMotionCheckEvery
   // crossings since the last collision and the stall limit.

@@ -89,6 +89,8 @@ class alignas(64) ParticleEventCalendar {
     settle();
   }
 
+  // What update() of particle p's event reads first (its generation), fetched ahead.
+  void prefetch_update(std::uint32_t p) const { __builtin_prefetch(&generation_[p]); }
   // Each particle's live event, in particle order (O(size), for checks); a particle without
   // a stored entry has the never event {infinity, p, kNoPartner}.
   std::vector<Entry> events() const;
