@@ -8,7 +8,7 @@ Reads `perf report --no-children --sort symbol` and sums the samples' shares by 
 below (the first that matches a symbol wins), printing a Markdown table. The shares are of
 CPU samples over all threads, not of wall time: a run on two threads whose second thread
 waits shows its waits as their own rows. Inlined code counts where it was inlined (the gas's
-collisions and crossings inside its event loop).
+collisions and crossings inside its event loop, a sweep's steps inside the sweep).
 """
 import argparse, re, subprocess, sys
 
@@ -17,6 +17,7 @@ RULES = [
     ("gas: candidates (filter, cells offered)", r"CellGasOf<\d+u>::(may_touch|offer_cells|predict_neighbourhood)"),
     # (either phase: the strips' spins and yields, and the task pool's idle workers)
     ("threads waiting (the gas's strips, the task pool)", r"sched_yield|run_strips\(\)::\{lambda|__schedule|futex"),
+    ("gas: sweeps (disks listed in the cells they lie in; their steps' candidates above)", r"CellGasOf<\d+u>::sweep"),
     ("gas: event loop (collisions, crossings, rounds, undo log)", r"CellGasOf"),
     ("aggregation: event queue", r"EventQueue|vector<fractal::Event"),
     ("aggregation: broad phase (grid)", r"BroadPhase|keep_distinct|footprint_into"),
