@@ -1016,7 +1016,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (since_contact / kMotionCheckEvery != before / kMotionCheckEvery && all_velocities_equal()) {
       return StopReason::no_more_events;
     }
-    if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) return StopReason::stalled;
+    if (since_contact > stall_limit()) return StopReason::stalled;
     return std::nullopt;
   }
   // One disk of a sweep at time t listed in the cell it lies in, its event made again where
@@ -1250,11 +1250,13 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (same_time > same_time_limit() && below_target > 0) return StopReason::stalled;
     if (kind != EventKind::crossing) return std::nullopt;
     if (++since_contact % kMotionCheckEvery == 0 && all_velocities_equal()) return StopReason::no_more_events;
-    if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) return StopReason::stalled;
+    if (since_contact > stall_limit()) return StopReason::stalled;
     return std::nullopt;
   }
 
   std::uint64_t same_time_limit() const { return kSameTimeEventsBase + kSameTimeEventsPerParticle * n; }
+  // Crossings since the last collision (sweeps' steps included) past which a run has stalled.
+  std::uint64_t stall_limit() const { return kStallEventsBase + kStallEventsPerParticle * n; }
 
   StopReason run() {
     return strips == 1 ? run_serial() : run_strips();
@@ -1520,7 +1522,7 @@ struct CellGasOf final : ElasticGas::CellGas {
             check_motion = true;
             break;
           }
-          if (since_contact > kStallEventsBase + kStallEventsPerParticle * n) {
+          if (since_contact > stall_limit()) {
             stop = StopReason::stalled;
             break;
           }
@@ -1550,7 +1552,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       crossings += w.own_counters.refreshes;  // one a crossing (cross())
       reached += w.round_reached;
     }
-    const std::uint64_t stall = kStallEventsBase + kStallEventsPerParticle * n;
+    const std::uint64_t stall = stall_limit();
     if (reached >= below_target || counters.events + kept > options.max_events || crossings >= kMotionCheckEvery ||
         (since_contact + crossings) / kMotionCheckEvery != since_contact / kMotionCheckEvery ||
         since_contact + crossings > stall || same_time + kept > same_time_limit()) {
