@@ -965,22 +965,29 @@ struct CellGasOf final : ElasticGas::CellGas {
     // the disks that may step or have a crossing due, found from the cells' copies of the
     // paths (the disks of the others are not read; the tolerance keeps every disk whose
     // exact test in sweep_disk() might differ), and then, a tile later (their disks fetched
-    // meanwhile), those disks. A disk stepped into a tile not yet swept is swept again there,
-    // and changes nothing.
+    // meanwhile), those disks, with those beyond the cells' slots (each overflow list walked
+    // then, its first disk fetched in the scan: walked in the scan, its misses were 9 % of a
+    // sweep). A disk stepped into a tile not yet swept is swept again there, and changes
+    // nothing.
     const double tolerance = 1e-9 * std::max(1.0, box);
     const std::uint32_t per_tile = kTile * kTile;
     const std::uint32_t tile_count = static_cast<std::uint32_t>(cells.size() / per_tile);
-    swept.clear();  // the disks found in the tile before, then those of this one
+    // The tile before's disks and overflow lists, and this tile's.
+    swept.clear();
+    overflows.clear();
+    std::vector<std::uint32_t> &found = swept_ahead, &found_overflows = overflows_ahead;
     for (std::uint32_t tile = 0; tile <= tile_count; ++tile) {
-      const std::size_t found = swept.size();
+      found.clear();
+      found_overflows.clear();
       if (tile < tile_count) {
         const std::uint32_t wx0 = (tile % static_cast<std::uint32_t>(tiles)) * kTile;
         const std::uint32_t wy0 = (tile / static_cast<std::uint32_t>(tiles)) * kTile;
         for (std::uint32_t k = 0; k < per_tile; ++k) {
-          // Two tiles ahead in the tile row above (which the steps up read; the sweep reaches
-          // it a row of tiles later, still in the cache), and in the first row this one.
+          // Two tiles ahead (the steps right read the next one), and in the tile row above
+          // (which the steps up read; the sweep reaches it a row of tiles later, still in the
+          // cache).
           const std::size_t c = tile * per_tile + k;
-          if (tile < tiles && c + 2 * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + 2 * per_tile));
+          if (c + 2 * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + 2 * per_tile));
           if (c + (tiles + 2) * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + (tiles + 2) * per_tile));
           const Cell& cell = cells[c];
           if (cell.count == 0) continue;
@@ -995,19 +1002,24 @@ struct CellGasOf final : ElasticGas::CellGas {
                                ey >= tolerance - margin && ey <= cell_side + margin - tolerance;
             if (stays) continue;
             const std::uint32_t p = cell.particle[s];
-            swept.push_back(p);
-            __builtin_prefetch(&disks[p]);
-            __builtin_prefetch(&best[p]);
-            if (strips == 1) queues[0].prefetch_update(p);
+            found.push_back(p);
+            prefetch_disk(p);
           }
-          for (std::uint32_t q = cell.overflow; q != kNone; q = disks[q].next) swept.push_back(q);
+          if (cell.overflow != kNone) {
+            found_overflows.push_back(cell.overflow);
+            prefetch_disk(cell.overflow);
+          }
         }
-        // In index order, so that no sweep depends on the order of a cell's list, which is
-        // not part of the state (a load lists the disks in index order).
-        std::sort(swept.begin() + static_cast<std::ptrdiff_t>(found), swept.end());
       }
-      for (std::size_t k = 0; k < found; ++k) stepped += sweep_disk(w, swept[k], t);
-      swept.erase(swept.begin(), swept.begin() + static_cast<std::ptrdiff_t>(found));
+      for (const std::uint32_t first : overflows) {
+        for (std::uint32_t q = first; q != kNone; q = disks[q].next) swept.push_back(q);
+      }
+      // In index order, so that no sweep depends on the order of a cell's list, which is
+      // not part of the state (a load lists the disks in index order).
+      std::sort(swept.begin(), swept.end());
+      for (const std::uint32_t p : swept) stepped += sweep_disk(w, p, t);
+      std::swap(swept, found);
+      std::swap(overflows, found_overflows);
     }
     counters.refreshes += stepped;
     if (stepped == 0) return std::nullopt;
@@ -1018,6 +1030,12 @@ struct CellGasOf final : ElasticGas::CellGas {
     }
     if (since_contact > stall_limit()) return StopReason::stalled;
     return std::nullopt;
+  }
+  // What a sweep's step of p reads first: its disk, its best contact and its calendar entry.
+  [[gnu::always_inline]] inline void prefetch_disk(std::uint32_t p) const {
+    __builtin_prefetch(&disks[p]);
+    __builtin_prefetch(&best[p]);
+    if (strips == 1) queues[0].prefetch_update(p);
   }
   // One disk of a sweep at time t listed in the cell it lies in, its event made again where
   // that changes; returns its steps.
@@ -1848,7 +1866,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   Lane serial;
   std::atomic<double> stop_time{kNever};
   std::vector<std::size_t> merge_at, merge_log_at;  // scratch of round()
-  std::vector<std::uint32_t> swept;  // scratch of sweep()
+  std::vector<std::uint32_t> swept, swept_ahead, overflows, overflows_ahead;  // scratch of sweep()
   std::atomic<std::uint64_t> round_started{0};
   std::atomic<std::uint64_t> lane_claims{0};  // (round << 32) + lanes claimed
   std::atomic<std::uint32_t> lanes_done{0};
