@@ -1246,6 +1246,13 @@ struct CellGasOf final : ElasticGas::CellGas {
       __builtin_prefetch(&best[next->owner]);
       prefetch_hinted(queue.runner_up_hint(), next->partner);
       prefetch_updates(queue, *next);
+      // And two events ahead, a guess (at N = 10^6, nu = 0.0078 one-strip segments 2-6 %
+      // faster in three of four batches of alternating runs; bench/RESULTS.md).
+      std::uint32_t hint = 0;
+      if (const Entry* after = queue.after_runner_up(hint)) {
+        __builtin_prefetch(&disks[after->owner]);
+        prefetch_hinted(hint, after->partner);
+      }
     }
   }
   // The calendar's generations that e's updates read (in a dilute gas, whose sweeps run

@@ -246,7 +246,7 @@ TEST(ParticleEventCalendar, HintsStayWithTheirEvents) {
     current[p].time += 1.0 + (p % 4) * 40.0;  // some beyond the ring
     calendar.update(current[p], hint_of(current[p]));
   }
-  std::size_t runner_ups = 0;
+  std::size_t runner_ups = 0, guesses = 0;
   for (std::uint32_t step = 0; step < 600; ++step) {
     const Entry top = calendar.top();
     ASSERT_TRUE(std::isfinite(top.time));
@@ -254,12 +254,22 @@ TEST(ParticleEventCalendar, HintsStayWithTheirEvents) {
     if (const Entry* next = calendar.runner_up()) {
       EXPECT_EQ(calendar.runner_up_hint(), hint_of(*next)) << step;
       ++runner_ups;
+      // The guess after the runner-up: another event, no earlier, with its own hint.
+      std::uint32_t hint = 12345;
+      if (const Entry* after = calendar.after_runner_up(hint)) {
+        EXPECT_EQ(hint, hint_of(*after)) << step;
+        EXPECT_NE(after, next) << step;
+        EXPECT_FALSE(after->before(*next)) << step;
+        EXPECT_FALSE(after->before(top)) << step;
+        ++guesses;
+      }
     }
     current[top.owner].time += 3.0 + (step % 13);
     calendar.update(current[top.owner], hint_of(current[top.owner]));
   }
   calendar.validate();
   EXPECT_GT(runner_ups, 400u);
+  EXPECT_GT(guesses, 200u);
 }
 
 TEST(ParticleEventCalendar, NeverEventsOnlyGiveANeverTop) {

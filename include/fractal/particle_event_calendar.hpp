@@ -69,6 +69,15 @@ class alignas(64) ParticleEventCalendar {
     const Queued* q = runner_up_entry();
     return q == nullptr ? nullptr : &q->event;
   }
+  // A guess at the event after the runner-up, for prefetching two events ahead: the
+  // current bucket's other entry beside the runner-up next to the top (nullptr when there
+  // is none; it may be stale, or not the third in order). `hint` is set to its hint.
+  const Entry* after_runner_up(std::uint32_t& hint) const {
+    if (now_.size() < 3) return nullptr;
+    const Queued& q = later(now_[2], now_[1]) ? now_[2] : now_[1];
+    hint = q.hint;
+    return &q.event;
+  }
   // The hints given with the top and the runner-up (0 when none is known).
   std::uint32_t top_hint() const { return now_.empty() ? 0 : now_.front().hint; }
   std::uint32_t runner_up_hint() const {
