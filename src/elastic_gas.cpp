@@ -83,8 +83,11 @@ constexpr double kDenseCellSpacings = 1.0;
 // until it has run kMarginShare of the spare width (a cell side less a diameter, halved) past
 // the cell's side, or until the next sweep, which lists every disk in the cell it lies in;
 // sweeps come every kSweepShare of that margin run at the gas's rms speed. Disks listed in
-// cells that are not neighbours are then still more than a diameter apart.
-constexpr double kMarginShare = 0.9;
+// cells that are not neighbours are then still more than a diameter apart (a cell side less
+// two margins: (1 - kMarginShare) of a side plus kMarginShare of kMinCellSide). A margin of
+// 0.97 against 0.9: collisions a second of N = 10^6, nu = 0.0078 one-strip segments about
+// 10 % higher, the medians of seven alternating runs (bench/RESULTS.md).
+constexpr double kMarginShare = 0.97;
 constexpr double kSweepShare = 0.75;
 
 // Cells per side of a tile of the cell array (see cell_index).

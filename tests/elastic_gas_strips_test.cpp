@@ -191,8 +191,8 @@ TEST(ElasticGasStrips, AGasThatNeverCollidesStopsAtTheSameCrossing) {
 
 // The scene that broke the fifth session's strips: a lattice at rest, a band moving across it
 // and one disk far faster than everything through a free lane, so that chains of events cross
-// the strips' edges faster than any margin. The run is cut by max_events (the disks at rest
-// never reach the target).
+// the strips' edges faster than any margin. The run is cut by max_events (before the disks
+// at rest have all collided once: with margins of 0.97, after 29 653 events).
 TEST(ElasticGasStrips, FastChainsAcrossStripEdgesStayExact) {
   ParticleState s;
   s.box_size = 200.0;
@@ -207,12 +207,12 @@ TEST(ElasticGasStrips, FastChainsAcrossStripEdgesStayExact) {
   }
   s.position.push_back(Vec2(30.5 * spacing, 10.0));
   s.velocity.push_back(Vec2(1.0, 700.0));
-  const GasRun serial = run(s, 1, 1, 1, 30000);
+  const GasRun serial = run(s, 1, 1, 1, 25000);
   ASSERT_EQ(serial.stop, StopReason::max_events);
   ASSERT_GT(serial.counters.elastic_collisions, 1000u);
   for (const auto& [strips, threads] : {std::pair<std::uint32_t, int>{2, 1}, {2, 2}, {4, 2}, {6, 1}}) {
     SCOPED_TRACE("strips " + std::to_string(strips) + " threads " + std::to_string(threads));
-    const GasRun got = run(s, strips, threads, 1, 30000);
+    const GasRun got = run(s, strips, threads, 1, 25000);
     EXPECT_GT(got.strips.rounds, 0u);
     expect_same_run(got, serial);
   }
