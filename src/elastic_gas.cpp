@@ -1250,7 +1250,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       prefetch_hinted(queue.runner_up_hint(), next->partner);
       prefetch_updates(queue, *next);
       // And two events ahead, a guess (at N = 10^6, nu = 0.0078 one-strip segments 2-6 %
-      // faster in three of four batches of alternating runs; bench/RESULTS.md).
+      // faster, best of each batch of alternating runs, in five of six; bench/RESULTS.md).
       std::uint32_t hint = 0;
       if (const Entry* after = queue.after_runner_up(hint)) {
         __builtin_prefetch(&disks[after->owner]);
