@@ -74,7 +74,7 @@ class alignas(64) ParticleEventCalendar {
   // is none; it may be stale, or not the third in order). `hint` is set to its hint.
   const Entry* after_runner_up(std::uint32_t& hint) const {
     if (now_.size() < 3) return nullptr;
-    const Queued& q = later(now_[2], now_[1]) ? now_[2] : now_[1];
+    const Queued& q = runner_up_entry() == &now_[1] ? now_[2] : now_[1];
     hint = q.hint;
     return &q.event;
   }
