@@ -66,11 +66,12 @@ BENCHMARK(BM_ContactTimeHit);
 
 // The gas's candidate filter (which of a cell's candidates can touch at all): pairs of the
 // same random relative paths as BM_ContactTime, two lanes (SSE2) or, where the CPU runs AVX,
-// four at a time. Items: candidates tested.
+// four at a time, or, where it runs AVX-512, eight. Items: candidates tested.
 void BM_ContactFilter(benchmark::State& state) {
-  const bool four = state.range(0) == 4;
-  if (four && !four_lanes_available()) {
-    state.SkipWithError("no four lanes here (built on x86-64 only, run where the CPU has AVX)");
+  const auto lanes = static_cast<std::size_t>(state.range(0));
+  if ((lanes == 4 && !four_lanes_available()) || (lanes == 8 && !eight_lanes_available())) {
+    state.SkipWithError(lanes == 4 ? "no four lanes here (built on x86-64 only, run where the CPU has AVX)"
+                                   : "no eight lanes here (built on x86-64 only, run where the CPU has AVX-512)");
     return;
   }
   std::mt19937_64 rng(1);
@@ -87,7 +88,9 @@ void BM_ContactFilter(benchmark::State& state) {
   for (auto _ : state) {
     const std::size_t k = i & 1023;
 #if defined(FRACTAL_FOUR_LANES)
-    if (four) {
+    if (lanes == 8) {
+      bits += may_contact8(&rx[k], &ry[k], &ux[k], &uy[k]);
+    } else if (lanes == 4) {
       bits += may_contact4(&rx[k], &ry[k], &ux[k], &uy[k]);
     } else
 #endif
@@ -95,11 +98,11 @@ void BM_ContactFilter(benchmark::State& state) {
       bits += may_contact(Lanes2{rx[k], rx[k + 1]}, Lanes2{ry[k], ry[k + 1]}, Lanes2{ux[k], ux[k + 1]}, Lanes2{uy[k], uy[k + 1]});
     }
     benchmark::DoNotOptimize(bits);
-    i += four ? 4 : 2;
+    i += lanes;
   }
-  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * (four ? 4 : 2));
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * lanes));
 }
-BENCHMARK(BM_ContactFilter)->Arg(2)->Arg(4);
+BENCHMARK(BM_ContactFilter)->Arg(2)->Arg(4)->Arg(8);
 
 // Two random-walk clusters of S particles each, approaching each other. Their trees grow by
 // insertions and are rebuilt whenever the size reaches a power of two from 64 on, as the
@@ -188,7 +191,7 @@ void BM_ElasticGas(benchmark::State& state) {
   ParticleState start = make_lattice(n, box_size_for(n, nu), Lattice::square);
   assign_random_velocities(start, 1);
   SimulationOptions options;
-  options.four_lanes = state.range(2) == 4;
+  options.filter_lanes = static_cast<std::uint32_t>(state.range(2));
   std::uint64_t collisions = 0, events = 0;
   for (auto _ : state) {
     ElasticGas gas(start, options);
@@ -200,8 +203,9 @@ void BM_ElasticGas(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<std::int64_t>(collisions));
   state.counters["events_per_collision"] = static_cast<double>(events) / static_cast<double>(collisions);
 }
-BENCHMARK(BM_ElasticGas)->Args({10000, 78, 4})->Args({10000, 78, 2})->Args({10000, 3000, 4})->Args({10000, 3000, 2})
-    ->Args({100000, 78, 4})->Args({100000, 78, 2})->Args({100000, 3000, 4})->Args({100000, 3000, 2})
+BENCHMARK(BM_ElasticGas)->Args({10000, 78, 8})->Args({10000, 78, 4})->Args({10000, 78, 2})->Args({10000, 3000, 4})
+    ->Args({10000, 3000, 2})->Args({100000, 78, 8})->Args({100000, 78, 4})->Args({100000, 78, 2})->Args({100000, 3000, 4})
+    ->Args({100000, 3000, 2})
     ->Unit(benchmark::kMillisecond)->Iterations(1);
 
 // The broad phase's part of a window refresh: one cluster's swept box removed, re-inserted

@@ -315,7 +315,8 @@ struct CellGasOf final : ElasticGas::CellGas {
       : options(std::move(opts)),
         box(initial.box_size),
         half_box(0.5 * initial.box_size),
-        four_lanes(options.four_lanes && four_lanes_available()),
+        four_lanes(options.filter_lanes >= 4 && four_lanes_available()),
+        eight_lanes(options.filter_lanes >= 8 && four_lanes && kSlots >= 4 && eight_lanes_available()),
         n(static_cast<std::uint32_t>(initial.size())),
         m(cells_per_axis),
         tiles((cells_per_axis + kTile - 1) / kTile),
@@ -691,6 +692,55 @@ struct CellGasOf final : ElasticGas::CellGas {
     const __m256d never = never_contact4(rx, ry, f.velocity_x - lanes4_of(va.x()), f.velocity_y - lanes4_of(va.y()));
     return ~static_cast<std::uint32_t>(_mm256_movemask_pd(_mm256_and_pd(never, plain))) & 15u;
   }
+  // Eight slots' paths, part by part, in AVX-512 lanes: two five-slot cells' first four
+  // (lanes 0-3 and 4-7).
+  struct EightPaths {
+    Lanes8 anchor_time, velocity_x, velocity_y, anchor_x, anchor_y;
+  };
+  [[gnu::target("avx512f"), gnu::always_inline]] static inline EightPaths eight_paths(const Cell& a, const Cell& b) {
+    static_assert(kSlots >= 4);
+    return {lanes8_from(a.anchor_time, b.anchor_time), lanes8_from(a.velocity_x, b.velocity_x),
+            lanes8_from(a.velocity_y, b.velocity_y), lanes8_from(a.anchor_x, b.anchor_x), lanes8_from(a.anchor_y, b.anchor_y)};
+  }
+  // may_touch_lanes() on eight slots at once, on AVX-512 (the same operations in the same
+  // order): bits 0-7.
+  [[gnu::target("avx512f"), gnu::always_inline]] inline std::uint32_t may_touch_lanes8(const EightPaths& f, double now,
+                                                                                  const Vec2& x, const Vec2& va) const {
+    const Lanes8 dt = lanes8_of(now) - f.anchor_time;
+    const Lanes8 rx = (f.anchor_x + f.velocity_x * dt) - lanes8_of(x.x());
+    const Lanes8 ry = (f.anchor_y + f.velocity_y * dt) - lanes8_of(x.y());
+    const __mmask8 plain = lanes8_at_most(rx, half_box) & lanes8_at_least(rx, -half_box) & lanes8_at_most(ry, half_box) &
+                           lanes8_at_least(ry, -half_box);
+    const __mmask8 never = never_contact8(rx, ry, f.velocity_x - lanes8_of(va.x()), f.velocity_y - lanes8_of(va.y()));
+    return ~static_cast<std::uint32_t>(never & plain) & 0xffu;
+  }
+  // may_touch_four_cells() eight slots at a time, on AVX-512: two five-slot cells' first four
+  // (the crowded gas's cells of two run four lanes: eight, four cells at a time, were no
+  // faster at nu = 0.3).
+  template <std::size_t kCells>
+  [[gnu::target("avx512f"), gnu::noinline]] void may_touch_eight_cells(const std::uint32_t (&near)[kCells], double now,
+                                                                       const Vec2& x, const Vec2& va, std::uint32_t (&pass)[kCells]) const {
+    std::size_t k = 0;
+    if constexpr (kSlots >= 4) {
+      for (; k + 1 < kCells; k += 2) {
+        const Cell &a = cells[near[k]], &b = cells[near[k + 1]];
+        const std::uint32_t keep = may_touch_lanes8(eight_paths(a, b), now, x, va);
+        std::uint32_t keep_a = keep & 15u, keep_b = keep >> 4;
+        for (std::uint32_t s = 4; s < a.count; s += 2) keep_a |= may_touch_two(a, s, now, x, va);
+        for (std::uint32_t s = 4; s < b.count; s += 2) keep_b |= may_touch_two(b, s, now, x, va);
+        pass[k] = keep_a & ((1u << a.count) - 1u);
+        pass[k + 1] = keep_b & ((1u << b.count) - 1u);
+      }
+      if (k < kCells) {
+        const Cell& c = cells[near[k]];
+        std::uint32_t keep = may_touch_lanes(four_paths(c), now, x, va);
+        for (std::uint32_t s = 4; s < c.count; s += 2) keep |= may_touch_two(c, s, now, x, va);
+        pass[k] = keep & ((1u << c.count) - 1u);
+      }
+    } else {
+      may_touch_four_cells(near, now, x, va, pass);
+    }
+  }
   // may_touch() for each of the given cells, four slots at a time: a five-slot cell's first
   // four (the dilute gas's filter cost half its instructions a cell), or two cells of two.
   template <std::size_t kCells>
@@ -739,7 +789,10 @@ struct CellGasOf final : ElasticGas::CellGas {
     std::uint32_t passes[kCells];
     bool passed = false;
 #if defined(FRACTAL_FOUR_LANES)
-    if (four_lanes) {
+    if (eight_lanes) {
+      may_touch_eight_cells(near, now, x, va, passes);
+      passed = true;
+    } else if (four_lanes) {
       may_touch_four_cells(near, now, x, va, passes);
       passed = true;
     }
@@ -966,8 +1019,9 @@ struct CellGasOf final : ElasticGas::CellGas {
     std::uint64_t stepped = 0;
     // Tile by tile in memory order (the cells a step reads lie in the tile or next to it):
     // the disks that may step or have a crossing due, found from the cells' copies of the
-    // paths (the disks of the others are not read; the tolerance keeps every disk whose
-    // exact test in sweep_disk() might differ), and then, a tile later (their disks fetched
+    // paths (sweep_movers(), or on AVX-512 sweep_movers8() for the whole tile; the disks of
+    // the others are not read; the tolerance keeps every disk whose exact test in
+    // sweep_disk() might differ), and then, a tile later (their disks fetched
     // meanwhile), those disks, with those beyond the cells' slots (each overflow list walked
     // then, its first disk fetched in the scan: walked in the scan, its misses were 9 % of a
     // sweep). A disk stepped into a tile not yet swept is swept again there, and changes
@@ -985,6 +1039,11 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (tile < tile_count) {
         const std::uint32_t wx0 = (tile % static_cast<std::uint32_t>(tiles)) * kTile;
         const std::uint32_t wy0 = (tile / static_cast<std::uint32_t>(tiles)) * kTile;
+        std::uint32_t tile_movers[kTile * kTile];
+        std::uint32_t undecided = 0;
+#if defined(FRACTAL_FOUR_LANES)
+        if (eight_lanes) undecided = sweep_movers8(tile * per_tile, wx0, wy0, t, tolerance, tile_movers);
+#endif
         for (std::uint32_t k = 0; k < per_tile; ++k) {
           // Two tiles ahead (the steps right read the next one), and in the tile row above
           // (which the steps up read; the sweep reaches it a row of tiles later, still in the
@@ -995,16 +1054,9 @@ struct CellGasOf final : ElasticGas::CellGas {
           const Cell& cell = cells[c];
           if (cell.count == 0) continue;
           const double x0 = (wx0 + k % kTile) * cell_side, y0 = (wy0 + k / kTile) * cell_side;
-          for (std::uint32_t s = 0; s < cell.count; ++s) {
-            const double dt = t - cell.anchor_time[s];
-            const double dx = nearest(cell.anchor_x[s] + cell.velocity_x[s] * dt - x0);
-            const double dy = nearest(cell.anchor_y[s] + cell.velocity_y[s] * dt - y0);
-            const double ex = dx + cell.velocity_x[s] * sweep_every, ey = dy + cell.velocity_y[s] * sweep_every;
-            const bool stays = dx >= tolerance && dx <= cell_side - tolerance && dy >= tolerance &&
-                               dy <= cell_side - tolerance && ex >= tolerance - margin && ex <= cell_side + margin - tolerance &&
-                               ey >= tolerance - margin && ey <= cell_side + margin - tolerance;
-            if (stays) continue;
-            const std::uint32_t p = cell.particle[s];
+          std::uint32_t movers = eight_lanes && (undecided >> k & 1u) == 0 ? tile_movers[k] : sweep_movers(cell, t, x0, y0, tolerance);
+          for (; movers != 0; movers &= movers - 1) {
+            const std::uint32_t p = cell.particle[__builtin_ctz(movers)];
             found.push_back(p);
             prefetch_disk(p);
           }
@@ -1034,6 +1086,56 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (since_contact > stall_limit()) return StopReason::stalled;
     return std::nullopt;
   }
+  // The slots of cell (x0, y0 its corner) whose disks a sweep at time t must look at, as bits:
+  // those that do not lie in the cell (less a tolerance) or would pass its margin before the
+  // next sweep.
+  std::uint32_t sweep_movers(const Cell& cell, double t, double x0, double y0, double tolerance) const {
+    std::uint32_t movers = 0;
+    for (std::uint32_t s = 0; s < cell.count; ++s) {
+      const double dt = t - cell.anchor_time[s];
+      const double dx = nearest(cell.anchor_x[s] + cell.velocity_x[s] * dt - x0);
+      const double dy = nearest(cell.anchor_y[s] + cell.velocity_y[s] * dt - y0);
+      const double ex = dx + cell.velocity_x[s] * sweep_every, ey = dy + cell.velocity_y[s] * sweep_every;
+      const bool stays = dx >= tolerance && dx <= cell_side - tolerance && dy >= tolerance && dy <= cell_side - tolerance &&
+                         ex >= tolerance - margin && ex <= cell_side + margin - tolerance && ey >= tolerance - margin &&
+                         ey <= cell_side + margin - tolerance;
+      if (!stays) movers |= 1u << s;
+    }
+    return movers;
+  }
+#if defined(FRACTAL_FOUR_LANES)
+  // sweep_movers() for the cells of a tile (its first cell, its corner's cell coordinates),
+  // each cell's five slots at once, on AVX-512 (the same operations in the same order) and
+  // without sweep_movers()'s branches; returns, as bits, the cells it leaves undecided (a slot
+  // in use not in the plain image, which sweep_movers() then decides).
+  [[gnu::target("avx512f"), gnu::noinline]] std::uint32_t sweep_movers8(std::size_t first, std::uint32_t wx0, std::uint32_t wy0,
+                                                                        double t, double tolerance,
+                                                                        std::uint32_t (&movers)[kTile * kTile]) const {
+    static_assert(kSlots <= 8);
+    constexpr __mmask8 kAll = (1u << kSlots) - 1u;
+    std::uint32_t undecided = 0;
+    for (std::uint32_t k = 0; k < kTile * kTile; ++k) {
+      const Cell& cell = cells[first + k];
+      const double x0 = (wx0 + k % kTile) * cell_side, y0 = (wy0 + k / kTile) * cell_side;
+      const Lanes8 vx = Lanes8(_mm512_maskz_loadu_pd(kAll, cell.velocity_x)), vy = Lanes8(_mm512_maskz_loadu_pd(kAll, cell.velocity_y));
+      const Lanes8 dt = lanes8_of(t) - Lanes8(_mm512_maskz_loadu_pd(kAll, cell.anchor_time));
+      const Lanes8 dx = (Lanes8(_mm512_maskz_loadu_pd(kAll, cell.anchor_x)) + vx * dt) - lanes8_of(x0);
+      const Lanes8 dy = (Lanes8(_mm512_maskz_loadu_pd(kAll, cell.anchor_y)) + vy * dt) - lanes8_of(y0);
+      const __mmask8 used = static_cast<__mmask8>((1u << cell.count) - 1u);
+      const __m512d half = __m512d(lanes8_of(half_box));
+      const __mmask8 plain = _mm512_cmp_pd_mask(_mm512_abs_pd(__m512d(dx)), half, _CMP_LE_OQ) &
+                             _mm512_cmp_pd_mask(_mm512_abs_pd(__m512d(dy)), half, _CMP_LE_OQ);
+      undecided |= static_cast<std::uint32_t>((used & ~plain) != 0) << k;
+      const Lanes8 ex = dx + vx * lanes8_of(sweep_every), ey = dy + vy * lanes8_of(sweep_every);
+      const __mmask8 stays = lanes8_at_least(dx, tolerance) & lanes8_at_most(dx, cell_side - tolerance) &
+                             lanes8_at_least(dy, tolerance) & lanes8_at_most(dy, cell_side - tolerance) &
+                             lanes8_at_least(ex, tolerance - margin) & lanes8_at_most(ex, cell_side + margin - tolerance) &
+                             lanes8_at_least(ey, tolerance - margin) & lanes8_at_most(ey, cell_side + margin - tolerance);
+      movers[k] = static_cast<std::uint32_t>(used & ~stays);
+    }
+    return undecided;
+  }
+#endif
   // What a sweep's step of p reads first: its disk, its best contact and its calendar entry.
   [[gnu::always_inline]] inline void prefetch_disk(std::uint32_t p) const {
     __builtin_prefetch(&disks[p]);
@@ -1849,6 +1951,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   double box;
   double half_box;
   bool four_lanes;  // candidates through may_touch_four_cells() (on AVX), else may_touch()
+  bool eight_lanes;  // through may_touch_eight_cells() instead, and sweeps through sweep_movers8() (on AVX-512)
   std::uint32_t n;
   std::int64_t m;  // cells per axis
   std::int64_t tiles;  // tiles of kTile x kTile cells per axis (the last ones partly outside the box)
@@ -1911,7 +2014,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     return sum;
   }
   const std::vector<MergeRecord>& collision_log() const override { return log; }
-  std::uint32_t filter_lanes() const override { return four_lanes ? 4 : 2; }
+  std::uint32_t filter_lanes() const override { return eight_lanes ? 8 : four_lanes ? 4 : 2; }
 };
 
 // The gas for a box and particle count: from kDenseFraction on, in two-slot cells.

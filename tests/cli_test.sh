@@ -99,17 +99,22 @@ cmp -s "$work/pages_on/merges.csv" "$work/pages_off/merges.csv" && cmp -s "$work
   pass "huge pages change no output" || fail "huge pages change the outputs"
 FRACTAL_HUGE_PAGES=yes expect_error "bad FRACTAL_HUGE_PAGES" simulate --particles 100 --out "$work/e"
 
-# The elastic gas's filter width: 4 or 2 lanes (by the CPU), in a dilute gas and in a crowded one.
+# The elastic gas's filter width: 8, 4 or 2 lanes (by the CPU; 4 at most in a crowded gas), in a
+# dilute gas and in a crowded one.
 lanes() { python3 -c "import json;print(json.load(open('$work/$1/summary.json'))['gas_filter_lanes'])"; }
 "$bin" simulate --particles 3000 --packing-fraction 0.7 --quiet --out "$work/crowded" > /dev/null
 case "$(lanes pages_on)/$(lanes crowded)" in
-  4/4 | 2/2) pass "summary.json names the gas filter's lanes" ;;
+  8/4 | 4/4 | 2/2) pass "summary.json names the gas filter's lanes" ;;
   *) fail "gas_filter_lanes: dilute $(lanes pages_on), crowded $(lanes crowded)" ;;
 esac
 "$bin" simulate --particles 3000 --gas-filter-lanes 2 --quiet --log-merges --out "$work/two_lanes" > /dev/null
 [ "$(lanes two_lanes)" = 2 ] && cmp -s "$work/pages_on/merges.csv" "$work/two_lanes/merges.csv" &&
   cmp -s "$work/pages_on/final.csv" "$work/two_lanes/final.csv" && pass "--gas-filter-lanes 2 changes no output" ||
   fail "--gas-filter-lanes 2: lanes $(lanes two_lanes) or different outputs"
+"$bin" simulate --particles 3000 --gas-filter-lanes 4 --quiet --log-merges --out "$work/four_lanes" > /dev/null
+case "$(lanes four_lanes)" in 4 | 2) true ;; *) false ;; esac && cmp -s "$work/pages_on/merges.csv" "$work/four_lanes/merges.csv" &&
+  cmp -s "$work/pages_on/final.csv" "$work/four_lanes/final.csv" && pass "--gas-filter-lanes 4 changes no output" ||
+  fail "--gas-filter-lanes 4: lanes $(lanes four_lanes) or different outputs"
 expect_error "bad --gas-filter-lanes" simulate --particles 100 --gas-filter-lanes 3 --out "$work/e"
 
 # Bad input: status 2 and one line on stderr.

@@ -1,4 +1,5 @@
-// The two-lane contact filter and its four-lane form (AVX, where the CPU has it): for every
+// The two-lane contact filter and its four- and eight-lane forms (AVX and AVX-512, where the
+// CPU has them): for every
 // pair that is not NaN each passes exactly the pairs for which contact_time() returns a time,
 // so that a prediction that skips the others finds the same contacts.
 #include "fractal/contact_filter.hpp"
@@ -30,18 +31,20 @@ void expect_same(const Pair& p, const Pair& q, std::size_t at) {
 }
 
 #if defined(FRACTAL_FOUR_LANES)
-// The four-lane filter's bits for four pairs, against contact_time() for each.
-void expect_same_four(const Pair (&p)[4], std::size_t at) {
-  double rx[4], ry[4], ux[4], uy[4];
-  for (int k = 0; k < 4; ++k) {
+// The four- or eight-lane filter's bits for four or eight pairs, against contact_time() for each.
+template <std::size_t kLanes>
+void expect_same_lanes(const Pair (&p)[kLanes], std::size_t at) {
+  static_assert(kLanes == 4 || kLanes == 8);
+  double rx[kLanes], ry[kLanes], ux[kLanes], uy[kLanes];
+  for (std::size_t k = 0; k < kLanes; ++k) {
     rx[k] = p[k].r.x();
     ry[k] = p[k].r.y();
     ux[k] = p[k].u.x();
     uy[k] = p[k].u.y();
   }
-  const unsigned bits = may_contact4(rx, ry, ux, uy);
-  EXPECT_EQ(bits & ~15u, 0u);
-  for (unsigned k = 0; k < 4; ++k) {
+  const unsigned bits = kLanes == 4 ? may_contact4(rx, ry, ux, uy) : may_contact8(rx, ry, ux, uy);
+  EXPECT_EQ(bits >> kLanes, 0u);
+  for (unsigned k = 0; k < kLanes; ++k) {
     EXPECT_EQ((bits >> k & 1u) != 0, contact_time(p[k].r, p[k].u) != kNever)
         << "pair " << at + k << ": r = (" << p[k].r.x() << ", " << p[k].r.y() << "), u = (" << p[k].u.x() << ", "
         << p[k].u.y() << ")";
@@ -67,12 +70,20 @@ TEST(ContactFilter, EachCaseOfContactTimeInEitherLane) {
   }
 #if defined(FRACTAL_FOUR_LANES)
   if (!four_lanes_available()) return;
-  // Each case in each of the four lanes, beside the others.
+  // Each case in each of the four lanes, and of the eight, beside the others.
   for (std::size_t a = 0; a < cases.size(); ++a) {
     for (std::size_t lane = 0; lane < 4; ++lane) {
       Pair four[4];
       for (std::size_t k = 0; k < 4; ++k) four[k] = cases[k == lane ? a : (a + k + 1) % cases.size()];
-      expect_same_four(four, 0);
+      expect_same_lanes(four, 0);
+    }
+  }
+  if (!eight_lanes_available()) return;
+  for (std::size_t a = 0; a < cases.size(); ++a) {
+    for (std::size_t lane = 0; lane < 8; ++lane) {
+      Pair eight[8];
+      for (std::size_t k = 0; k < 8; ++k) eight[k] = cases[k == lane ? a : (a + k + 1) % cases.size()];
+      expect_same_lanes(eight, 0);
     }
   }
 #endif
@@ -104,25 +115,36 @@ TEST(ContactFilter, AgreesWithContactTimeOnRandomPairs) {
 }
 
 #if defined(FRACTAL_FOUR_LANES)
-TEST(ContactFilter, FourLanesAgreeWithContactTimeOnRandomPairs) {
-  if (!four_lanes_available()) GTEST_SKIP() << "this CPU does not run AVX";
-  std::mt19937_64 random(20261224);
+// Random pairs, kLanes at a time, as in AgreesWithContactTimeOnRandomPairs.
+template <std::size_t kLanes>
+void expect_lanes_agree_on_random_pairs(std::uint64_t seed) {
+  std::mt19937_64 random(seed);
   std::uniform_real_distribution<double> near(-3.0, 3.0), far(-40.0, 40.0), speed(-1.0, 1.0), fast(-1e3, 1e3);
   std::size_t passed = 0, total = 0;
-  for (int k = 0; k < 100000; ++k) {
-    Pair four[4];
-    for (int lane = 0; lane < 4; ++lane) {
+  for (std::size_t k = 0; k < 400000 / kLanes; ++k) {
+    Pair pairs[kLanes];
+    for (std::size_t lane = 0; lane < kLanes; ++lane) {
       const bool close = (k + lane) % 2 == 0;
-      four[lane].r = close ? Vec2(near(random), near(random)) : Vec2(far(random), far(random));
-      four[lane].u = (k + lane) % 7 == 0 ? Vec2(fast(random), fast(random)) : Vec2(speed(random), speed(random));
-      passed += contact_time(four[lane].r, four[lane].u) != kNever;
+      pairs[lane].r = close ? Vec2(near(random), near(random)) : Vec2(far(random), far(random));
+      pairs[lane].u = (k + lane) % 7 == 0 ? Vec2(fast(random), fast(random)) : Vec2(speed(random), speed(random));
+      passed += contact_time(pairs[lane].r, pairs[lane].u) != kNever;
       ++total;
     }
-    expect_same_four(four, 4 * static_cast<std::size_t>(k));
+    expect_same_lanes(pairs, kLanes * k);
     if (::testing::Test::HasFailure()) return;
   }
   EXPECT_GT(passed, total / 20);
   EXPECT_LT(passed, total / 2);
+}
+
+TEST(ContactFilter, FourLanesAgreeWithContactTimeOnRandomPairs) {
+  if (!four_lanes_available()) GTEST_SKIP() << "this CPU does not run AVX";
+  expect_lanes_agree_on_random_pairs<4>(20261224);
+}
+
+TEST(ContactFilter, EightLanesAgreeWithContactTimeOnRandomPairs) {
+  if (!eight_lanes_available()) GTEST_SKIP() << "this CPU does not run AVX-512";
+  expect_lanes_agree_on_random_pairs<8>(20261225);
 }
 #endif
 

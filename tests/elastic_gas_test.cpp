@@ -162,18 +162,23 @@ TEST(ElasticGas, AVeryFastDiskThroughASlowLatticeStaysExact) {
   expect_every_collision_is_the_first(s, 1);
 }
 
-// The candidate filter four lanes wide (AVX, where the CPU has it) or two: the same run, bit
-// for bit, in a dilute gas (five-slot cells, four slots a lane group) with crowded cells, and
-// in dense ones (two-slot cells, two cells a lane group), whose cells overflow as they mix.
-void expect_four_lanes_run_as_two(const ParticleState& s, std::size_t min_collisions) {
-  const auto run = [&](bool four_lanes) {
+// The candidate filter eight lanes wide (AVX-512, where the CPU has it; a dilute gas's
+// five-slot cells, two cells a lane group, and its sweeps' test of a cell's slots), four (AVX)
+// or two: the same run, bit for bit, in a dilute gas (five-slot cells, four slots a lane group)
+// with crowded cells, and in dense ones (two-slot cells, two cells a lane group, four lanes at
+// most), whose cells overflow as they mix.
+void expect_lanes_run_as_two(const ParticleState& s, std::size_t min_collisions, bool dilute) {
+  const auto run = [&](std::uint32_t lanes) {
     SimulationOptions o;
     o.log_merges = true;
-    o.four_lanes = four_lanes;
+    o.filter_lanes = lanes;
     ElasticGas gas(s, o);
     EXPECT_TRUE(gas.uses_cell_list());
-    // Each run takes the path it names (four lanes only where the CPU runs AVX).
-    EXPECT_EQ(gas.filter_lanes(), four_lanes && four_lanes_available() ? 4u : 2u);
+    // Each run takes the path it names, as far as the CPU runs it.
+    const std::uint32_t expected = lanes == 8 && dilute && eight_lanes_available() ? 8u
+                                   : lanes >= 4 && four_lanes_available()          ? 4u
+                                                                                   : 2u;
+    EXPECT_EQ(gas.filter_lanes(), expected);
     EXPECT_EQ(gas.thermalize(4), StopReason::done);
     gas.validate();
     // node_pairs: the contact times computed, the candidates that passed the filter.
@@ -184,27 +189,30 @@ void expect_four_lanes_run_as_two(const ParticleState& s, std::size_t min_collis
                            std::vector<std::uint64_t>{c.events, c.stale_events, c.refreshes, c.predictions, c.candidate_pairs,
                                                       c.node_pairs});
   };
-  const auto [four_time, four_state, four_log, four_counts] = run(true);
-  const auto [two_time, two_state, two_log, two_counts] = run(false);
-  ASSERT_EQ(four_log.size(), two_log.size());
-  EXPECT_GT(four_log.size(), min_collisions);
-  for (std::size_t k = 0; k < four_log.size(); ++k) {
-    ASSERT_EQ(four_log[k].time, two_log[k].time) << "collision " << k;
-    ASSERT_EQ(four_log[k].particle_i, two_log[k].particle_i) << "collision " << k;
-    ASSERT_EQ(four_log[k].particle_j, two_log[k].particle_j) << "collision " << k;
+  const auto [two_time, two_state, two_log, two_counts] = run(2);
+  EXPECT_GT(two_log.size(), min_collisions);
+  for (const std::uint32_t lanes : {4u, 8u}) {
+    SCOPED_TRACE(testing::Message() << lanes << " lanes at most");
+    const auto [wide_time, wide_state, wide_log, wide_counts] = run(lanes);
+    ASSERT_EQ(wide_log.size(), two_log.size());
+    for (std::size_t k = 0; k < wide_log.size(); ++k) {
+      ASSERT_EQ(wide_log[k].time, two_log[k].time) << "collision " << k;
+      ASSERT_EQ(wide_log[k].particle_i, two_log[k].particle_i) << "collision " << k;
+      ASSERT_EQ(wide_log[k].particle_j, two_log[k].particle_j) << "collision " << k;
+    }
+    EXPECT_EQ(wide_time, two_time);
+    EXPECT_EQ(wide_state.position, two_state.position);
+    EXPECT_EQ(wide_state.velocity, two_state.velocity);
+    EXPECT_EQ(wide_counts, two_counts);
   }
-  EXPECT_EQ(four_time, two_time);
-  EXPECT_EQ(four_state.position, two_state.position);
-  EXPECT_EQ(four_state.velocity, two_state.velocity);
-  EXPECT_EQ(four_counts, two_counts);
 }
 
-TEST(ElasticGas, FourLaneAndTwoLaneFiltersRunTheSameGas) {
+TEST(ElasticGas, EightFourAndTwoLaneFiltersRunTheSameGas) {
   ParticleState dilute = random_scene(3000, 0.02, 11);
   for (int k = 0; k < 40; ++k) dilute.position[k] = Vec2(1.0 + 1.2 * (k % 7), 1.0 + 1.2 * (k / 7));  // cells past five
-  expect_four_lanes_run_as_two(dilute, 6000);
-  expect_four_lanes_run_as_two(random_scene(2000, 0.3, 12), 4000);
-  expect_four_lanes_run_as_two(random_scene(2000, 0.75, 13), 4000);
+  expect_lanes_run_as_two(dilute, 6000, true);
+  expect_lanes_run_as_two(random_scene(2000, 0.3, 12), 4000, false);
+  expect_lanes_run_as_two(random_scene(2000, 0.75, 13), 4000, false);
 }
 
 TEST(ElasticGas, ConservesEnergyAndMomentumAndBecomesMaxwellian) {

@@ -95,9 +95,49 @@ using Lanes4 = double __attribute__((vector_size(32)));
 }
 // Whether this CPU (and its operating system) runs AVX code.
 inline bool four_lanes_available() { return __builtin_cpu_supports("avx"); }
+
+// The same test on eight lanes, in AVX-512's registers, for code built with
+// [[gnu::target("avx512f")]] and run only where eight_lanes_available(): bit k of the mask is
+// set where lane k is sure to be kNever (the same operations in the same order, no FMA).
+using Lanes8 = double __attribute__((vector_size(64)));
+[[gnu::target("avx512f"), gnu::always_inline]] inline __mmask8 never_contact8(Lanes8 rx, Lanes8 ry, Lanes8 ux, Lanes8 uy) {
+  const Lanes8 b = rx * ux + ry * uy;
+  const Lanes8 c = (rx * rx + ry * ry) - 1.0;
+  const Lanes8 cross = rx * uy - ry * ux;
+  const Lanes8 discriminant = (ux * ux + uy * uy) - cross * cross;
+  const __m512d zero = _mm512_setzero_pd();
+  return static_cast<__mmask8>(_mm512_cmp_pd_mask(zero, __m512d(b), _CMP_LE_OS) |
+                               (_mm512_cmp_pd_mask(zero, __m512d(c), _CMP_LT_OS) &
+                                _mm512_cmp_pd_mask(__m512d(discriminant), zero, _CMP_LT_OS)));
+}
+// Lanes 0-3 from low and 4-7 from high; four doubles from memory at low and four at high.
+[[gnu::target("avx512f"), gnu::always_inline]] inline Lanes8 lanes8_join(Lanes4 low, Lanes4 high) {
+  return __builtin_shufflevector(low, high, 0, 1, 2, 3, 4, 5, 6, 7);
+}
+[[gnu::target("avx512f"), gnu::always_inline]] inline Lanes8 lanes8_from(const double* low, const double* high) {
+  return lanes8_join(Lanes4(_mm256_loadu_pd(low)), Lanes4(_mm256_loadu_pd(high)));
+}
+[[gnu::target("avx512f"), gnu::always_inline]] inline Lanes8 lanes8_of(double v) { return Lanes8(_mm512_set1_pd(v)); }
+// Lanes where a >= b, and where a <= b (false for NaN), as bits.
+[[gnu::target("avx512f"), gnu::always_inline]] inline __mmask8 lanes8_at_least(Lanes8 a, double b) {
+  return _mm512_cmp_pd_mask(__m512d(a), _mm512_set1_pd(b), _CMP_GE_OQ);
+}
+[[gnu::target("avx512f"), gnu::always_inline]] inline __mmask8 lanes8_at_most(Lanes8 a, double b) {
+  return _mm512_cmp_pd_mask(__m512d(a), _mm512_set1_pd(b), _CMP_LE_OQ);
+}
+// may_contact() on eight lanes (bits 0..7), of pairs given as arrays of eight, for callers not
+// built for AVX-512.
+[[gnu::target("avx512f")]] inline unsigned may_contact8(const double* rx, const double* ry, const double* ux, const double* uy) {
+  return ~static_cast<unsigned>(never_contact8(Lanes8(_mm512_loadu_pd(rx)), Lanes8(_mm512_loadu_pd(ry)),
+                                              Lanes8(_mm512_loadu_pd(ux)), Lanes8(_mm512_loadu_pd(uy)))) &
+         0xffu;
+}
+// Whether this CPU (and its operating system) runs AVX-512 code.
+inline bool eight_lanes_available() { return __builtin_cpu_supports("avx512f"); }
 #else
-// Builds without the four-lane filter (not x86-64): never.
+// Builds without the four- and eight-lane filters (not x86-64): never.
 inline bool four_lanes_available() { return false; }
+inline bool eight_lanes_available() { return false; }
 #endif
 
 }  // namespace fractal

@@ -84,9 +84,10 @@ struct SimulationOptions {
   // strip per thread, counting the task arena's threads within oneTBB's global limit, each
   // at least 64 rows; 1: serial). Any number of strips gives the same run, bit for bit.
   std::uint32_t gas_strips = 0;
-  // The elastic gas's candidate filter four lanes wide where the CPU runs AVX (false: two
-  // lanes everywhere). Either gives the same run, bit for bit.
-  bool four_lanes = true;
+  // The widest the elastic gas's candidate filter may be: 8 lanes where the CPU runs AVX-512
+  // (a dilute gas's five-slot cells; its sweeps test each cell's slots in one go too), 4 where
+  // it runs AVX, else 2; or 4 or 2 at most. Any gives the same run, bit for bit.
+  std::uint32_t filter_lanes = 8;
   std::uint64_t max_events = UINT64_MAX;
   // The phase stops before the first event later than this time; the state is then
   // reported at this time.

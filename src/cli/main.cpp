@@ -206,13 +206,13 @@ void add_gas_strips(CLI::App* cmd, std::uint32_t& strips, std::uint32_t& filter_
       ->default_val(0)
       ->transform(whole(0, 64));
   cmd->add_option("--gas-filter-lanes", filter_lanes,
-                  "Candidates the elastic phase's filter tests at once: 4 where the CPU runs AVX (else 2), or 2 "
-                  "always, to time one against the other. The run is the same for either (summary.json: "
-                  "gas_filter_lanes)")
-      ->type_name("2|4")
-      ->default_val(4)
-      ->transform(whole(2, 4))
-      ->check(CLI::IsMember({2u, 4u}).description(""));
+                  "The most candidates the elastic phase's filter tests at once: 8 where the CPU runs AVX-512 "
+                  "(dilute gases; else 4 where it runs AVX, else 2), or at most 4 or 2, to time one against another. "
+                  "The run is the same for any (summary.json: gas_filter_lanes)")
+      ->type_name("2|4|8")
+      ->default_val(8)
+      ->transform(whole(2, 8))
+      ->check(CLI::IsMember({2u, 4u, 8u}).description(""));
 }
 
 // Run limits and validation mode, for simulate and resume.

@@ -137,7 +137,7 @@ SimulationOptions phase_options(const SimulateOptions& o, ProgressLine& progress
   options.progress = [&progress](const Progress& p) { progress.update(p); };
   options.max_events = o.max_events;
   options.gas_strips = o.gas_strips;
-  options.four_lanes = o.gas_filter_lanes == 4;
+  options.filter_lanes = o.gas_filter_lanes;
   options.validate_every = o.validate_every;
   options.interrupt = o.interrupt;
   options.between_events = checkpoint_hook(o, r);

@@ -32,7 +32,7 @@ struct SimulateOptions {
   std::string initial_file;
   int threads = 1;
   std::uint32_t gas_strips = 0;  // SimulationOptions::gas_strips
-  std::uint32_t gas_filter_lanes = 4;  // 4: SimulationOptions::four_lanes; 2: not
+  std::uint32_t gas_filter_lanes = 8;  // SimulationOptions::filter_lanes
   std::string out = "out";
   bool log_merges = false;
   bool quiet = false;
@@ -55,7 +55,7 @@ struct ResumeOverrides {
   std::string out;  // "" : the run's own output directory
   int threads = 1;
   std::uint32_t gas_strips = 0;
-  std::uint32_t gas_filter_lanes = 4;
+  std::uint32_t gas_filter_lanes = 8;
   bool quiet = false;
   double max_time = std::numeric_limits<double>::infinity();
   std::uint64_t max_events = UINT64_MAX;
