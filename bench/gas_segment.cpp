@@ -8,8 +8,12 @@
 //   gas_segment --initial FILE BOX SKIP EVENTS   a state from a CSV in a box of side BOX
 //   gas_segment --strips S ...                   the gas in S strips (default: one per thread, each
 //                                                at least 64 rows of cells: small boxes run one)
+//   gas_segment --filter-lanes L ...             the candidate filter L = 8, 4 or 2 lanes wide at most
+//                                                (default 8, as simulate's --gas-filter-lanes)
 //
-// With strips, the clock starts at the first round boundary at or after SKIP events.
+// With strips, the clock starts at the first round boundary at or after SKIP events. Like
+// fractal-ed, it runs in transparent huge pages (FRACTAL_HUGE_PAGES=0: 4 KiB pages), so that
+// its segments time what a simulate run's elastic phase does.
 //
 // A benchmark, not a test: on a shared VM repeat each side several times, alternating.
 #include <chrono>
@@ -21,6 +25,7 @@
 
 #include "fractal/elastic_gas.hpp"
 #include "fractal/initial_state.hpp"
+#include "huge_pages.hpp"
 
 namespace {
 
@@ -49,14 +54,22 @@ double real(const char* what, const char* text) {
 int main(int argc, char** argv) {
   using namespace fractal;
   try {
-    std::uint32_t strips = 0;
-    if (argc > 2 && std::string(argv[1]) == "--strips") {
-      strips = static_cast<std::uint32_t>(whole("S", argv[2]));
+    fractal::cli::restart_with_huge_pages(argv);
+    std::uint32_t strips = 0, lanes = 8;
+    while (argc > 2 && (std::string(argv[1]) == "--strips" || std::string(argv[1]) == "--filter-lanes")) {
+      if (std::string(argv[1]) == "--strips") {
+        strips = static_cast<std::uint32_t>(whole("S", argv[2]));
+      } else {
+        lanes = static_cast<std::uint32_t>(whole("L", argv[2]));
+        if (lanes != 2 && lanes != 4 && lanes != 8) throw std::invalid_argument("L must be 2, 4 or 8");
+      }
       argv += 2;
       argc -= 2;
     }
     if (argc != 5 && argc != 6) {
-      std::fprintf(stderr, "usage: gas_segment [--strips S] N NU SKIP EVENTS | gas_segment [--strips S] --initial FILE BOX SKIP EVENTS\n");
+      std::fprintf(stderr,
+                   "usage: gas_segment [--strips S] [--filter-lanes L] N NU SKIP EVENTS | gas_segment [--strips S] "
+                   "[--filter-lanes L] --initial FILE BOX SKIP EVENTS\n");
       return 2;
     }
     const bool from_file = std::string(argv[1]) == "--initial";
@@ -81,6 +94,7 @@ int main(int argc, char** argv) {
     SimulationOptions options;
     options.max_events = skip + events;
     options.gas_strips = strips;
+    options.filter_lanes = lanes;
     std::chrono::steady_clock::time_point started;
     std::uint64_t collisions_before = 0, events_before = 0;
     bool timing = skip == 0;

@@ -557,8 +557,9 @@ struct CellGasOf final : ElasticGas::CellGas {
     return kNever;
   }
   // Whether the path lies beyond its cell and margin at time t (sure to cross before t).
-  bool beyond_margin_at(const Disk& d, double t) const {
-    const Vec2 x = position_at(d, t);
+  bool beyond_margin_at(const Disk& d, double t) const { return beyond_margin(d, position_at(d, t)); }
+  // Whether position x lies beyond the path's cell and margin.
+  bool beyond_margin(const Disk& d, const Vec2& x) const {
     return x.x() > (d.ix + 1) * cell_side + margin || x.x() < d.ix * cell_side - margin ||
            x.y() > (d.iy + 1) * cell_side + margin || x.y() < d.iy * cell_side - margin;
   }
@@ -978,7 +979,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     // beyond) were fetched together before it ran, by prefetch_for() from the event's hint:
     // fetching them here again cost 4 % of a dilute event's instructions. Only an event
     // without a side in its hint (the first after assign(), or boxes too large for hints)
-    // and a sweep's step fetch them here.
+    // fetches them here; a sweep's step does not either (its scan fetched them, two tiles
+    // ahead and a tile row above: 1.3 % of a dilute collision's instructions).
     if (fetch) {
       prefetch_cell(d.cell);
       prefetch_cell(entered);
@@ -1150,11 +1152,11 @@ struct CellGasOf final : ElasticGas::CellGas {
     const auto cx = static_cast<std::int64_t>(floor_of(x.x() / cell_side));
     const auto cy = static_cast<std::int64_t>(floor_of(x.y() / cell_side));
     // Its event before the sweep, unless a crossing: its best contact or none.
-    const bool was_due = beyond_margin_at(d, t);
+    const bool was_due = beyond_margin(d, x);
     const BestContact had = best[p];
     std::uint64_t steps = 0;
-    for (; d.ix != cx; ++steps) step_cell(w, p, true, cx > d.ix ? 1 : -1, true);
-    for (; d.iy != cy; ++steps) step_cell(w, p, false, cy > d.iy ? 1 : -1, true);
+    for (; d.ix != cx; ++steps) step_cell(w, p, true, cx > d.ix ? 1 : -1, false);
+    for (; d.iy != cy; ++steps) step_cell(w, p, false, cy > d.iy ? 1 : -1, false);
     // (A disk that stepped into another strip has its event moved to that strip's calendar.)
     const BestContact& has = best[p];
     if (was_due || crossing_due(d) || has.time != had.time || has.partner != had.partner ||

@@ -22,12 +22,13 @@ for name in BM_ContactTime BM_ContactTimeHit BM_NarrowPhase/10 BM_NarrowPhase/10
   grep -qx "$name" "$work/list" || missing="$missing $name"
 done
 [ -z "$missing" ] && pass "engine_bench lists the families asked for" || fail "engine_bench lacks:$missing"
-# Each small family once, briefly (the four-lane filter may skip itself on a CPU without AVX).
+# Each small family once, briefly (the four- and eight-lane filters may skip themselves on a CPU
+# without AVX or AVX-512).
 filter='BM_ContactTime|BM_ContactFilter|BM_NarrowPhase/(10|100)$|BM_EventQueuePushPop|BM_BroadPhaseRefresh/10000$'
 filter="$filter|BM_ParticleEventCalendarUpdate|BM_RepredictMergedCluster/10/1/|BM_ElasticGas/10000/78/2/"
 if "$engine_bench" --benchmark_filter="$filter" --benchmark_min_time=0.01 > "$work/bench" 2>&1; then
   ran=$(grep -c "^BM_" "$work/bench")
-  errors=$(grep "ERROR OCCURRED" "$work/bench" | grep -vc "no four lanes here")
+  errors=$(grep "ERROR OCCURRED" "$work/bench" | grep -Evc "no (four|eight) lanes here")
   [ "$ran" -ge 10 ] && [ "$errors" -eq 0 ] && pass "engine_bench runs $ran benchmarks" ||
     fail "engine_bench: $ran ran, $errors errors: $(grep -m3 ERROR "$work/bench")"
 else
@@ -37,6 +38,13 @@ fi
 "$gas_segment" 2000 0.0078 4096 20000 > "$work/segment" 2>&1 &&
   grep -Eq "^[0-9.]+ s for 20000 events, [0-9.]+ ns/event, [0-9]+ collisions$" "$work/segment" &&
   pass "gas_segment prints its line" || fail "gas_segment: $(cat "$work/segment")"
+# The same segment through the four- and two-lane filters: the same collisions.
+for lanes in 4 2; do
+  "$gas_segment" --filter-lanes $lanes 2000 0.0078 4096 20000 > "$work/segment$lanes" 2>&1 &&
+    [ "$(cut -d, -f3 "$work/segment$lanes")" = "$(cut -d, -f3 "$work/segment")" ] &&
+    pass "gas_segment --filter-lanes $lanes: the same collisions" ||
+    fail "gas_segment --filter-lanes $lanes: $(cat "$work/segment$lanes") against $(cat "$work/segment")"
+done
 "$gas_segment" 2000 0.0078 100 20000 > /dev/null 2> "$work/err"
 [ $? -eq 2 ] && grep -q "multiple of 4096" "$work/err" && pass "gas_segment refuses a SKIP off the grid" ||
   fail "gas_segment SKIP: $(cat "$work/err")"
