@@ -801,14 +801,18 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (!passed) {
       for (std::size_t k = 0; k < kCells; ++k) passes[k] = may_touch(cells[near[k]], now, x, va);
     }
+    // The cells with a slot that passed or a list beyond the slots, as bits, found without a
+    // branch a cell (most cells have neither).
+    std::uint32_t busy = 0;
     for (std::size_t k = 0; k < kCells; ++k) {
       const Cell& c = cells[near[k]];
       candidates += c.count;
-      std::uint32_t pass = passes[k];
-      while (pass != 0) {
-        offer(c.slot(__builtin_ctz(pass)));
-        pass &= pass - 1;
-      }
+      busy |= static_cast<std::uint32_t>((passes[k] != 0) | (c.overflow != kNone)) << k;
+    }
+    for (; busy != 0; busy &= busy - 1) {
+      const std::size_t k = static_cast<std::size_t>(__builtin_ctz(busy));
+      const Cell& c = cells[near[k]];
+      for (std::uint32_t pass = passes[k]; pass != 0; pass &= pass - 1) offer(c.slot(__builtin_ctz(pass)));
       for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) {
         ++candidates;
         const Path b = path_of(q);
