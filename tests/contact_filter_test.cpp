@@ -50,6 +50,18 @@ void expect_same_lanes(const Pair (&p)[kLanes], std::size_t at) {
         << p[k].u.y() << ")";
   }
 }
+
+// Each of the cases in each of kLanes lanes, the other lanes holding other cases.
+template <std::size_t kLanes>
+void expect_each_case_in_each_lane(const std::vector<Pair>& cases) {
+  for (std::size_t a = 0; a < cases.size(); ++a) {
+    for (std::size_t lane = 0; lane < kLanes; ++lane) {
+      Pair pairs[kLanes];
+      for (std::size_t k = 0; k < kLanes; ++k) pairs[k] = cases[k == lane ? a : (a + k + 1) % cases.size()];
+      expect_same_lanes(pairs, 0);
+    }
+  }
+}
 #endif
 
 TEST(ContactFilter, EachCaseOfContactTimeInEitherLane) {
@@ -69,23 +81,11 @@ TEST(ContactFilter, EachCaseOfContactTimeInEitherLane) {
     for (std::size_t b = 0; b < cases.size(); ++b) expect_same(cases[a], cases[b], a);
   }
 #if defined(FRACTAL_FOUR_LANES)
-  if (!four_lanes_available()) return;
   // Each case in each of the four lanes, and of the eight, beside the others.
-  for (std::size_t a = 0; a < cases.size(); ++a) {
-    for (std::size_t lane = 0; lane < 4; ++lane) {
-      Pair four[4];
-      for (std::size_t k = 0; k < 4; ++k) four[k] = cases[k == lane ? a : (a + k + 1) % cases.size()];
-      expect_same_lanes(four, 0);
-    }
-  }
+  if (!four_lanes_available()) return;
+  expect_each_case_in_each_lane<4>(cases);
   if (!eight_lanes_available()) return;
-  for (std::size_t a = 0; a < cases.size(); ++a) {
-    for (std::size_t lane = 0; lane < 8; ++lane) {
-      Pair eight[8];
-      for (std::size_t k = 0; k < 8; ++k) eight[k] = cases[k == lane ? a : (a + k + 1) % cases.size()];
-      expect_same_lanes(eight, 0);
-    }
-  }
+  expect_each_case_in_each_lane<8>(cases);
 #endif
 }
 
