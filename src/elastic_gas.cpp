@@ -10,10 +10,10 @@
 // until its time to be re-predicted.
 // A disk's cell is the one it is listed in. In a dilute gas it may run up to a margin past
 // that cell's sides (its crossing, an event, lists it in the next cell there), and a sweep
-// every so often lists every disk in the cell it lies in, one step at a time, each step a
-// crossing's work done without an event of its own (most disks change cells there; see
-// sweep()). Disks in cells that are not neighbours are more than a cell side less two margins
-// (> 1) apart.
+// every so often lists every disk that would otherwise run past its margin before the next
+// sweep in the cell it lies in, one step at a time, each step a crossing's work done without
+// an event of its own (see sweep()). Disks in cells that are not neighbours are more than a
+// cell side less two margins (> 1) apart.
 #include "fractal/elastic_gas.hpp"
 
 #include <tbb/global_control.h>
@@ -81,8 +81,8 @@ constexpr double kDenseCellSpacings = 1.0;
 
 // The dilute gas's crossings come in sweeps (see sweep()): a disk stays listed in its cell
 // until it has run kMarginShare of the spare width (a cell side less a diameter, halved) past
-// the cell's side, or until the next sweep, which lists every disk in the cell it lies in;
-// sweeps come every kSweepShare of that margin run at the gas's rms speed. Disks listed in
+// the cell's side, or until a sweep finds that it would before the next one and lists it in
+// the cell it lies in; sweeps come every kSweepShare of that margin run at the gas's rms speed. Disks listed in
 // cells that are not neighbours are then still more than a diameter apart (a cell side less
 // two margins: (1 - kMarginShare) of a side plus kMarginShare of kMinCellSide). A margin of
 // 0.97 against 0.9: collisions a second of N = 10^6, nu = 0.0078 one-strip segments about
@@ -1010,11 +1010,15 @@ struct CellGasOf final : ElasticGas::CellGas {
     next_sweep = now + sweep_every;
   }
 
-  // The sweep at next_sweep (before any event at or after its time): every disk is listed in
-  // the cell it lies in, stepping there as crossings do (each step predicts it against a row
-  // of new neighbours), and gets its event again where that changes (it stepped, or its next
-  // crossing falls before the next sweep now, or fell before this one). Steps count as
-  // crossings (refreshes, and in the checks of the crossings since the last collision).
+  // The sweep at next_sweep (before any event at or after its time): every disk that would
+  // run past its cell's margin before the next sweep (or lies past it now) is listed in the
+  // cell it lies in, stepping there as crossings do (each step predicts it against a row of
+  // new neighbours), and gets its event again where that changes (it stepped, or its next
+  // crossing falls before the next sweep now, or fell before this one). A disk that stays
+  // within its margin until the next sweep stays listed where it is, even where it has left
+  // its cell: its collision may list it anew first, without a step's prediction (a
+  // collision predicts over the whole neighbourhood anyway). Steps count as crossings
+  // (refreshes, and in the checks of the crossings since the last collision).
   std::optional<StopReason> sweep() {
     Lane& w = serial;
     const double t = next_sweep;
@@ -1093,8 +1097,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     return std::nullopt;
   }
   // The slots of cell (x0, y0 its corner) whose disks a sweep at time t must look at, as bits:
-  // those that do not lie in the cell (less a tolerance) or would pass its margin before the
-  // next sweep.
+  // those that do not lie within its margin (less a tolerance) now or would not at the next
+  // sweep.
   std::uint32_t sweep_movers(const Cell& cell, double t, double x0, double y0, double tolerance) const {
     std::uint32_t movers = 0;
     for (std::uint32_t s = 0; s < cell.count; ++s) {
@@ -1102,8 +1106,8 @@ struct CellGasOf final : ElasticGas::CellGas {
       const double dx = nearest(cell.anchor_x[s] + cell.velocity_x[s] * dt - x0);
       const double dy = nearest(cell.anchor_y[s] + cell.velocity_y[s] * dt - y0);
       const double ex = dx + cell.velocity_x[s] * sweep_every, ey = dy + cell.velocity_y[s] * sweep_every;
-      const bool stays = dx >= tolerance && dx <= cell_side - tolerance && dy >= tolerance && dy <= cell_side - tolerance &&
-                         ex >= tolerance - margin && ex <= cell_side + margin - tolerance && ey >= tolerance - margin &&
+      const bool stays = dx >= tolerance - margin && dx <= cell_side + margin - tolerance && dy >= tolerance - margin &&
+                         dy <= cell_side + margin - tolerance && ex >= tolerance - margin && ex <= cell_side + margin - tolerance && ey >= tolerance - margin &&
                          ey <= cell_side + margin - tolerance;
       if (!stays) movers |= 1u << s;
     }
@@ -1133,8 +1137,8 @@ struct CellGasOf final : ElasticGas::CellGas {
                              _mm512_cmp_pd_mask(_mm512_abs_pd(__m512d(dy)), half, _CMP_LE_OQ);
       undecided |= static_cast<std::uint32_t>((used & ~plain) != 0) << k;
       const Lanes8 ex = dx + vx * lanes8_of(sweep_every), ey = dy + vy * lanes8_of(sweep_every);
-      const __mmask8 stays = lanes8_at_least(dx, tolerance) & lanes8_at_most(dx, cell_side - tolerance) &
-                             lanes8_at_least(dy, tolerance) & lanes8_at_most(dy, cell_side - tolerance) &
+      const __mmask8 stays = lanes8_at_least(dx, tolerance - margin) & lanes8_at_most(dx, cell_side + margin - tolerance) &
+                             lanes8_at_least(dy, tolerance - margin) & lanes8_at_most(dy, cell_side + margin - tolerance) &
                              lanes8_at_least(ex, tolerance - margin) & lanes8_at_most(ex, cell_side + margin - tolerance) &
                              lanes8_at_least(ey, tolerance - margin) & lanes8_at_most(ey, cell_side + margin - tolerance);
       movers[k] = static_cast<std::uint32_t>(used & ~stays);
@@ -1148,15 +1152,16 @@ struct CellGasOf final : ElasticGas::CellGas {
     __builtin_prefetch(&best[p]);
     if (strips == 1) queues[0].prefetch_update(p);
   }
-  // One disk of a sweep at time t listed in the cell it lies in, its event made again where
-  // that changes; returns its steps.
+  // One disk of a sweep at time t listed in the cell it lies in unless it stays within its
+  // margin until the next sweep, its event made again where that changes; returns its steps.
   [[gnu::always_inline]] inline std::uint64_t sweep_disk(Lane& w, std::uint32_t p, double t) {
     const Disk& d = disks[p];
     const Vec2 x = position_at(d, t);
-    const auto cx = static_cast<std::int64_t>(floor_of(x.x() / cell_side));
-    const auto cy = static_cast<std::int64_t>(floor_of(x.y() / cell_side));
     // Its event before the sweep, unless a crossing: its best contact or none.
     const bool was_due = beyond_margin(d, x);
+    if (!was_due && !crossing_due(d)) return 0;
+    const auto cx = static_cast<std::int64_t>(floor_of(x.x() / cell_side));
+    const auto cy = static_cast<std::int64_t>(floor_of(x.y() / cell_side));
     const BestContact had = best[p];
     std::uint64_t steps = 0;
     for (; d.ix != cx; ++steps) step_cell(w, p, true, cx > d.ix ? 1 : -1, false);
