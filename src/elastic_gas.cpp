@@ -381,8 +381,9 @@ struct CellGasOf final : ElasticGas::CellGas {
         // only serially), so the upper strip's bottom row runs its events, which read the
         // frozen row and write their own, which nothing else reads in the round. Of the
         // bottom row's events only a crossing down out of the strip, a collision that moves
-        // an anchor out of its row and an event with another strip's particle are left to
-        // the serial loop (interior()). (Until the eighteenth session both facing rows were
+        // an anchor out of the strip and an event with another strip's particle are left to
+        // the serial loop (interior(); an anchor that lands in the next row into the strip
+        // stays in the strip). (Until the eighteenth session both facing rows were
         // frozen, and the rows next to them half: rounds ended about 1.6 times as often.)
         row_kind[r] = r + 1 == hi ? kTopRow : r == lo ? kBottomRow : r + 2 == hi ? kNearTop : kDeepRow;
       }
@@ -906,14 +907,20 @@ struct CellGasOf final : ElasticGas::CellGas {
     return holder[e.partner] == s && settled_row(a, e.time) && settled_row(disks[e.partner], e.time);
   }
   // A collision's particle (or a stale event's owner) reads rows r - 1 .. r + 1 of the row r
-  // its anchor at time t lies in and writes row r: what strip s may, when r is its row now,
-  // in the bottom row and the one below the top row.
+  // its anchor at time t lies in and writes row r: what strip s may, in the bottom row and the
+  // one below the top row, when that row is r or the next row into the strip (strips have at
+  // least kMinStripRows rows: never the frozen top row). A disk may lie up to
+  // its margin past its row (the sweeps list it anew only when it would run past that): with
+  // its own row alone, N = 10^6, nu = 0.0078 two-thread gases ran 5 % slower than before
+  // the lazy sweeps, their rounds cut short.
   bool settled_row(const Disk& d, double t) const {
     const std::uint32_t r = wrapped(d.iy);
     const std::uint8_t k = row_kind[r];
     if (k == kDeepRow) return true;
     if (k == kTopRow) return false;
-    return static_cast<std::uint32_t>(cell_coordinate(wrap(d.anchor.y() + d.velocity.y() * (t - d.anchor_time), box))) == r;
+    static_assert(kMinStripRows >= 4);
+    const auto at = static_cast<std::uint32_t>(cell_coordinate(wrap(d.anchor.y() + d.velocity.y() * (t - d.anchor_time), box)));
+    return at == r || at == (k == kBottomRow ? r + 1 : r - 1);
   }
 
   // The strip whose calendar holds the earliest event of all strips.
