@@ -82,9 +82,10 @@ constexpr double kDenseCellSpacings = 1.0;
 // The dilute gas's crossings come in sweeps (see sweep()): a disk stays listed in its cell
 // until it has run kMarginShare of the spare width (a cell side less a diameter, halved) past
 // the cell's side, or until a sweep finds that it would before the next one and lists it in
-// the cell it lies in; sweeps come every kSweepShare of that margin run at the gas's rms speed. Disks listed in
-// cells that are not neighbours are then still more than a diameter apart (a cell side less
-// two margins: (1 - kMarginShare) of a side plus kMarginShare of kMinCellSide). A margin of
+// the cell it lies in; sweeps come every kSweepShare of that margin run at the gas's rms
+// speed. Disks listed in cells that are not neighbours are then still more than a diameter
+// apart (a cell side less two margins: (1 - kMarginShare) of a side plus kMarginShare of
+// kMinCellSide). A margin of
 // 0.97 against 0.9: collisions a second of N = 10^6, nu = 0.0078 one-strip segments about
 // 10 % higher, the medians of seven alternating runs (bench/RESULTS.md).
 constexpr double kMarginShare = 0.97;
@@ -909,10 +910,10 @@ struct CellGasOf final : ElasticGas::CellGas {
   // A collision's particle (or a stale event's owner) reads rows r - 1 .. r + 1 of the row r
   // its anchor at time t lies in and writes row r: what strip s may, in the bottom row and the
   // one below the top row, when that row is r or the next row into the strip (strips have at
-  // least kMinStripRows rows: never the frozen top row). A disk may lie up to
-  // its margin past its row (the sweeps list it anew only when it would run past that): with
-  // its own row alone, N = 10^6, nu = 0.0078 two-thread gases ran 5 % slower than before
-  // the lazy sweeps, their rounds cut short.
+  // least kMinStripRows rows: never the frozen top row). A disk may lie up to its margin past
+  // its row (the sweeps list it anew only when it would run past that): with its own row
+  // alone, N = 10^6, nu = 0.0078 two-thread gases ran 5 % slower than before the lazy sweeps,
+  // their rounds cut short.
   bool settled_row(const Disk& d, double t) const {
     const std::uint32_t r = wrapped(d.iy);
     const std::uint8_t k = row_kind[r];
@@ -1107,16 +1108,15 @@ struct CellGasOf final : ElasticGas::CellGas {
   // those that do not lie within its margin (less a tolerance) now or would not at the next
   // sweep.
   std::uint32_t sweep_movers(const Cell& cell, double t, double x0, double y0, double tolerance) const {
+    const double low = tolerance - margin, high = cell_side + margin - tolerance;  // the margin box, less the tolerance
     std::uint32_t movers = 0;
     for (std::uint32_t s = 0; s < cell.count; ++s) {
       const double dt = t - cell.anchor_time[s];
       const double dx = nearest(cell.anchor_x[s] + cell.velocity_x[s] * dt - x0);
       const double dy = nearest(cell.anchor_y[s] + cell.velocity_y[s] * dt - y0);
       const double ex = dx + cell.velocity_x[s] * sweep_every, ey = dy + cell.velocity_y[s] * sweep_every;
-      const bool stays = dx >= tolerance - margin && dx <= cell_side + margin - tolerance && dy >= tolerance - margin &&
-                         dy <= cell_side + margin - tolerance && ex >= tolerance - margin && ex <= cell_side + margin - tolerance && ey >= tolerance - margin &&
-                         ey <= cell_side + margin - tolerance;
-      if (!stays) movers |= 1u << s;
+      const auto within = [&](double v) { return v >= low && v <= high; };
+      if (!(within(dx) && within(dy) && within(ex) && within(ey))) movers |= 1u << s;
     }
     return movers;
   }
@@ -1130,6 +1130,7 @@ struct CellGasOf final : ElasticGas::CellGas {
                                                                         std::uint32_t (&movers)[kTile * kTile]) const {
     static_assert(kSlots <= 8);
     constexpr __mmask8 kAll = (1u << kSlots) - 1u;
+    const double low = tolerance - margin, high = cell_side + margin - tolerance;  // as sweep_movers()
     std::uint32_t undecided = 0;
     for (std::uint32_t k = 0; k < kTile * kTile; ++k) {
       const Cell& cell = cells[first + k];
@@ -1144,10 +1145,9 @@ struct CellGasOf final : ElasticGas::CellGas {
                              _mm512_cmp_pd_mask(_mm512_abs_pd(__m512d(dy)), half, _CMP_LE_OQ);
       undecided |= static_cast<std::uint32_t>((used & ~plain) != 0) << k;
       const Lanes8 ex = dx + vx * lanes8_of(sweep_every), ey = dy + vy * lanes8_of(sweep_every);
-      const __mmask8 stays = lanes8_at_least(dx, tolerance - margin) & lanes8_at_most(dx, cell_side + margin - tolerance) &
-                             lanes8_at_least(dy, tolerance - margin) & lanes8_at_most(dy, cell_side + margin - tolerance) &
-                             lanes8_at_least(ex, tolerance - margin) & lanes8_at_most(ex, cell_side + margin - tolerance) &
-                             lanes8_at_least(ey, tolerance - margin) & lanes8_at_most(ey, cell_side + margin - tolerance);
+      const __mmask8 stays = lanes8_at_least(dx, low) & lanes8_at_most(dx, high) & lanes8_at_least(dy, low) &
+                             lanes8_at_most(dy, high) & lanes8_at_least(ex, low) & lanes8_at_most(ex, high) &
+                             lanes8_at_least(ey, low) & lanes8_at_most(ey, high);
       movers[k] = static_cast<std::uint32_t>(used & ~stays);
     }
     return undecided;

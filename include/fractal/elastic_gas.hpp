@@ -3,9 +3,10 @@
 // replaced by a cell list with cell-crossing events and one event per particle
 // (ParticleEventCalendar). Invariant: each particle's event is the earlier of its next cell
 // crossing (in a dilute gas, only one that comes before the next sweep of the cells, which
-// lists in its cell every disk that would otherwise run past its margin first) and the first contact with any particle it has seen since
-// its last collision (the best one kept, checked by collision counters when it comes due),
-// which makes the sequence of collisions exactly that of an all-pairs search.
+// lists in its cell every disk that would otherwise run past its margin first) and the first
+// contact with any particle it has seen since its last collision (the best one kept, checked
+// by collision counters when it comes due), which makes the sequence of collisions exactly
+// that of an all-pairs search.
 #pragma once
 
 #include <cstdint>
@@ -65,7 +66,8 @@ class ElasticGas {
   // stall and motion checks count them (the cell list only; 0 on the general engine).
   std::uint64_t crossings_since_collision() const;
   // How many candidates the cell list's filter tests at once: 8 (AVX-512, dilute gases), 4
-  // (AVX), 2, or 0 where the general engine runs the gas. The same run either way; only its speed differs.
+  // (AVX), 2, or 0 where the general engine runs the gas. The same run either way; only its
+  // speed differs.
   std::uint32_t filter_lanes() const;
   // True when the cell list runs this gas (false: the general engine does).
   bool uses_cell_list() const;
