@@ -322,6 +322,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         m(cells_per_axis),
         tiles((cells_per_axis + kTile - 1) / kTile),
         cell_side(box / static_cast<double>(cells_per_axis)),
+        per_cell_side(1.0 / cell_side),
         disks(n),
         cells(static_cast<std::size_t>(tiles * tiles * kTile * kTile)),
         best(n, BestContact{kNever, kNone, 0}),
@@ -399,7 +400,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // --- cells ---------------------------------------------------------------------------
 
   std::int32_t cell_coordinate(double x) const {
-    const auto c = static_cast<std::int64_t>(floor_of(x / cell_side));
+    const auto c = static_cast<std::int64_t>(floor_of(x * per_cell_side));
     return static_cast<std::int32_t>(std::clamp<std::int64_t>(c, 0, m - 1));
   }
   // Most coordinates are already in [0, m): the division (tens of cycles, several per
@@ -614,6 +615,23 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // --- prediction ----------------------------------------------------------------------
 
+  // What the filter found in the cells of a prediction: the slots of each cell that passed
+  // (as bits), the cells with a slot that passed or a list beyond the slots (as bits, found
+  // without a branch a cell: most cells have neither), and the particles the slots list. The
+  // filter sets them as it reads each cell (a loop of its own over the cells after the filter
+  // read their counts and lists again: 1 % of a dilute collision's instructions).
+  template <std::size_t kCells>
+  struct Passes {
+    std::uint32_t slots[kCells];
+    std::uint32_t busy = 0, listed = 0;
+    // Cell k's slots that passed, from the filter's bits for its first slots (any bits above
+    // its count are dropped).
+    [[gnu::always_inline]] void set(std::size_t k, const Cell& c, std::uint32_t keep) {
+      slots[k] = keep & ((1u << c.count) - 1u);
+      busy |= static_cast<std::uint32_t>((slots[k] != 0) | (c.overflow != kNone)) << k;
+      listed += c.count;
+    }
+  };
   // Cells send their slots through may_touch() first, and only those that pass through
   // contact(): most candidates cannot touch, and the branches of contact_time() mispredicted
   // for about every other one (the one-thread dilute gas 7-13 % faster at N = 10^6). That
@@ -722,7 +740,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // faster at nu = 0.3).
   template <std::size_t kCells>
   [[gnu::target("avx512f"), gnu::noinline]] void may_touch_eight_cells(const std::uint32_t (&near)[kCells], double now,
-                                                                       const Vec2& x, const Vec2& va, std::uint32_t (&pass)[kCells]) const {
+                                                                       const Vec2& x, const Vec2& va, Passes<kCells>& pass) const {
     std::size_t k = 0;
     if constexpr (kSlots >= 4) {
       for (; k + 1 < kCells; k += 2) {
@@ -731,14 +749,14 @@ struct CellGasOf final : ElasticGas::CellGas {
         std::uint32_t keep_a = keep & 15u, keep_b = keep >> 4;
         for (std::uint32_t s = 4; s < a.count; s += 2) keep_a |= may_touch_two(a, s, now, x, va);
         for (std::uint32_t s = 4; s < b.count; s += 2) keep_b |= may_touch_two(b, s, now, x, va);
-        pass[k] = keep_a & ((1u << a.count) - 1u);
-        pass[k + 1] = keep_b & ((1u << b.count) - 1u);
+        pass.set(k, a, keep_a);
+        pass.set(k + 1, b, keep_b);
       }
       if (k < kCells) {
         const Cell& c = cells[near[k]];
         std::uint32_t keep = may_touch_lanes(four_paths(c), now, x, va);
         for (std::uint32_t s = 4; s < c.count; s += 2) keep |= may_touch_two(c, s, now, x, va);
-        pass[k] = keep & ((1u << c.count) - 1u);
+        pass.set(k, c, keep);
       }
     } else {
       may_touch_four_cells(near, now, x, va, pass);
@@ -748,23 +766,23 @@ struct CellGasOf final : ElasticGas::CellGas {
   // four (the dilute gas's filter cost half its instructions a cell), or two cells of two.
   template <std::size_t kCells>
   [[gnu::target("avx"), gnu::noinline]] void may_touch_four_cells(const std::uint32_t (&near)[kCells], double now, const Vec2& x,
-                                                                  const Vec2& va, std::uint32_t (&pass)[kCells]) const {
+                                                                  const Vec2& va, Passes<kCells>& pass) const {
     if constexpr (kSlots >= 4) {
       for (std::size_t k = 0; k < kCells; ++k) {
         const Cell& c = cells[near[k]];
         std::uint32_t keep = may_touch_lanes(four_paths(c), now, x, va);
         for (std::uint32_t s = 4; s < c.count; s += 2) keep |= may_touch_two(c, s, now, x, va);
-        pass[k] = keep & ((1u << c.count) - 1u);
+        pass.set(k, c, keep);
       }
     } else {
       std::size_t k = 0;
       for (; k + 1 < kCells; k += 2) {
         const Cell &a = cells[near[k]], &b = cells[near[k + 1]];
         const std::uint32_t keep = may_touch_lanes(four_paths(a, b), now, x, va);
-        pass[k] = keep & ((1u << a.count) - 1u);
-        pass[k + 1] = (keep >> 2) & ((1u << b.count) - 1u);
+        pass.set(k, a, keep);
+        pass.set(k + 1, b, keep >> 2);
       }
-      if (k < kCells) pass[k] = may_touch(cells[near[k]], now, x, va);
+      if (k < kCells) pass.set(k, cells[near[k]], may_touch(cells[near[k]], now, x, va));
     }
   }
 #endif
@@ -789,7 +807,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
     };
     const Vec2 va = disks[i].velocity;
-    std::uint32_t passes[kCells];
+    Passes<kCells> passes;
     bool passed = false;
 #if defined(FRACTAL_FOUR_LANES)
     if (eight_lanes) {
@@ -801,20 +819,13 @@ struct CellGasOf final : ElasticGas::CellGas {
     }
 #endif
     if (!passed) {
-      for (std::size_t k = 0; k < kCells; ++k) passes[k] = may_touch(cells[near[k]], now, x, va);
+      for (std::size_t k = 0; k < kCells; ++k) passes.set(k, cells[near[k]], may_touch(cells[near[k]], now, x, va));
     }
-    // The cells with a slot that passed or a list beyond the slots, as bits, found without a
-    // branch a cell (most cells have neither).
-    std::uint32_t busy = 0;
-    for (std::size_t k = 0; k < kCells; ++k) {
-      const Cell& c = cells[near[k]];
-      candidates += c.count;
-      busy |= static_cast<std::uint32_t>((passes[k] != 0) | (c.overflow != kNone)) << k;
-    }
-    for (; busy != 0; busy &= busy - 1) {
+    candidates += passes.listed;
+    for (std::uint32_t busy = passes.busy; busy != 0; busy &= busy - 1) {
       const std::size_t k = static_cast<std::size_t>(__builtin_ctz(busy));
       const Cell& c = cells[near[k]];
-      for (std::uint32_t pass = passes[k]; pass != 0; pass &= pass - 1) offer(c.slot(__builtin_ctz(pass)));
+      for (std::uint32_t pass = passes.slots[k]; pass != 0; pass &= pass - 1) offer(c.slot(__builtin_ctz(pass)));
       for (std::uint32_t q = c.overflow; q != kNone; q = disks[q].next) {
         ++candidates;
         const Path b = path_of(q);
@@ -1167,8 +1178,8 @@ struct CellGasOf final : ElasticGas::CellGas {
     // Its event before the sweep, unless a crossing: its best contact or none.
     const bool was_due = beyond_margin(d, x);
     if (!was_due && !crossing_due(d)) return 0;
-    const auto cx = static_cast<std::int64_t>(floor_of(x.x() / cell_side));
-    const auto cy = static_cast<std::int64_t>(floor_of(x.y() / cell_side));
+    const auto cx = static_cast<std::int64_t>(floor_of(x.x() * per_cell_side));
+    const auto cy = static_cast<std::int64_t>(floor_of(x.y() * per_cell_side));
     const BestContact had = best[p];
     std::uint64_t steps = 0;
     for (; d.ix != cx; ++steps) step_cell(w, p, true, cx > d.ix ? 1 : -1, false);
@@ -1974,6 +1985,11 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::int64_t m;  // cells per axis
   std::int64_t tiles;  // tiles of kTile x kTile cells per axis (the last ones partly outside the box)
   double cell_side;
+  // 1 / cell_side: a coordinate's cell by a product, not a division (whose latency the cells
+  // read next waited for, a few times an event); a coordinate within an ulp or two of a
+  // cell's side may fall in either cell, as with a quotient's rounding (a disk runs a margin
+  // past its cell, or crosses at once).
+  double per_cell_side;
   // How far a disk may run past its cell's sides before it is listed in the next cell (0: it
   // is listed there when it crosses; the crowded gas), the time between sweeps and the next
   // sweep's time (kNever: no sweeps).

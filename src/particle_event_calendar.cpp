@@ -36,6 +36,9 @@ void ParticleEventCalendar::start_over(std::size_t n, double earliest, std::size
   width_ = horizon > 0.0 ? kEventsPerBucket * horizon / static_cast<double>(finite) : 1.0;
   if (!(width_ > 0.0) || !std::isfinite(width_)) width_ = 1.0;  // an underflow: any width is exact
   if (finite > 0 && earliest / width_ > kMaxBucket) width_ = earliest / kRestartBucket;
+  // (A width so small that its reciprocal overflows: any width is exact.)
+  if (!std::isfinite(1.0 / width_)) width_ = 1.0;
+  per_width_ = 1.0 / width_;
   std::size_t ring = kMinRing;
   const double wanted = kRingHorizons * static_cast<double>(finite) / kEventsPerBucket;
   while (static_cast<double>(ring) < wanted) ring *= 2;

@@ -215,8 +215,11 @@ class alignas(64) ParticleEventCalendar {
   // N = 10^6: N = 10^6 one-strip segments -2 % an event at nu = 0.3, -2.5 % dilute).
   void fetch_generation(const Queued& q) const { __builtin_prefetch(&generation_[q.event.owner]); }
 
-  // The bucket of a time as a double (exact for the integers that fit the ring).
-  double bucket_of(double time) const { return floor_of(time / width_); }
+  // The bucket of a time as a double (exact for the integers that fit the ring). By the
+  // width's reciprocal: a product is monotone in the time as the quotient is, so buckets
+  // still hold their events in time order, and it does not wait for a division at every
+  // update (whichever bucket an event falls in, the order of the run is the same).
+  double bucket_of(double time) const { return floor_of(time * per_width_); }
   // The first bucket beyond the current group, and beyond the reach of the groups ahead.
   double group_end() const { return static_cast<double>((group_ + 1) << group_shift_); }
   double reach() const { return static_cast<double>((group_ + groups_.size()) << group_shift_); }
@@ -312,6 +315,7 @@ class alignas(64) ParticleEventCalendar {
   void take_far();
 
   double width_ = 1.0;
+  double per_width_ = 1.0;             // 1 / width_
   std::uint64_t current_ = 0;          // the bucket now_ holds
   std::uint64_t group_ = 0;            // the group of the current bucket
   std::uint32_t group_shift_ = 0;      // a group is 2^group_shift_ buckets
