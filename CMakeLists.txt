@@ -32,6 +32,7 @@ add_library(fractal_engine
   src/checkpoint.cpp
   src/cluster_tree.cpp
   src/elastic_gas.cpp
+  src/index_sort.cpp
   src/initial_state.cpp
   src/narrow_phase.cpp
   src/output_files.cpp

@@ -37,6 +37,7 @@
 #include "fractal/contact_filter.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/floor.hpp"
+#include "fractal/index_sort.hpp"
 #include "fractal/particle_event_calendar.hpp"
 #include "fractal/release_pages.hpp"
 #include "fractal/vec.hpp"
@@ -1100,7 +1101,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
       // In index order, so that no sweep depends on the order of a cell's list, which is
       // not part of the state (a load lists the disks in index order).
-      std::sort(swept.begin(), swept.end());
+      sort_indices(swept.data(), swept.size());
       for (const std::uint32_t p : swept) stepped += sweep_disk(w, p, t);
       std::swap(swept, found);
       std::swap(overflows, found_overflows);

@@ -16,6 +16,7 @@ set(FRACTAL_UNIT_TESTS
   elastic_gas_strips_test
   event_queue_test
   floor_test
+  index_sort_test
   initial_csv_fuzz_test
   initial_state_test
   narrow_phase_test
