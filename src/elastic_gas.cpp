@@ -563,9 +563,11 @@ struct CellGasOf final : ElasticGas::CellGas {
   // Whether the path lies beyond its cell and margin at time t (sure to cross before t).
   bool beyond_margin_at(const Disk& d, double t) const { return beyond_margin(d, position_at(d, t)); }
   // Whether position x lies beyond the path's cell and margin.
+  // (All four tests, without a branch between them: a sweep's movers lie past their margin
+  // now about as often as not, and the short-circuit's branches mispredicted.)
   bool beyond_margin(const Disk& d, const Vec2& x) const {
-    return x.x() > (d.ix + 1) * cell_side + margin || x.x() < d.ix * cell_side - margin ||
-           x.y() > (d.iy + 1) * cell_side + margin || x.y() < d.iy * cell_side - margin;
+    return (x.x() > (d.ix + 1) * cell_side + margin) | (x.x() < d.ix * cell_side - margin) |
+           (x.y() > (d.iy + 1) * cell_side + margin) | (x.y() < d.iy * cell_side - margin);
   }
   // Whether the path's next crossing is an event: it comes before the next sweep (which
   // would list the disk in its cell instead). Without sweeps, always.
