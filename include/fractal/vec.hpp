@@ -15,8 +15,12 @@ using Vec2 = Eigen::Vector2d;
 // Vec2 exactly.
 using PackedVec2 = Eigen::Matrix<double, 2, 1, Eigen::DontAlign>;
 
-// Wraps a coordinate into [0, L). The second test guards against x + L rounding to L.
+// Wraps a coordinate into [0, L). The second test guards against x + L rounding to L. A
+// coordinate already inside (and not within a few ulps of L, where x / L may round up to 1)
+// is returned as the formula gives it, x itself, without waiting for its division (a gas
+// collision wraps four coordinates).
 inline double wrap(double x, double box_size) {
+  if (x > 0.0 && x < box_size * (1.0 - 0x1p-50)) return x;
   double w = x - box_size * floor_of(x / box_size);
   return (w >= box_size || w < 0.0) ? 0.0 : w;
 }
