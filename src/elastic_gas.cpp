@@ -1076,6 +1076,12 @@ struct CellGasOf final : ElasticGas::CellGas {
 #if defined(FRACTAL_FOUR_LANES)
         if (eight_lanes) undecided = sweep_movers8(tile * per_tile, wx0, wy0, t, tolerance, tile_movers);
 #endif
+        // The tile's movers and overflow lists, appended without a branch a cell or a
+        // slot (each slot's particle stored, the count moved on where it moves: the loops
+        // over a cell's movers mispredicted their exits, a few times a collision), then
+        // their disks fetched.
+        std::uint32_t tile_found[kTile * kTile * kSlots + 1], tile_overflows[kTile * kTile + 1];
+        std::uint32_t found_count = 0, overflow_count = 0;
         for (std::uint32_t k = 0; k < per_tile; ++k) {
           // Two tiles ahead (the steps right read the next one), and in the tile row above
           // (which the steps up read; the sweep reaches it a row of tiles later, still in the
@@ -1084,19 +1090,24 @@ struct CellGasOf final : ElasticGas::CellGas {
           if (c + 2 * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + 2 * per_tile));
           if (c + (tiles + 2) * per_tile < cells.size()) prefetch_cell(static_cast<std::uint32_t>(c + (tiles + 2) * per_tile));
           const Cell& cell = cells[c];
-          if (cell.count == 0) continue;
-          const double x0 = (wx0 + k % kTile) * cell_side, y0 = (wy0 + k / kTile) * cell_side;
-          std::uint32_t movers = eight_lanes && (undecided >> k & 1u) == 0 ? tile_movers[k] : sweep_movers(cell, t, x0, y0, tolerance);
-          for (; movers != 0; movers &= movers - 1) {
-            const std::uint32_t p = cell.particle[__builtin_ctz(movers)];
-            found.push_back(p);
-            prefetch_disk(p);
+          std::uint32_t movers = 0;
+          if (eight_lanes && (undecided >> k & 1u) == 0) {
+            movers = tile_movers[k];
+          } else if (cell.count != 0) {
+            const double x0 = (wx0 + k % kTile) * cell_side, y0 = (wy0 + k / kTile) * cell_side;
+            movers = sweep_movers(cell, t, x0, y0, tolerance);
           }
-          if (cell.overflow != kNone) {
-            found_overflows.push_back(cell.overflow);
-            prefetch_disk(cell.overflow);
+          for (std::uint32_t slot = 0; slot < kSlots; ++slot) {
+            tile_found[found_count] = cell.particle[slot];
+            found_count += movers >> slot & 1u;
           }
+          tile_overflows[overflow_count] = cell.overflow;
+          overflow_count += cell.overflow != kNone;
         }
+        found.assign(tile_found, tile_found + found_count);
+        found_overflows.assign(tile_overflows, tile_overflows + overflow_count);
+        for (const std::uint32_t p : found) prefetch_disk(p);
+        for (const std::uint32_t p : found_overflows) prefetch_disk(p);
       }
       for (const std::uint32_t first : overflows) {
         for (std::uint32_t q = first; q != kNone; q = disks[q].next) swept.push_back(q);
