@@ -644,14 +644,16 @@ struct CellGasOf final : ElasticGas::CellGas {
   // The slots of cell c whose particles may touch a particle at x with velocity va now, as
   // bits, two slots at a time (may_contact: the relative position and velocity made as
   // contact() makes them). A slot whose nearest image is not the plain difference is kept.
+  // Bits at or above the count may be set too.
   [[gnu::always_inline]] inline std::uint32_t may_touch(const Cell& c, double now, const Vec2& x, const Vec2& va) const {
     // The first kFixedSlots slots whatever the count (a slot not in use holds a path that
-    // was, or the zeros it started with, and its bit is masked off): a loop that stopped at
-    // the count mispredicted its exit about once a cell. The rest only where they are used.
+    // was, or the zeros it started with, and Passes::set() masks its bit off, as it does the
+    // vector filters'): a loop that stopped at the count mispredicted its exit about once a
+    // cell. The rest only where they are used.
     std::uint32_t keep = 0;
     for (std::uint32_t s = 0; s < kFixedSlots; s += 2) keep |= may_touch_two(c, s, now, x, va);
     for (std::uint32_t s = kFixedSlots; s < c.count; s += 2) keep |= may_touch_two(c, s, now, x, va);
-    return keep & ((1u << c.count) - 1u);
+    return keep;
   }
   // may_touch() for slots s and s + 1, as bits s and s + 1.
   [[gnu::always_inline]] inline std::uint32_t may_touch_two(const Cell& c, std::uint32_t s, double now, const Vec2& x,
