@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstddef>
 #include <cmath>
 #include <cstdio>
 #include <exception>
@@ -506,8 +507,8 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::always_inline]] inline void unlink(Lane& w, std::uint32_t p) {
     save_cell(w, disks[p].cell);
     Cell& c = cells[disks[p].cell];
-    for (std::uint32_t s = 0; s < c.count; ++s) {
-      if (c.particle[s] != p) continue;
+    if (const std::uint32_t held = slots_holding(c, p); held != 0) {
+      const std::uint32_t s = static_cast<std::uint32_t>(__builtin_ctz(held));
       --c.count;
       c.set_slot(s, c.slot(c.count));
       if (c.overflow != kNone) {  // the first particle beyond the slots takes the free one
@@ -529,13 +530,31 @@ struct CellGasOf final : ElasticGas::CellGas {
   // After p's path changed: its slot copy (none when it is beyond the slots).
   [[gnu::always_inline]] inline void copy_path(Lane& w, std::uint32_t p) {
     Cell& c = cells[disks[p].cell];
-    for (std::uint32_t s = 0; s < c.count; ++s) {
-      if (c.particle[s] == p) {
-        save_cell(w, disks[p].cell);
-        c.set_slot(s, path_of(p));
-        return;
-      }
+    if (const std::uint32_t held = slots_holding(c, p); held != 0) {
+      save_cell(w, disks[p].cell);
+      c.set_slot(static_cast<std::uint32_t>(__builtin_ctz(held)), path_of(p));
     }
+  }
+  // The slots in use of cell c that hold particle p, as bits (one bit, or none when p lies
+  // beyond the slots), found without a branch a slot: where p sits among a cell's slots is
+  // as random as the cell's history, and a search that stopped at it mispredicted its exit
+  // about once a step (cachegrind's branch simulation: 8 of a dilute collision's 80).
+  [[gnu::always_inline]] static inline std::uint32_t slots_holding(const Cell& c, std::uint32_t p) {
+    std::uint32_t held = 0;
+#if defined(__SSE2__)
+    // Eight ids from particle[0] on (past the slots: the collision counts, the count; all
+    // inside the cell's block), four at a time.
+    static_assert(offsetof(Cell, particle) + 8 * sizeof(std::uint32_t) <= sizeof(Cell));
+    const __m128i id = _mm_set1_epi32(static_cast<int>(p));
+    const auto* ids = reinterpret_cast<const __m128i*>(c.particle);
+    held = static_cast<std::uint32_t>(_mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(_mm_loadu_si128(ids), id))));
+    if constexpr (kSlots > 4) {
+      held |= static_cast<std::uint32_t>(_mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(_mm_loadu_si128(ids + 1), id)))) << 4;
+    }
+#else
+    for (std::uint32_t s = 0; s < kSlots; ++s) held |= static_cast<std::uint32_t>(c.particle[s] == p) << s;
+#endif
+    return held & ((1u << c.count) - 1u);
   }
   // Calls f(path) for every particle of cell c.
   template <class F>
@@ -860,7 +879,8 @@ struct CellGasOf final : ElasticGas::CellGas {
   // every crossing (N = 10^6, nu = 0.3: one thread 8.7-8.9 -> 9.5·10^5 collisions/s, with
   // 0.20 stale events a collision instead of 0.165; the dilute gas, whose best contacts are
   // mostly none, the same).
-  [[gnu::always_inline]] inline void predict_entered(Lane& w, std::uint32_t i, const std::uint32_t (&beyond)[3]) {
+  template <std::size_t kCells>
+  [[gnu::always_inline]] inline void predict_entered(Lane& w, std::uint32_t i, const std::uint32_t (&beyond)[kCells]) {
     ++w.counters->predictions;
     const Vec2 x = position_at(disks[i], w.now);
     BestContact found = best[i];
@@ -1018,6 +1038,26 @@ struct CellGasOf final : ElasticGas::CellGas {
     d.ix = ix;
     d.iy = iy;
     d.cell = entered;
+    link(w, i);
+    predict_entered(w, i, beyond);
+  }
+  // i listed in the cell diagonally next to its own (steps sx and sy, each +1 or -1), and
+  // predicted against the five cells it newly neighbours there: what an x step and then a y
+  // step do, in one unlink, link and prediction, less the cell the x step's row beyond holds
+  // that is no neighbour after the y step. (A sweep lists a disk anew in both axes in about a
+  // quarter of its moves: it has often run past its cell's side along one axis, within the
+  // margin, when the other takes it past the margin.) As step_cell(), its cells were fetched.
+  [[gnu::always_inline]] inline void step_diagonal(Lane& w, std::uint32_t i, int sx, int sy) {
+    Disk& d = disks[i];
+    const std::int32_t ix = d.ix + sx, iy = d.iy + sy;
+    // The column beyond (its corner cell included) and the row beyond, less that corner.
+    const std::uint32_t column = column_of(ix + sx), row = row_of(iy + sy);
+    const std::uint32_t beyond[5] = {row_of(iy - 1) + column, row_of(iy) + column, row_of(iy + 1) + column,
+                                     row + column_of(ix - sx), row + column_of(ix)};
+    unlink(w, i);
+    d.ix = ix;
+    d.iy = iy;
+    d.cell = cell_index(ix, iy);
     link(w, i);
     predict_entered(w, i, beyond);
   }
@@ -1198,8 +1238,13 @@ struct CellGasOf final : ElasticGas::CellGas {
     const auto cy = static_cast<std::int64_t>(floor_of(x.y() * per_cell_side));
     const BestContact had = best[p];
     std::uint64_t steps = 0;
-    for (; d.ix != cx; ++steps) step_cell(w, p, true, cx > d.ix ? 1 : -1, false);
-    for (; d.iy != cy; ++steps) step_cell(w, p, false, cy > d.iy ? 1 : -1, false);
+    if (const std::int64_t ax = cx - d.ix, ay = cy - d.iy; (ax == 1 || ax == -1) && (ay == 1 || ay == -1)) {
+      step_diagonal(w, p, static_cast<int>(ax), static_cast<int>(ay));
+      steps = 2;
+    } else {
+      for (; d.ix != cx; ++steps) step_cell(w, p, true, cx > d.ix ? 1 : -1, false);
+      for (; d.iy != cy; ++steps) step_cell(w, p, false, cy > d.iy ? 1 : -1, false);
+    }
     // (A disk that stepped into another strip has its event moved to that strip's calendar.)
     const BestContact& has = best[p];
     if (was_due || crossing_due(d) || has.time != had.time || has.partner != had.partner ||
