@@ -752,8 +752,13 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::target("avx512f"), gnu::always_inline]] inline std::uint32_t may_touch_lanes8(const EightPaths& f, double now,
                                                                                   const Vec2& x, const Vec2& va) const {
     const Lanes8 dt = lanes8_of(now) - f.anchor_time;
-    const Lanes8 rx = (f.anchor_x + f.velocity_x * dt) - lanes8_of(x.x());
-    const Lanes8 ry = (f.anchor_y + f.velocity_y * dt) - lanes8_of(x.y());
+    return may_touch_at8(f, f.anchor_x + f.velocity_x * dt, f.anchor_y + f.velocity_y * dt, x, va);
+  }
+  // may_touch_lanes8() from the slots' positions now (px, py), which two particles' tests share.
+  [[gnu::target("avx512f"), gnu::always_inline]] inline std::uint32_t may_touch_at8(const EightPaths& f, Lanes8 px, Lanes8 py,
+                                                                               const Vec2& x, const Vec2& va) const {
+    const Lanes8 rx = px - lanes8_of(x.x());
+    const Lanes8 ry = py - lanes8_of(x.y());
     const __mmask8 plain = lanes8_at_most(rx, half_box) & lanes8_at_least(rx, -half_box) & lanes8_at_most(ry, half_box) &
                            lanes8_at_least(ry, -half_box);
     const __mmask8 never = never_contact8(rx, ry, f.velocity_x - lanes8_of(va.x()), f.velocity_y - lanes8_of(va.y()));
@@ -784,6 +789,48 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
     } else {
       may_touch_four_cells(near, now, x, va, pass);
+    }
+  }
+  // may_touch_eight_cells() for two particles over the same cells (a collision's pair, listed in
+  // one cell): the cells read and each slot's position now made once for both (the same
+  // operations: each particle's bits are those its own call finds).
+  template <std::size_t kCells>
+  [[gnu::target("avx512f"), gnu::noinline]] void may_touch_eight_cells_pair(const std::uint32_t (&near)[kCells], double now,
+                                                                            const Vec2& xa, const Vec2& va, Passes<kCells>& pass_a,
+                                                                            const Vec2& xb, const Vec2& vb,
+                                                                            Passes<kCells>& pass_b) const {
+    static_assert(kSlots >= 4);
+    std::size_t k = 0;
+    for (; k + 1 < kCells; k += 2) {
+      const Cell &a = cells[near[k]], &b = cells[near[k + 1]];
+      const EightPaths f = eight_paths(a, b);
+      const Lanes8 dt = lanes8_of(now) - f.anchor_time;
+      const Lanes8 px = f.anchor_x + f.velocity_x * dt, py = f.anchor_y + f.velocity_y * dt;
+      const std::uint32_t keep_a = may_touch_at8(f, px, py, xa, va), keep_b = may_touch_at8(f, px, py, xb, vb);
+      std::uint32_t keep_aa = keep_a & 15u, keep_ab = keep_a >> 4, keep_ba = keep_b & 15u, keep_bb = keep_b >> 4;
+      for (std::uint32_t s = 4; s < a.count; s += 2) {
+        keep_aa |= may_touch_two(a, s, now, xa, va);
+        keep_ba |= may_touch_two(a, s, now, xb, vb);
+      }
+      for (std::uint32_t s = 4; s < b.count; s += 2) {
+        keep_ab |= may_touch_two(b, s, now, xa, va);
+        keep_bb |= may_touch_two(b, s, now, xb, vb);
+      }
+      pass_a.set(k, a, keep_aa);
+      pass_a.set(k + 1, b, keep_ab);
+      pass_b.set(k, a, keep_ba);
+      pass_b.set(k + 1, b, keep_bb);
+    }
+    if (k < kCells) {
+      const Cell& c = cells[near[k]];
+      const FourPaths f = four_paths(c);
+      std::uint32_t keep_a = may_touch_lanes(f, now, xa, va), keep_b = may_touch_lanes(f, now, xb, vb);
+      for (std::uint32_t s = 4; s < c.count; s += 2) {
+        keep_a |= may_touch_two(c, s, now, xa, va);
+        keep_b |= may_touch_two(c, s, now, xb, vb);
+      }
+      pass_a.set(k, c, keep_a);
+      pass_b.set(k, c, keep_b);
     }
   }
   // may_touch() for each of the given cells, four slots at a time: a five-slot cell's first
@@ -821,15 +868,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // crossing never does).
   template <bool kListsSelf, std::size_t kCells>
   void offer_cells(Lane& w, std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells], BestContact& found) {
-    std::uint64_t candidates = 0, contacts = 0;
     const double now = w.now;
-    const auto offer = [&](const Path& b) {
-      if (kListsSelf && b.particle == i) return;
-      ++contacts;
-      const double t = contact(now, i, x, b);
-      if (t == kNever) return;
-      if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
-    };
     const Vec2 va = disks[i].velocity;
     Passes<kCells> passes;
     bool passed = false;
@@ -845,6 +884,22 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (!passed) {
       for (std::size_t k = 0; k < kCells; ++k) passes.set(k, cells[near[k]], may_touch(cells[near[k]], now, x, va));
     }
+    offer_passes<kListsSelf>(w, i, x, near, passes, found);
+  }
+  // offer_cells() after its filter: the slots that passed and the particles beyond the slots.
+  template <bool kListsSelf, std::size_t kCells>
+  [[gnu::always_inline]] inline void offer_passes(Lane& w, std::uint32_t i, const Vec2& x, const std::uint32_t (&near)[kCells],
+                                                  const Passes<kCells>& passes, BestContact& found) {
+    std::uint64_t candidates = 0, contacts = 0;
+    const double now = w.now;
+    const auto offer = [&](const Path& b) {
+      if (kListsSelf && b.particle == i) return;
+      ++contacts;
+      const double t = contact(now, i, x, b);
+      if (t == kNever) return;
+      if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
+    };
+    const Vec2 va = disks[i].velocity;
     candidates += passes.listed;
     for (std::uint32_t busy = passes.busy; busy != 0; busy &= busy - 1) {
       const std::size_t k = static_cast<std::size_t>(__builtin_ctz(busy));
@@ -871,6 +926,32 @@ struct CellGasOf final : ElasticGas::CellGas {
     neighbourhood_of(d, near);
     offer_cells<true>(w, i, x, near, found);
     best[i] = found;
+  }
+
+  // A collision's i and j against their whole 3x3 neighbourhoods: where both are listed in
+  // one cell (after their anchors, about always) and the filter runs eight lanes, one pass of
+  // the filter over the cells for both; the same best contacts as two predict_neighbourhood().
+  void predict_pair(Lane& w, std::uint32_t i, std::uint32_t j) {
+#if defined(FRACTAL_FOUR_LANES)
+    if constexpr (kSlots >= 4) {
+      if (eight_lanes && disks[i].cell == disks[j].cell) {
+        w.counters->predictions += 2;
+        std::uint32_t near[9];
+        neighbourhood_of(disks[i], near);
+        const Vec2 xi = position_at(disks[i], w.now), xj = position_at(disks[j], w.now);
+        Passes<9> pass_i, pass_j;
+        may_touch_eight_cells_pair(near, w.now, xi, disks[i].velocity, pass_i, xj, disks[j].velocity, pass_j);
+        BestContact found_i{kNever, kNone, 0}, found_j{kNever, kNone, 0};
+        offer_passes<true>(w, i, xi, near, pass_i, found_i);
+        offer_passes<true>(w, j, xj, near, pass_j, found_j);
+        best[i] = found_i;
+        best[j] = found_j;
+        return;
+      }
+    }
+#endif
+    predict_neighbourhood(w, i);
+    predict_neighbourhood(w, j);
   }
 
   // After i stepped into a new cell: the three cells it newly neighbours (beyond), on top
@@ -1298,8 +1379,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     copy_path(w, i);
     copy_path(w, j);
     if (options.log_merges) w.log->push_back({w.now, std::min(id_of[i], id_of[j]), std::max(id_of[i], id_of[j]), 2});
-    predict_neighbourhood(w, i);
-    predict_neighbourhood(w, j);
+    predict_pair(w, i, j);
     schedule(w, i);
     schedule(w, j);
   }

@@ -163,7 +163,8 @@ TEST(ElasticGas, AVeryFastDiskThroughASlowLatticeStaysExact) {
 }
 
 // The candidate filter eight lanes wide (AVX-512, where the CPU has it; a dilute gas's
-// five-slot cells, two cells a lane group, and its sweeps' test of a cell's slots), four (AVX)
+// five-slot cells, two cells a lane group, a collision's two particles through one pass of the
+// filter where they are listed in one cell, and its sweeps' test of a cell's slots), four (AVX)
 // or two: the same run, bit for bit, in a dilute gas (five-slot cells, four slots a lane group)
 // with crowded cells, and in dense ones (two-slot cells, two cells a lane group, four lanes at
 // most), whose cells overflow as they mix.
