@@ -728,8 +728,13 @@ struct CellGasOf final : ElasticGas::CellGas {
   [[gnu::target("avx"), gnu::always_inline]] inline std::uint32_t may_touch_lanes(const FourPaths& f, double now, const Vec2& x,
                                                                                const Vec2& va) const {
     const Lanes4 dt = lanes4_of(now) - f.anchor_time;
-    const Lanes4 rx = (f.anchor_x + f.velocity_x * dt) - lanes4_of(x.x());
-    const Lanes4 ry = (f.anchor_y + f.velocity_y * dt) - lanes4_of(x.y());
+    return may_touch_at4(f, f.anchor_x + f.velocity_x * dt, f.anchor_y + f.velocity_y * dt, x, va);
+  }
+  // may_touch_lanes() from the slots' positions now (px, py), which two particles' tests share.
+  [[gnu::target("avx"), gnu::always_inline]] inline std::uint32_t may_touch_at4(const FourPaths& f, Lanes4 px, Lanes4 py,
+                                                                             const Vec2& x, const Vec2& va) const {
+    const Lanes4 rx = px - lanes4_of(x.x());
+    const Lanes4 ry = py - lanes4_of(x.y());
     const __m256d above = __m256d(lanes4_of(half_box)), below = __m256d(lanes4_of(-half_box));
     const __m256d plain = _mm256_and_pd(
         _mm256_and_pd(_mm256_cmp_pd(__m256d(rx), above, _CMP_LE_OS), _mm256_cmp_pd(below, __m256d(rx), _CMP_LE_OS)),
@@ -793,7 +798,8 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
   // may_touch_eight_cells() for two particles over the same cells (a collision's pair, listed in
   // one cell): the cells read and each slot's position now made once for both (the same
-  // operations: each particle's bits are those its own call finds).
+  // operations: each particle's bits are those its own call finds). And on AVX alone,
+  // may_touch_four_cells() so (may_touch_four_cells_pair()).
   template <std::size_t kCells>
   [[gnu::target("avx512f"), gnu::noinline]] void may_touch_eight_cells_pair(const std::uint32_t (&near)[kCells], double now,
                                                                             const Vec2& xa, const Vec2& va, Passes<kCells>& pass_a,
@@ -821,10 +827,21 @@ struct CellGasOf final : ElasticGas::CellGas {
       pass_b.set(k, a, keep_ba);
       pass_b.set(k + 1, b, keep_bb);
     }
-    if (k < kCells) {
+    if (k < kCells) four_cells_pair_from(k, near, now, xa, va, pass_a, xb, vb, pass_b);
+  }
+  // The same four slots at a time (on AVX), from cell k on.
+  template <std::size_t kCells>
+  [[gnu::target("avx"), gnu::always_inline]] inline void four_cells_pair_from(std::size_t k, const std::uint32_t (&near)[kCells],
+                                                                             double now, const Vec2& xa, const Vec2& va,
+                                                                             Passes<kCells>& pass_a, const Vec2& xb,
+                                                                             const Vec2& vb, Passes<kCells>& pass_b) const {
+    static_assert(kSlots >= 4);
+    for (; k < kCells; ++k) {
       const Cell& c = cells[near[k]];
       const FourPaths f = four_paths(c);
-      std::uint32_t keep_a = may_touch_lanes(f, now, xa, va), keep_b = may_touch_lanes(f, now, xb, vb);
+      const Lanes4 dt = lanes4_of(now) - f.anchor_time;
+      const Lanes4 px = f.anchor_x + f.velocity_x * dt, py = f.anchor_y + f.velocity_y * dt;
+      std::uint32_t keep_a = may_touch_at4(f, px, py, xa, va), keep_b = may_touch_at4(f, px, py, xb, vb);
       for (std::uint32_t s = 4; s < c.count; s += 2) {
         keep_a |= may_touch_two(c, s, now, xa, va);
         keep_b |= may_touch_two(c, s, now, xb, vb);
@@ -832,6 +849,13 @@ struct CellGasOf final : ElasticGas::CellGas {
       pass_a.set(k, c, keep_a);
       pass_b.set(k, c, keep_b);
     }
+  }
+  template <std::size_t kCells>
+  [[gnu::target("avx"), gnu::noinline]] void may_touch_four_cells_pair(const std::uint32_t (&near)[kCells], double now,
+                                                                       const Vec2& xa, const Vec2& va, Passes<kCells>& pass_a,
+                                                                       const Vec2& xb, const Vec2& vb,
+                                                                       Passes<kCells>& pass_b) const {
+    four_cells_pair_from(0, near, now, xa, va, pass_a, xb, vb, pass_b);
   }
   // may_touch() for each of the given cells, four slots at a time: a five-slot cell's first
   // four (the dilute gas's filter cost half its instructions a cell), or two cells of two.
@@ -929,18 +953,23 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   // A collision's i and j against their whole 3x3 neighbourhoods: where both are listed in
-  // one cell (after their anchors, about always) and the filter runs eight lanes, one pass of
-  // the filter over the cells for both; the same best contacts as two predict_neighbourhood().
+  // one cell (after their anchors, about always) and the filter runs four or eight lanes in
+  // five-slot cells, one pass of the filter over the cells for both; the same best contacts
+  // as two predict_neighbourhood().
   void predict_pair(Lane& w, std::uint32_t i, std::uint32_t j) {
 #if defined(FRACTAL_FOUR_LANES)
     if constexpr (kSlots >= 4) {
-      if (eight_lanes && disks[i].cell == disks[j].cell) {
+      if (four_lanes && disks[i].cell == disks[j].cell) {
         w.counters->predictions += 2;
         std::uint32_t near[9];
         neighbourhood_of(disks[i], near);
         const Vec2 xi = position_at(disks[i], w.now), xj = position_at(disks[j], w.now);
         Passes<9> pass_i, pass_j;
-        may_touch_eight_cells_pair(near, w.now, xi, disks[i].velocity, pass_i, xj, disks[j].velocity, pass_j);
+        if (eight_lanes) {
+          may_touch_eight_cells_pair(near, w.now, xi, disks[i].velocity, pass_i, xj, disks[j].velocity, pass_j);
+        } else {
+          may_touch_four_cells_pair(near, w.now, xi, disks[i].velocity, pass_i, xj, disks[j].velocity, pass_j);
+        }
         BestContact found_i{kNever, kNone, 0}, found_j{kNever, kNone, 0};
         offer_passes<true>(w, i, xi, near, pass_i, found_i);
         offer_passes<true>(w, j, xj, near, pass_j, found_j);
