@@ -7,7 +7,10 @@
 // re-predicted over the whole neighbourhood. A stale best contact still bounds the contacts
 // with the particles it was chosen among that have not collided since (it was the first of
 // them), and those that have collided predicted their new paths themselves, so it may wait
-// until its time to be re-predicted.
+// until its time to be re-predicted. For the same reason the dilute gas's best contacts keep
+// their runner-up (the first of the other contacts found, or none), and one found stale
+// becomes its runner-up instead of a prediction (in 0.17 of a collision's 0.19): it bounds
+// the same contacts less the stale partner's (see BestContactOf).
 // A disk's cell is the one it is listed in. In a dilute gas it may run up to a margin past
 // that cell's sides (its crossing, an event, lists it in the next cell there), and a sweep
 // every so often lists every disk that would otherwise run past its margin before the next
@@ -33,6 +36,7 @@
 #include <optional>
 #include <stdexcept>
 #include <thread>
+#include <type_traits>
 
 #include "fractal/archive.hpp"
 #include "fractal/contact_filter.hpp"
@@ -49,6 +53,8 @@ namespace {
 
 using Entry = ParticleEvent;
 constexpr std::uint32_t kNone = ParticleEvent::kNoPartner;
+// A best contact's runner-up that is not known (see BestContactOf).
+constexpr std::uint32_t kUnknown = kNone - 1;
 
 // One turn of a spin wait (the rounds' threads wait for each other a few microseconds);
 // after a thousand turns it yields, so that a machine with more runnable threads than cores
@@ -111,7 +117,8 @@ constexpr std::uint64_t kSameTimeEventsPerParticle = 100;
 // "GAS4": the stall checks' counts (since_contact, same_time) are saved.
 // "GAS5": dilute gases list disks in cells with a margin and sweeps (sweep_every, next_sweep
 // saved); a "GAS4" state's events were made without them.
-constexpr std::uint32_t kFormat = 0x47415335;
+// "GAS6": the five-slot cells' best contacts keep their runner-ups (32 bytes each).
+constexpr std::uint32_t kFormat = 0x47415336;
 constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 
 // One particle, 64 bytes (one cache line): its straight path since its last collision and
@@ -175,12 +182,68 @@ struct alignas(64) CellOf {
 static_assert(sizeof(CellOf<5>) == 256);
 static_assert(sizeof(CellOf<2>) == 128);
 
-// The first contact a particle has found since its last collision (partner kNone: none).
-struct BestContact {
-  double time;
-  std::uint32_t partner;
-  std::uint32_t partner_collisions;  // the partner's collision count when it was found
+// A contact a particle has found: its time, partner and the partner's collision count then.
+struct Contact {
+  double time = kNever;
+  std::uint32_t partner = kNone;
+  std::uint32_t partner_collisions = 0;
 };
+struct NoContact {};
+
+// The first contact a particle has found since its last collision (partner kNone: none).
+// kRunnerUp (the dilute gas's five-slot cells): also the first after it, its runner-up, what
+// a best contact found stale becomes without a prediction (see the top of this file). The
+// runner-up is the first of the contacts found other than the best (partner kNone: there are
+// none), unless it was promoted itself: then it is not known (kUnknown) until a contact is
+// found before the best, and a best contact found stale is predicted anew. (Not in the crowded
+// gas's two-slot cells: the 16 bytes a particle more would put the nu = 0.78 run past 300 MB.)
+// Aligned to its size, so that no best contact straddles two cache lines (32 bytes at
+// malloc's 16-byte alignment: one in two did, and N = 10^6 dilute segments ran 8 % slower).
+template <bool kRunnerUp>
+struct alignas(kRunnerUp ? 32 : 16) BestContactOf {
+  double time = kNever;
+  std::uint32_t partner = kNone;
+  std::uint32_t partner_collisions = 0;  // the partner's collision count when it was found
+  [[no_unique_address]] std::conditional_t<kRunnerUp, Contact, NoContact> next;
+
+  // A contact found for particle i with partner p (its collision count `collisions`) at time t.
+  [[gnu::always_inline]] void offer(std::uint32_t i, double t, std::uint32_t p, std::uint32_t collisions) {
+    const Entry found{t, i, p};
+    if (found.before(Entry{time, i, partner})) {
+      if constexpr (kRunnerUp) next = {time, partner, partner_collisions};
+      time = t;
+      partner = p;
+      partner_collisions = collisions;
+    } else if constexpr (kRunnerUp) {
+      if (next.partner != kUnknown && found.before(Entry{next.time, i, next.partner})) next = {t, p, collisions};
+    }
+  }
+  // The runner-up made the best contact (the best was found stale); false where it is not
+  // known (or not kept).
+  bool promote() {
+    if constexpr (kRunnerUp) {
+      if (next.partner == kUnknown) return false;
+      time = next.time;
+      partner = next.partner;
+      partner_collisions = next.partner_collisions;
+      next = {kNever, partner == kNone ? kNone : kUnknown, 0};
+      return true;
+    } else {
+      return false;
+    }
+  }
+  // Whether the runner-up is one the offers and promotions can make.
+  bool consistent(std::size_t particles) const {
+    if constexpr (kRunnerUp) {
+      if (next.partner == kUnknown) return next.time == kNever && partner != kNone;
+      if (next.partner == kNone) return next.time == kNever;
+      return next.partner < particles && partner != kNone && !Entry{next.time, 0, next.partner}.before(Entry{time, 0, partner});
+    } else {
+      return true;
+    }
+  }
+};
+static_assert(sizeof(BestContactOf<true>) == 32 && sizeof(BestContactOf<false>) == 16);
 
 // Whether unit-diameter disks cover at least `fraction` of a box.
 bool packed_to(double fraction, double box, std::size_t particles) {
@@ -275,6 +338,7 @@ constexpr std::uint8_t kTopRow = 0, kBottomRow = 1, kNearTop = 2, kDeepRow = 3;
 template <std::uint32_t kSlots>
 struct CellGasOf final : ElasticGas::CellGas {
   using Cell = CellOf<kSlots>;
+  using BestContact = BestContactOf<(kSlots > 2)>;
 
   // --- lanes ---------------------------------------------------------------------------
   // A lane runs events: the serial loop's one, or a strip's in a round (speculative: it
@@ -327,7 +391,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         per_cell_side(1.0 / cell_side),
         disks(n),
         cells(static_cast<std::size_t>(tiles * tiles * kTile * kTile)),
-        best(n, BestContact{kNever, kNone, 0}),
+        best(n, BestContact{}),
         id_of(n) {
     serial.counters = &counters;
     serial.log = &log;
@@ -921,7 +985,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       ++contacts;
       const double t = contact(now, i, x, b);
       if (t == kNever) return;
-      if (Entry{t, i, b.particle}.before(Entry{found.time, i, found.partner})) found = {t, b.particle, b.collisions};
+      found.offer(i, t, b.particle, b.collisions);
     };
     const Vec2 va = disks[i].velocity;
     candidates += passes.listed;
@@ -940,14 +1004,29 @@ struct CellGasOf final : ElasticGas::CellGas {
     w.counters->node_pairs += contacts;  // the gas's narrow phase: contact times computed
   }
 
+  // The first disk beyond the slots of each of the given cells, fetched before the filter
+  // reads the cells (the caller's fetch of them has about always arrived): offer_passes()
+  // reads it after the filter, and that read, a DRAM access at N = 10^6, was half of the time
+  // of a collision's offers. (`fallback` for a cell without one: a prefetch without a branch.)
+  template <std::size_t kCells>
+  [[gnu::always_inline]] inline void prefetch_overflows(const std::uint32_t (&near)[kCells], std::uint32_t fallback) const {
+    if constexpr (kSlots > 2) {
+      for (const std::uint32_t c : near) {
+        const std::uint32_t q = cells[c].overflow;
+        __builtin_prefetch(&disks[q != kNone ? q : fallback]);
+      }
+    }
+  }
+
   // i against its whole 3x3 neighbourhood (its best contact saved by the caller).
   void predict_neighbourhood(Lane& w, std::uint32_t i) {
     ++w.counters->predictions;
     const Disk& d = disks[i];
     const Vec2 x = position_at(d, w.now);
-    BestContact found{kNever, kNone, 0};
+    BestContact found;
     std::uint32_t near[9];
     neighbourhood_of(d, near);
+    prefetch_overflows(near, i);
     offer_cells<true>(w, i, x, near, found);
     best[i] = found;
   }
@@ -963,6 +1042,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         w.counters->predictions += 2;
         std::uint32_t near[9];
         neighbourhood_of(disks[i], near);
+        prefetch_overflows(near, i);
         const Vec2 xi = position_at(disks[i], w.now), xj = position_at(disks[j], w.now);
         Passes<9> pass_i, pass_j;
         if (eight_lanes) {
@@ -970,7 +1050,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         } else {
           may_touch_four_cells_pair(near, w.now, xi, disks[i].velocity, pass_i, xj, disks[j].velocity, pass_j);
         }
-        BestContact found_i{kNever, kNone, 0}, found_j{kNever, kNone, 0};
+        BestContact found_i, found_j;
         offer_passes<true>(w, i, xi, near, pass_i, found_i);
         offer_passes<true>(w, j, xj, near, pass_j, found_j);
         best[i] = found_i;
@@ -1424,7 +1504,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     if (disks[e.partner].collisions != best[e.owner].partner_collisions) {
       ++w.counters->stale_events;
       save_best(w, e.owner);
-      predict_neighbourhood(w, e.owner);
+      if (!best[e.owner].promote()) predict_neighbourhood(w, e.owner);
       schedule(w, e.owner);
       return EventKind::stale;
     }
@@ -2006,6 +2086,8 @@ struct CellGasOf final : ElasticGas::CellGas {
         }
       }
     }
+    double next_event = kNever;
+    for (const Entry& e : pending) next_event = std::min(next_event, e.time);
     for (std::uint32_t p = 0; p < n; ++p) {
       const Disk& d = disks[p];
       const Vec2 x = position_at(d, now);
@@ -2017,6 +2099,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       if (d.cell != cell_index(d.ix, d.iy)) throw std::logic_error("cell index and cell coordinates disagree");
       const Entry& e = pending[p];
       if (e.time < now) throw std::logic_error("an event lies in the past");
+      if (!best[p].consistent(n)) throw std::logic_error("particle " + std::to_string(p) + " has a malformed runner-up contact");
       // Its event is what event_of() makes of it now (a sweep that kept an event kept the
       // right one).
       const Entry due = event_of(now, p);
@@ -2031,6 +2114,14 @@ struct CellGasOf final : ElasticGas::CellGas {
             const Vec2 r = minimum_image(Vec2(position_at(disks[q], now) - x), box);
             if (r.squaredNorm() < 1.0 - 1e-9) {
               throw std::logic_error("particles " + std::to_string(p) + " and " + std::to_string(q) + " overlap");
+            }
+            // No two particles in neighbouring cells touch before the next event (its time,
+            // less round-off: a contact time found at another time may differ in its last bits),
+            // unless they are it.
+            const double touch = contact(now, p, x, b);
+            if (touch < next_event - 1e-9 * (1.0 + std::abs(touch))) {
+              throw std::logic_error("particles " + std::to_string(p) + " and " + std::to_string(q) +
+                                     " touch before the next event");
             }
           });
         }
@@ -2134,7 +2225,8 @@ struct CellGasOf final : ElasticGas::CellGas {
       const bool in_box = d.anchor.x() >= 0.0 && d.anchor.x() < box && d.anchor.y() >= 0.0 && d.anchor.y() < box;
       if (!(d.anchor_time >= 0.0 && d.anchor_time <= now) || !in_box ||
           !supported_speed_component(d.velocity.x()) || !supported_speed_component(d.velocity.y()) ||
-          (d.last_partner != kNone && d.last_partner >= particles) || (b.partner != kNone && b.partner >= particles)) {
+          (d.last_partner != kNone && d.last_partner >= particles) || (b.partner != kNone && b.partner >= particles) ||
+          !b.consistent(particles)) {
         throw ArchiveError("elastic gas: malformed particle record");
       }
     }
@@ -2329,9 +2421,9 @@ std::string ElasticGas::save() const {
 std::unique_ptr<ElasticGas> ElasticGas::load(std::string_view bytes, SimulationOptions options) {
   ArchiveReader in(bytes);
   const auto format = in.value<std::uint32_t>();
-  if (format >= 0x47415332 && format <= 0x47415334) {
+  if (format >= 0x47415332 && format <= 0x47415335) {
     const char name[5] = {'G', 'A', 'S', static_cast<char>(format & 0xff), '\0'};
-    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + name + "); this build reads GAS5");
+    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + name + "); this build reads GAS6");
   }
   if (format != kFormat) throw ArchiveError("not an elastic-gas state (wrong format tag)");
   const auto tag = in.value<std::uint8_t>();

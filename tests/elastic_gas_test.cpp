@@ -352,10 +352,11 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
     expect_refused(sweeps + offset, value, "malformed sweep times");
   }
   // States of the formats before the cells depended on the packing fraction ("GAS2"),
-  // before the stall counts were saved ("GAS3") and before the sweeps ("GAS4").
-  for (const char digit : {'2', '3', '4'}) {
+  // before the stall counts were saved ("GAS3"), before the sweeps ("GAS4") and before the
+  // best contacts' runner-ups ("GAS5").
+  for (const char digit : {'2', '3', '4', '5'}) {
     std::string earlier = saved;
-    earlier[0] = digit;  // the tag's low byte: 0x47415335 -> 0x4741533N
+    earlier[0] = digit;  // the tag's low byte: 0x47415336 -> 0x4741533N
     try {
       ElasticGas::load(earlier, {});
       ADD_FAILURE() << "a GAS" << digit << " state was loaded";
@@ -410,6 +411,21 @@ TEST(ElasticGas, DiluteGasesChangeCellsInSweeps) {
   ASSERT_EQ(crowded.thermalize(3), StopReason::done);
   const SimulationCounters& c = crowded.counters();
   EXPECT_EQ(c.events, c.elastic_collisions + c.stale_events + c.refreshes);  // every crossing an event
+}
+
+// A dilute gas's best contact found stale becomes its runner-up, which stays exact only if
+// every contact found before it is the runner-up (or it is not known): gases in five-slot
+// cells, thermalized first so that stale contacts are common, validated after every event
+// (no two neighbours touch before the next event) and checked against the all-pairs search.
+// (A runner-up taken, after a promotion, from a contact found later than the best passed the
+// other scenes' checks; these four find it.)
+TEST(ElasticGas, StaleBestContactsBecomeTheirRunnerUpsExactly) {
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    ElasticGas first(random_scene(300, 0.05, seed, Lattice::hexagonal));
+    ASSERT_EQ(first.thermalize(1), StopReason::done);
+    expect_valid_and_exact(first.state(), 2, 1, 100);
+  }
 }
 
 TEST(ElasticGas, EqualVelocitiesNeverCollide) {
