@@ -1088,7 +1088,10 @@ struct CellGasOf final : ElasticGas::CellGas {
     const Entry crossing{std::max(now, std::min(cx, cy)), i, kNone};
     const Entry contact_event{best[i].time, i, best[i].partner};
     const bool contact = best[i].partner != kNone && contact_event.before(crossing);
-    if (hint != nullptr) *hint = contact || crossing.time == kNever ? hint_of(d, 0) : hint_of(d, crossing_side(d, cx <= cy));
+    if (hint != nullptr) {
+      *hint = contact ? contact_hint(d, contact_event.time)
+                      : crossing.time == kNever ? hint_of(d, 0) : hint_of(d, crossing_side(d, cx <= cy));
+    }
     return contact ? contact_event : crossing;
   }
 
@@ -1539,6 +1542,16 @@ struct CellGasOf final : ElasticGas::CellGas {
   std::uint32_t hint_of(const Disk& d, std::uint32_t side) const {
     if (m > (std::int64_t{1} << 14)) return kNoHint;
     return (wrapped(d.iy) << 17) | (wrapped(d.ix) << 3) | side;
+  }
+  // A contact's hint: the cell its owner lies in at time t, where a collision then lists it
+  // anew (anchor()) and predicts around (a dilute gas's disks run up to a margin past the
+  // cells they are listed in).
+  std::uint32_t contact_hint(const Disk& d, double t) const {
+    if (m > (std::int64_t{1} << 14)) return kNoHint;
+    const Vec2 x = position_at(d, t);
+    const auto cx = static_cast<std::int64_t>(floor_of(x.x() * per_cell_side));
+    const auto cy = static_cast<std::int64_t>(floor_of(x.y() * per_cell_side));
+    return (wrapped(cy) << 17) | (wrapped(cx) << 3);
   }
   std::uint32_t crossing_side(const Disk& d, bool along_x) const {
     return (along_x ? 1 : 3) + (crossing_step(d, along_x) > 0 ? 0 : 1);
