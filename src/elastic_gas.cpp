@@ -24,6 +24,7 @@
 #include <tbb/task_group.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstddef>
@@ -101,6 +102,10 @@ constexpr double kSweepShare = 0.75;
 
 // Cells per side of a tile of the cell array (see cell_index).
 constexpr std::uint32_t kTile = 4;
+// Tiles a sweep scans ahead of those whose disks it steps, the disks fetched meanwhile (one:
+// a tile whose disks mostly do not step took too little time, and a sweep waited for a
+// third of its disks; see sweep()).
+constexpr std::uint32_t kSweepLag = 2;
 
 constexpr std::uint64_t kProgressEvery = 4096;
 constexpr std::uint64_t kMotionCheckEvery = 65536;
@@ -1288,7 +1293,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     // the disks that may step or have a crossing due, found from the cells' copies of the
     // paths (sweep_movers(), or on AVX-512 sweep_movers8() for the whole tile; the disks of
     // the others are not read; the tolerance keeps every disk whose exact test in
-    // sweep_disk() might differ), and then, a tile later (their disks fetched
+    // sweep_disk() might differ), and then, kSweepLag tiles later (their disks fetched
     // meanwhile), those disks, with those beyond the cells' slots (each overflow list walked
     // then, its first disk fetched in the scan: walked in the scan, its misses were 9 % of a
     // sweep). A disk stepped into a tile not yet swept is swept again there, and changes
@@ -1296,11 +1301,10 @@ struct CellGasOf final : ElasticGas::CellGas {
     const double tolerance = 1e-9 * std::max(1.0, box);
     const std::uint32_t per_tile = kTile * kTile;
     const std::uint32_t tile_count = static_cast<std::uint32_t>(cells.size() / per_tile);
-    // The tile before's disks and overflow lists, and this tile's.
-    swept.clear();
-    overflows.clear();
-    std::vector<std::uint32_t> &found = swept_ahead, &found_overflows = overflows_ahead;
-    for (std::uint32_t tile = 0; tile <= tile_count; ++tile) {
+    // Each tile's disks and overflow lists from its scan to its sweep, in a ring.
+    for (std::uint32_t tile = 0; tile < tile_count + kSweepLag; ++tile) {
+      std::vector<std::uint32_t>& found = sweep_found[tile % (kSweepLag + 1)];
+      std::vector<std::uint32_t>& found_overflows = sweep_overflows[tile % (kSweepLag + 1)];
       found.clear();
       found_overflows.clear();
       if (tile < tile_count) {
@@ -1344,15 +1348,15 @@ struct CellGasOf final : ElasticGas::CellGas {
         for (const std::uint32_t p : found) prefetch_disk(p);
         for (const std::uint32_t p : found_overflows) prefetch_disk(p);
       }
-      for (const std::uint32_t first : overflows) {
+      if (tile < kSweepLag) continue;
+      std::vector<std::uint32_t>& swept = sweep_found[(tile - kSweepLag) % (kSweepLag + 1)];
+      for (const std::uint32_t first : sweep_overflows[(tile - kSweepLag) % (kSweepLag + 1)]) {
         for (std::uint32_t q = first; q != kNone; q = disks[q].next) swept.push_back(q);
       }
       // In index order, so that no sweep depends on the order of a cell's list, which is
       // not part of the state (a load lists the disks in index order).
       sort_indices(swept.data(), swept.size());
       for (const std::uint32_t p : swept) stepped += sweep_disk(w, p, t);
-      std::swap(swept, found);
-      std::swap(overflows, found_overflows);
     }
     counters.refreshes += stepped;
     if (stepped == 0) return std::nullopt;
@@ -2288,7 +2292,8 @@ struct CellGasOf final : ElasticGas::CellGas {
   Lane serial;
   std::atomic<double> stop_time{kNever};
   std::vector<std::size_t> merge_at, merge_log_at;  // scratch of round()
-  std::vector<std::uint32_t> swept, swept_ahead, overflows, overflows_ahead;  // scratch of sweep()
+  // Scratch of sweep(): the disks and overflow lists of the tiles scanned and not yet swept.
+  std::array<std::vector<std::uint32_t>, kSweepLag + 1> sweep_found, sweep_overflows;
   std::atomic<std::uint64_t> round_started{0};
   std::atomic<std::uint64_t> lane_claims{0};  // (round << 32) + lanes claimed
   std::atomic<std::uint32_t> lanes_done{0};
