@@ -1549,8 +1549,10 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
   // A contact's hint: the cell its owner lies in at time t, where a collision then lists it
   // anew (anchor()) and predicts around (a dilute gas's disks run up to a margin past the
-  // cells they are listed in).
+  // cells they are listed in; in the crowded gas's cells, without a margin, that is the cell
+  // it is listed in).
   std::uint32_t contact_hint(const Disk& d, double t) const {
+    if constexpr (kSlots <= 2) return hint_of(d, 0);
     if (m > (std::int64_t{1} << 14)) return kNoHint;
     const Vec2 x = position_at(d, t);
     const auto cx = static_cast<std::int64_t>(floor_of(x.x() * per_cell_side));
