@@ -1543,9 +1543,10 @@ struct CellGasOf final : ElasticGas::CellGas {
   // (event_of() makes it, with the crossing's side from crossing_side(), or 0 for another
   // event.)
   static constexpr std::uint32_t kNoHint = UINT32_MAX;
-  std::uint32_t hint_of(const Disk& d, std::uint32_t side) const {
+  std::uint32_t hint_of(const Disk& d, std::uint32_t side) const { return hint_at(d.ix, d.iy, side); }
+  std::uint32_t hint_at(std::int64_t cx, std::int64_t cy, std::uint32_t side) const {
     if (m > (std::int64_t{1} << 14)) return kNoHint;
-    return (wrapped(d.iy) << 17) | (wrapped(d.ix) << 3) | side;
+    return (wrapped(cy) << 17) | (wrapped(cx) << 3) | side;
   }
   // A contact's hint: the cell its owner lies in at time t, where a collision then lists it
   // anew (anchor()) and predicts around (a dilute gas's disks run up to a margin past the
@@ -1553,11 +1554,10 @@ struct CellGasOf final : ElasticGas::CellGas {
   // it is listed in).
   std::uint32_t contact_hint(const Disk& d, double t) const {
     if constexpr (kSlots <= 2) return hint_of(d, 0);
-    if (m > (std::int64_t{1} << 14)) return kNoHint;
+    if (m > (std::int64_t{1} << 14)) return kNoHint;  // (before the position's work)
     const Vec2 x = position_at(d, t);
-    const auto cx = static_cast<std::int64_t>(floor_of(x.x() * per_cell_side));
-    const auto cy = static_cast<std::int64_t>(floor_of(x.y() * per_cell_side));
-    return (wrapped(cy) << 17) | (wrapped(cx) << 3);
+    return hint_at(static_cast<std::int64_t>(floor_of(x.x() * per_cell_side)),
+                   static_cast<std::int64_t>(floor_of(x.y() * per_cell_side)), 0);
   }
   std::uint32_t crossing_side(const Disk& d, bool along_x) const {
     return (along_x ? 1 : 3) + (crossing_step(d, along_x) > 0 ? 0 : 1);
