@@ -1,6 +1,8 @@
 // The hard-disk gas of the elastic phase. Why it is exact: for every two particles in
-// neighbouring cells, their contact time is no earlier than the best contact one of them
-// holds (its own event comes no later than that). A collision re-predicts both particles
+// neighbouring cells, their contact time in that image (the one where their cells are
+// neighbours) is no earlier than the best contact one of them holds (its own event comes no
+// later than that); validate() checks it, and contact() says why predictions may take the
+// nearest image instead. A collision re-predicts both particles
 // over their whole 3x3 neighbourhood; a crossing predicts the crossing particle against the
 // row or column of cells it newly neighbours, on top of its best contact, stale or not; a
 // best contact found stale (its partner has collided since) when it comes due is
@@ -691,13 +693,22 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   // Contact time of i (at position x now) and the particle of path b from now, in the
-  // nearest image (their neighbouring-cell image). Two particles that have just collided with
-  // each other and still touch are receding, whatever the round-off in their relative
-  // velocity says.
+  // nearest image. That is their neighbouring-cell image, except in a dilute gas of five
+  // cells a side: two disks listed in neighbouring cells, each past its cell's far side by up
+  // to a margin, may lie more than half a box apart there. Each has then left its cell since
+  // it was listed, on a straight path, so they recede in that image and touch in it never;
+  // the nearest image is where they may, and before they do, steps list them as neighbours
+  // anew in it (through cells that are no neighbours: offsets of 2 and 3 cells in a box of 5),
+  // and those steps predict them.
   double contact(double now, std::uint32_t i, const Vec2& x, const Path& b) const {
-    const Disk& a = disks[i];
     const Vec2 d = (b.anchor + b.velocity * (now - b.anchor_time)) - x;
-    const Vec2 r(nearest(d.x()), nearest(d.y()));
+    return contact_in(now, i, Vec2(nearest(d.x()), nearest(d.y())), b);
+  }
+  // The same in the image where b lies at r from i now. Two particles that have just
+  // collided with each other and still touch are receding, whatever the round-off in their
+  // relative velocity says.
+  [[gnu::always_inline]] inline double contact_in(double now, std::uint32_t i, const Vec2& r, const Path& b) const {
+    const Disk& a = disks[i];
     const double tau = contact_time(r, Vec2(b.velocity - a.velocity));
     if (tau == kNever) return kNever;
     if (tau == 0.0 && a.last_partner == b.particle && disks[b.particle].last_partner == i) return kNever;
@@ -2130,15 +2141,29 @@ struct CellGasOf final : ElasticGas::CellGas {
           for_each_in_cell(cells[cell_index(d.ix + dx, d.iy + dy)], [&](const Path& b) {
             const std::uint32_t q = b.particle;
             if (q <= p) return;
-            const Vec2 r = minimum_image(Vec2(position_at(disks[q], now) - x), box);
-            if (r.squaredNorm() < 1.0 - 1e-9) {
+            const Vec2 nearest_r = minimum_image(Vec2(position_at(disks[q], now) - x), box);
+            if (nearest_r.squaredNorm() < 1.0 - 1e-9) {
               throw std::logic_error("particles " + std::to_string(p) + " and " + std::to_string(q) + " overlap");
             }
-            // No two particles in neighbouring cells touch before the next event (its time,
-            // less round-off: a contact time found at another time may differ in its last bits),
-            // unless they are it.
-            const double touch = contact(now, p, x, b);
-            if (touch < next_event - 1e-9 * (1.0 + std::abs(touch))) {
+            // What the top of this file says (times less round-off: a contact time found at
+            // another time may differ in its last bits): in their neighbouring-cell image, q
+            // lying (dx, dy) cells from p, they touch no earlier than the first of their best
+            // contacts, stale or not; in the nearest image (another one only in a box of five
+            // cells a side, see contact()), not before the next event or the next sweep,
+            // whichever comes first (it takes steps to list them as neighbours there).
+            const auto off = [&](std::int64_t own, std::int64_t step, std::int64_t theirs) {
+              return static_cast<double>((own + step - theirs) / m) * box;  // (a multiple of m)
+            };
+            const Vec2 r = Vec2(position_at(disks[q], now) - x) +
+                           Vec2(off(d.ix, dx, disks[q].ix), off(d.iy, dy, disks[q].iy));
+            const double bound = std::min(best[p].time, best[q].time);
+            const double touch = contact_in(now, p, r, b);
+            if (touch < bound - 1e-9 * (1.0 + std::abs(touch))) {
+              throw std::logic_error("particles " + std::to_string(p) + " and " + std::to_string(q) +
+                                     " touch before their best contacts");
+            }
+            const double nearest_touch = contact(now, p, x, b);
+            if (nearest_touch < std::min(next_event, next_sweep) - 1e-9 * (1.0 + std::abs(nearest_touch))) {
               throw std::logic_error("particles " + std::to_string(p) + " and " + std::to_string(q) +
                                      " touch before the next event");
             }

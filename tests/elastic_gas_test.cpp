@@ -24,22 +24,27 @@ ParticleState random_scene(std::size_t n, double nu, std::uint64_t seed, Lattice
   return s;
 }
 
-// The first collision from `s` by brute force: all pairs, the nine images around the nearest
-// one, ties in the order (time, lower id, higher id); last[p] is p's last partner (a pair
-// that has just collided and still touches is receding). Returns the time from s's time.
+// The first collision from `s` by brute force: all pairs, ties in the order (time, lower id,
+// higher id); last[p] is p's last partner (a pair that has just collided and still touches is
+// receding). Returns the time from s's time. First in the nine images around each pair's
+// nearest one, then in every image the pair could reach by that time (in a small box the
+// first contact may come after the disks have run several boxes: a gas of 8 disks at
+// nu = 0.002 has one 50 boxes from the start), up to 60 boxes away.
 struct NextCollision {
   double time = kNever;
   std::uint32_t i = 0, j = 0;
 };
 
-NextCollision all_pairs_next(const ParticleState& s, const std::vector<std::uint32_t>& last) {
+template <class Reach>
+NextCollision all_pairs_within(const ParticleState& s, const std::vector<std::uint32_t>& last, Reach&& reach) {
   NextCollision best;
   for (std::uint32_t i = 0; i < s.size(); ++i) {
     for (std::uint32_t j = i + 1; j < s.size(); ++j) {
       const Vec2 r0 = minimum_image(Vec2(s.position[j] - s.position[i]), s.box_size);
       const Vec2 u = s.velocity[j] - s.velocity[i];
-      for (int sx = -1; sx <= 1; ++sx) {
-        for (int sy = -1; sy <= 1; ++sy) {
+      const int k = reach(u);
+      for (int sx = -k; sx <= k; ++sx) {
+        for (int sy = -k; sy <= k; ++sy) {
           double t = contact_time(Vec2(r0 + s.box_size * Vec2(sx, sy)), u);
           if (t == 0.0 && last[i] == j && last[j] == i) t = kNever;
           if (t < best.time) best = {t, i, j};
@@ -48,6 +53,16 @@ NextCollision all_pairs_next(const ParticleState& s, const std::vector<std::uint
     }
   }
   return best;
+}
+
+NextCollision all_pairs_next(const ParticleState& s, const std::vector<std::uint32_t>& last) {
+  const NextCollision near = all_pairs_within(s, last, [](const Vec2&) { return 1; });
+  // A pair's images whose contact could come by then: |r0 + L k| - 1 <= |u| t, |r0| <= L/2
+  // along each axis.
+  return all_pairs_within(s, last, [&](const Vec2& u) {
+    const double boxes = (u.norm() * near.time + 1.0) / s.box_size + 0.5;
+    return boxes < 60.0 ? std::max(1, static_cast<int>(std::ceil(boxes))) : 60;
+  });
 }
 
 // Steps the gas one event at a time (save, load with max_events one higher) and checks every
@@ -107,6 +122,27 @@ TEST(ElasticGas, EveryCollisionIsTheFirstOfAnAllPairsSearch) {
     for (std::uint64_t seed = 1; seed <= 3; ++seed) {
       SCOPED_TRACE("nu " + std::to_string(nu) + " seed " + std::to_string(seed));
       expect_every_collision_is_the_first(random_scene(100, nu, seed), 2);
+    }
+  }
+}
+
+// Few disks in a big box still get five cells a side (as wide as the box allows; cells of 1.5
+// spacings would be fewer for N < 56): two disks
+// listed in neighbouring cells may then lie more than half a box apart, each past its cell's
+// far side, and their nearest image is not the cells' one (see contact() in elastic_gas.cpp).
+// Such gases, checked after every event and against the all-pairs search. (validate() once
+// asked that no two neighbours touch before the next event in the nearest image, which these
+// gases break: the next sweep's steps come first. And the gas of 8 disks at nu = 0.002 makes
+// its 30th collision 50 boxes from where the disks were: a search in the nine images around
+// the nearest one found none.)
+TEST(ElasticGas, FewDisksInFiveCellsASideAreExact) {
+  for (const std::size_t n : {8u, 12u, 20u, 30u}) {
+    for (const double nu : {0.002, 0.01, 0.03}) {
+      for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+        SCOPED_TRACE("N " + std::to_string(n) + ", nu " + std::to_string(nu) + ", seed " + std::to_string(seed));
+        expect_valid_and_exact(random_scene(n, nu, seed), 15, 15);
+        if (HasFailure()) return;
+      }
     }
   }
 }
