@@ -127,20 +127,25 @@ TEST(ElasticGas, EveryCollisionIsTheFirstOfAnAllPairsSearch) {
 }
 
 // Few disks in a big box still get five cells a side (as wide as the box allows; cells of 1.5
-// spacings would be fewer for N < 56): two disks
+// spacings would be fewer for N < 57, and are five up to N = 80): two disks
 // listed in neighbouring cells may then lie more than half a box apart, each past its cell's
 // far side, and their nearest image is not the cells' one (see contact() in elastic_gas.cpp).
-// Such gases, checked after every event and against the all-pairs search. (validate() once
+// Such gases, checked after every event and against the all-pairs search (those of 70 disks,
+// five cells of 1.5 spacings, for fewer collisions). (validate() once
 // asked that no two neighbours touch before the next event in the nearest image, which these
 // gases break: the next sweep's steps come first. And the gas of 8 disks at nu = 0.002 makes
 // its 30th collision 50 boxes from where the disks were: a search in the nine images around
 // the nearest one found none.)
 TEST(ElasticGas, FewDisksInFiveCellsASideAreExact) {
-  for (const std::size_t n : {8u, 12u, 20u, 30u}) {
+  for (const std::size_t n : {8u, 12u, 20u, 30u, 70u}) {
     for (const double nu : {0.002, 0.01, 0.03}) {
       for (std::uint64_t seed = 1; seed <= 4; ++seed) {
         SCOPED_TRACE("N " + std::to_string(n) + ", nu " + std::to_string(nu) + ", seed " + std::to_string(seed));
-        expect_valid_and_exact(random_scene(n, nu, seed), 15, 15);
+        if (n < 57) {
+          expect_valid_and_exact(random_scene(n, nu, seed), 15, 15);
+        } else {
+          expect_valid_and_exact(random_scene(n, nu, seed), 3, 2, 100);
+        }
         if (HasFailure()) return;
       }
     }
