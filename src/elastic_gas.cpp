@@ -13,8 +13,8 @@
 // their runner-up (the first of the other contacts found, or none), and one found stale
 // becomes its runner-up instead of a prediction (in 0.17 of a collision's 0.19): it bounds
 // the same contacts less the stale partner's (see BestContactOf).
-// A disk's cell is the one it is listed in. In a dilute gas it may run up to a margin past
-// that cell's sides (its crossing, an event, lists it in the next cell there), and a sweep
+// A disk's cell is the one it is listed in. It may run up to a margin past that cell's sides
+// (its crossing, an event, lists it in the next cell there), and in a dilute gas a sweep
 // every so often lists every disk that would otherwise run past its margin before the next
 // sweep in the cell it lies in, one step at a time, each step a crossing's work done without
 // an event of its own (see sweep()). Disks in cells that are not neighbours are more than a
@@ -90,15 +90,17 @@ constexpr double kCellSpacings = 1.5;
 constexpr double kDenseFraction = 0.15;
 constexpr double kDenseCellSpacings = 1.0;
 
-// The dilute gas's crossings come in sweeps (see sweep()): a disk stays listed in its cell
-// until it has run kMarginShare of the spare width (a cell side less a diameter, halved) past
-// the cell's side, or until a sweep finds that it would before the next one and lists it in
-// the cell it lies in; sweeps come every kSweepShare of that margin run at the gas's rms
-// speed. Disks listed in cells that are not neighbours are then still more than a diameter
-// apart (a cell side less two margins: (1 - kMarginShare) of a side plus kMarginShare of
-// kMinCellSide). A margin of
-// 0.97 against 0.9: collisions a second of N = 10^6, nu = 0.0078 one-strip segments about
-// 10 % higher, the medians of seven alternating runs (bench/RESULTS.md).
+// A disk stays listed in its cell until it has run kMarginShare of the spare width (a cell
+// side less a diameter, halved) past the cell's side. Disks listed in cells that are not
+// neighbours are then still more than a diameter apart (a cell side less two margins:
+// (1 - kMarginShare) of a side plus kMarginShare of kMinCellSide). The dilute gas's crossings
+// come in sweeps (see sweep()): a sweep lists a disk in the cell it lies in where it finds
+// that it would run past its margin before the next one; sweeps come every kSweepShare of
+// that margin run at the gas's rms speed. A margin of 0.97 against 0.9: collisions a second
+// of N = 10^6, nu = 0.0078 one-strip segments about 10 % higher, the medians of seven
+// alternating runs (bench/RESULTS.md). The crowded gas (two slots) has no sweeps, and its
+// margin (0.30 at nu = 0.3, cells of 1.62) spares the crossings of disks that turn back near
+// a side: 0.83 -> 0.38 a collision at nu = 0.3, N = 2*10^5 (bench/RESULTS.md).
 constexpr double kMarginShare = 0.97;
 constexpr double kSweepShare = 0.75;
 
@@ -125,7 +127,9 @@ constexpr std::uint64_t kSameTimeEventsPerParticle = 100;
 // "GAS5": dilute gases list disks in cells with a margin and sweeps (sweep_every, next_sweep
 // saved); a "GAS4" state's events were made without them.
 // "GAS6": the five-slot cells' best contacts keep their runner-ups (32 bytes each).
-constexpr std::uint32_t kFormat = 0x47415336;
+// "GAS7": the two-slot cells' disks run a margin past their cells too (a "GAS6" crowded
+// gas's bests and crossings were made without it).
+constexpr std::uint32_t kFormat = 0x47415337;
 constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 
 // One particle, 64 bytes (one cache line): its straight path since its last collision and
@@ -402,7 +406,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         id_of(n) {
     serial.counters = &counters;
     serial.log = &log;
-    if (kSlots > 2) margin = std::max(0.0, kMarginShare * (0.5 * (cell_side - kMinCellSide)));
+    margin = std::max(0.0, kMarginShare * (0.5 * (cell_side - kMinCellSide)));
     tabulate_parts();
     choose_strips();
     // Particles are stored cell by cell (row-major over cells, input order within a cell),
@@ -693,8 +697,8 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   // Contact time of i (at position x now) and the particle of path b from now, in the
-  // nearest image. That is their neighbouring-cell image, except in a dilute gas of five
-  // cells a side: two disks listed in neighbouring cells, each past its cell's far side by up
+  // nearest image. That is their neighbouring-cell image, except in a box of five cells a
+  // side (of more than 2.06 diameters): two disks listed in neighbouring cells, each past its cell's far side by up
   // to a margin, may lie more than half a box apart there. Each has then left its cell since
   // it was listed, on a straight path, so they recede in that image and touch in it never;
   // the nearest image is where they may, and before they do, steps list them as neighbours
@@ -1278,7 +1282,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     double sum = 0.0;
     for (const Disk& d : disks) sum += d.velocity.squaredNorm();
     const double rms = std::sqrt(sum / static_cast<double>(n));
-    if (!(margin > 0.0 && rms > 0.0)) return;
+    if (kSlots <= 2 || !(margin > 0.0 && rms > 0.0)) return;
     sweep_every = kSweepShare * margin / rms;
     next_sweep = now + sweep_every;
   }
@@ -1560,11 +1564,9 @@ struct CellGasOf final : ElasticGas::CellGas {
     return (wrapped(cy) << 17) | (wrapped(cx) << 3) | side;
   }
   // A contact's hint: the cell its owner lies in at time t, where a collision then lists it
-  // anew (anchor()) and predicts around (a dilute gas's disks run up to a margin past the
-  // cells they are listed in; in the crowded gas's cells, without a margin, that is the cell
-  // it is listed in).
+  // anew (anchor()) and predicts around (disks run up to a margin past the cells they are
+  // listed in).
   std::uint32_t contact_hint(const Disk& d, double t) const {
-    if constexpr (kSlots <= 2) return hint_of(d, 0);
     if (m > (std::int64_t{1} << 14)) return kNoHint;  // (before the position's work)
     const Vec2 x = position_at(d, t);
     return hint_at(static_cast<std::int64_t>(floor_of(x.x() * per_cell_side)),
@@ -2232,10 +2234,11 @@ struct CellGasOf final : ElasticGas::CellGas {
     const auto next_sweep = in.value<double>();
     options.log_merges = in.value<std::uint8_t>() != 0;
     auto gas = std::make_unique<CellGasOf>(shape, std::move(options), cells);
-    // Sweeps as a run keeps them: none (no margin or no motion), or every positive interval
-    // with the next one not yet run.
+    // Sweeps as a run keeps them: none (the crowded gas, no margin or no motion), or every
+    // positive interval with the next one not yet run.
     const bool sweeps = next_sweep != kNever;
-    if (sweeps != (gas->margin > 0.0 && sweep_every > 0.0) || !(sweep_every >= 0.0 && sweep_every < kNever) ||
+    if (sweeps != (kSlots > 2 && gas->margin > 0.0 && sweep_every > 0.0) || !(sweep_every >= 0.0 && sweep_every < kNever) ||
+        (kSlots <= 2 && sweep_every != 0.0) ||
         (sweeps && !(next_sweep >= now && next_sweep < kNever))) {
       throw ArchiveError("elastic gas: malformed sweep times");
     }
@@ -2466,9 +2469,9 @@ std::string ElasticGas::save() const {
 std::unique_ptr<ElasticGas> ElasticGas::load(std::string_view bytes, SimulationOptions options) {
   ArchiveReader in(bytes);
   const auto format = in.value<std::uint32_t>();
-  if (format >= 0x47415332 && format <= 0x47415335) {
+  if (format >= 0x47415332 && format <= 0x47415336) {
     const char name[5] = {'G', 'A', 'S', static_cast<char>(format & 0xff), '\0'};
-    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + name + "); this build reads GAS6");
+    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + name + "); this build reads GAS7");
   }
   if (format != kFormat) throw ArchiveError("not an elastic-gas state (wrong format tag)");
   const auto tag = in.value<std::uint8_t>();

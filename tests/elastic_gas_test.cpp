@@ -394,10 +394,10 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
   }
   // States of the formats before the cells depended on the packing fraction ("GAS2"),
   // before the stall counts were saved ("GAS3"), before the sweeps ("GAS4") and before the
-  // best contacts' runner-ups ("GAS5").
-  for (const char digit : {'2', '3', '4', '5'}) {
+  // best contacts' runner-ups ("GAS5") and before the crowded gas's margins ("GAS6").
+  for (const char digit : {'2', '3', '4', '5', '6'}) {
     std::string earlier = saved;
-    earlier[0] = digit;  // the tag's low byte: 0x47415336 -> 0x4741533N
+    earlier[0] = digit;  // the tag's low byte: 0x47415337 -> 0x4741533N
     try {
       ElasticGas::load(earlier, {});
       ADD_FAILURE() << "a GAS" << digit << " state was loaded";
