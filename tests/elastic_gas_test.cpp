@@ -294,10 +294,10 @@ TEST(ElasticGas, DenseHexagonalStartStaysFreeOfOverlaps) {
 // A run broken by a save and a load every few thousand events ends as the run without a
 // break, bit for bit: a load lists the disks in their cells in index order, where the run
 // had them in the order they came, so nothing may depend on that order (the sweeps take the
-// disks of a tile in index order). Dilute, with sweeps, and at nu = 0.1 (the same layout,
-// more stepping disks a sweep).
+// disks of a tile in index order). Dilute, with sweeps, at nu = 0.1 (the same layout, more
+// stepping disks a sweep), and crowded at nu = 0.3 (two-slot cells, margins, no sweeps).
 TEST(ElasticGas, SaveAndLoadContinueBitForBit) {
-  for (const double nu : {0.01, 0.1}) {
+  for (const double nu : {0.01, 0.1, 0.3}) {
     SCOPED_TRACE("nu " + std::to_string(nu));
     const ParticleState start = random_scene(3000, nu, 7);
     ElasticGas straight(start);
