@@ -698,12 +698,12 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   // Contact time of i (at position x now) and the particle of path b from now, in the
   // nearest image. That is their neighbouring-cell image, except in a box of five cells a
-  // side (of more than 2.06 diameters): two disks listed in neighbouring cells, each past its cell's far side by up
-  // to a margin, may lie more than half a box apart there. Each has then left its cell since
-  // it was listed, on a straight path, so they recede in that image and touch in it never;
-  // the nearest image is where they may, and before they do, steps list them as neighbours
-  // anew in it (through cells that are no neighbours: offsets of 2 and 3 cells in a box of 5),
-  // and those steps predict them.
+  // side, each wider than 2.06 diameters: two disks listed in neighbouring cells, each past
+  // its cell's far side by up to a margin, may lie more than half a box apart there. Each has
+  // then left its cell since it was listed, on a straight path, so they recede in that image
+  // and touch in it never; the nearest image is where they may, and before they do, steps
+  // list them as neighbours anew in it (through cells that are no neighbours: offsets of 2
+  // and 3 cells in a box of 5), and those steps predict them.
   double contact(double now, std::uint32_t i, const Vec2& x, const Path& b) const {
     const Vec2 d = (b.anchor + b.velocity * (now - b.anchor_time)) - x;
     return contact_in(now, i, Vec2(nearest(d.x()), nearest(d.y())), b);
