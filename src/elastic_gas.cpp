@@ -112,6 +112,7 @@ constexpr std::uint32_t kTile = 4;
 constexpr std::uint32_t kSweepLag = 2;
 
 constexpr std::uint64_t kProgressEvery = 4096;
+constexpr std::uint32_t kPredictedReportEvery = 65536;  // disks, in predict_all()
 constexpr std::uint64_t kMotionCheckEvery = 65536;
 constexpr std::uint64_t kStallEventsBase = 1'000'000;
 constexpr std::uint64_t kStallEventsPerParticle = 1000;
@@ -1190,8 +1191,20 @@ struct CellGasOf final : ElasticGas::CellGas {
       neighbourhood_of(disks[p], near);
       for (const std::uint32_t c : near) prefetch_cell(c);
       predict_neighbourhood(serial, p);
+      if (options.progress && (p + 1) % kPredictedReportEvery == 0) report_predicted(p + 1);
     }
     rebuild_queue();
+  }
+  // Progress while predict_all() runs (N = 10^7: several seconds before the first event).
+  void report_predicted(std::size_t predicted) const {
+    Progress r;
+    r.phase = "thermalize";
+    r.time = now;
+    r.clusters = n;
+    r.predicted = predicted;
+    r.pass = 1;
+    r.passes = 1;
+    options.progress(r);
   }
 
   // Every particle's event from its best contact and its cell: the queue after the

@@ -765,18 +765,35 @@ struct Simulation::Engine {
         }
       });
     };
+    // Progress between waves (at N = 10^7 the two passes take tens of seconds).
+    const auto report = [&](int pass, std::size_t chunks_done) {
+      if (!options.progress) return;
+      Progress p;
+      p.phase = rule == CollisionRule::sticking ? "aggregate" : "thermalize";
+      p.time = now;
+      p.clusters = n;
+      p.predicted = std::min<std::size_t>(n, chunks_done * kInitialChunk);
+      p.pass = pass;
+      p.passes = 2;
+      options.progress(p);
+    };
     {
-      // Pass 1 reads every window, so the shortened ends wait here until it is done.
+      // Pass 1 reads every window, so the shortened ends wait here until it is done. (In
+      // waves too, for the progress reports only.)
       std::vector<double> window_end(n);
-      for_each_cluster(0, chunks, [&](std::size_t, std::uint32_t a, std::span<const std::uint32_t> found,
-                                      NarrowPhaseScratch& local) {
-        double earliest = kNever;
-        Event e;
-        for (const std::uint32_t b : found) {
-          if (predict_pair(a, b, local, e)) earliest = std::min(earliest, e.time);
-        }
-        window_end[a] = shortened_window_end(a, earliest);
-      });
+      for (std::size_t wave = 0; wave < chunks; wave += kInitialWave) {
+        const std::size_t wave_end = std::min(chunks, wave + kInitialWave);
+        for_each_cluster(wave, wave_end, [&](std::size_t, std::uint32_t a, std::span<const std::uint32_t> found,
+                                             NarrowPhaseScratch& local) {
+          double earliest = kNever;
+          Event e;
+          for (const std::uint32_t b : found) {
+            if (predict_pair(a, b, local, e)) earliest = std::min(earliest, e.time);
+          }
+          window_end[a] = shortened_window_end(a, earliest);
+        });
+        report(1, wave_end);
+      }
       for (std::uint32_t c = 0; c < n; ++c) motion[c].window_end = window_end[c];
     }
     // The grid again, from the shortened windows' boxes, in fresh arrays: a dense start's
@@ -800,6 +817,7 @@ struct Simulation::Engine {
       for (std::size_t chunk = wave; chunk < wave_end; ++chunk) {
         for (const Event& e : events[chunk - wave]) queue.push(e);
       }
+      report(2, wave_end);
     }
     attach_initial_refreshes();
     counters.predictions += n;

@@ -454,6 +454,39 @@ TEST(ElasticGas, DiluteGasesChangeCellsInSweeps) {
   EXPECT_EQ(c.events, c.elastic_collisions + c.stale_events + c.refreshes);  // every crossing an event
 }
 
+// The first prediction of every disk reports its progress every 65 536 disks, before any
+// event, and the reports change nothing in the run.
+TEST(ElasticGas, FirstPredictionReportsItsProgress) {
+  const ParticleState start = random_scene(140000, 0.0078, 3);
+  std::vector<Progress> reports;
+  SimulationOptions options;
+  options.progress = [&](const Progress& p) { reports.push_back(p); };
+  options.max_events = 10000;
+  ElasticGas gas(start, options);
+  ASSERT_EQ(reports.size(), 2u);
+  for (std::size_t k = 0; k < reports.size(); ++k) {
+    EXPECT_STREQ(reports[k].phase, "thermalize");
+    EXPECT_EQ(reports[k].passes, 1);
+    EXPECT_EQ(reports[k].predicted, 65536u * (k + 1));
+    EXPECT_EQ(reports[k].clusters, 140000u);
+    EXPECT_EQ(reports[k].events, 0u);
+  }
+  reports.clear();
+  EXPECT_EQ(gas.thermalize(5), StopReason::max_events);
+  ASSERT_FALSE(reports.empty());
+  for (const Progress& p : reports) EXPECT_EQ(p.passes, 0);
+  SimulationOptions silent;
+  silent.max_events = 10000;
+  ElasticGas quiet(start, silent);
+  EXPECT_EQ(quiet.thermalize(5), StopReason::max_events);
+  const ParticleState a = gas.state(), b = quiet.state();
+  EXPECT_EQ(gas.time(), quiet.time());
+  for (std::size_t p = 0; p < a.size(); ++p) {
+    ASSERT_EQ(a.position[p], b.position[p]) << p;
+    ASSERT_EQ(a.velocity[p], b.velocity[p]) << p;
+  }
+}
+
 // A dilute gas's best contact found stale becomes its runner-up, which stays exact only if
 // every contact found before it is the runner-up (or it is not known): gases in five-slot
 // cells, thermalized first so that stale contacts are common, validated after every event

@@ -369,6 +369,37 @@ TEST(Snapshots, ALimitLeavesTheLaterOnesOut) {
   EXPECT_EQ(sim.snapshots_left(), 2u);
 }
 
+// The first prediction of every cluster (tens of seconds at N = 10^7) reports its progress
+// between waves: both passes, in order, each up to every cluster, before any event; the
+// reports change nothing in the run.
+TEST(Simulation, FirstPredictionReportsItsProgress) {
+  const ParticleState start = random_scene(140000, 0.0078, 3);
+  std::vector<Progress> reports;
+  SimulationOptions options;
+  options.progress = [&](const Progress& p) { reports.push_back(p); };
+  options.max_events = 20000;
+  Simulation sim(start, CollisionRule::sticking, options);
+  ASSERT_EQ(reports.size(), 6u);  // 137 chunks of 1024 in waves of 64: three a pass
+  const std::size_t expected[3] = {65536, 131072, 140000};
+  for (std::size_t k = 0; k < reports.size(); ++k) {
+    EXPECT_STREQ(reports[k].phase, "aggregate");
+    EXPECT_EQ(reports[k].passes, 2);
+    EXPECT_EQ(reports[k].pass, k < 3 ? 1 : 2);
+    EXPECT_EQ(reports[k].predicted, expected[k % 3]);
+    EXPECT_EQ(reports[k].clusters, 140000u);
+    EXPECT_EQ(reports[k].events, 0u);
+  }
+  reports.clear();
+  EXPECT_EQ(sim.aggregate(), StopReason::max_events);
+  ASSERT_FALSE(reports.empty());
+  for (const Progress& p : reports) EXPECT_EQ(p.passes, 0);  // the events' own reports
+  SimulationOptions silent;
+  silent.max_events = 20000;
+  Simulation quiet(start, CollisionRule::sticking, silent);
+  EXPECT_EQ(quiet.aggregate(), StopReason::max_events);
+  EXPECT_EQ(quiet.state_hash(), sim.state_hash());
+}
+
 TEST(Simulation, SingleParticleIsAlreadyOneCluster) {
   ParticleState s;
   s.box_size = 5;

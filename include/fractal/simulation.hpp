@@ -76,6 +76,11 @@ struct Progress {
   std::size_t clusters = 0;
   std::uint64_t events = 0;
   std::uint64_t collisions = 0;  // elastic collisions or merges, by phase
+  // Before a phase's first event, while every particle's (or cluster's) first contacts are
+  // predicted: `predicted` of `clusters` done in pass `pass` of `passes` (0 passes: a report
+  // between events).
+  std::size_t predicted = 0;
+  int pass = 0, passes = 0;
 };
 
 struct SimulationOptions {
