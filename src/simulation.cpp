@@ -172,7 +172,10 @@ struct Simulation::Engine {
     out.value(options.first_sample_time);
     out.value(options.samples_per_decade);
     out.value(now);
-    out.value(counters);
+    out.value(first_prediction_pending);
+    SimulationCounters saved = counters;
+    saved.node_pairs = node_pairs_so_far();
+    out.value(saved);
     out.vector(motion);
     forest.save(out);
     out.vector(cluster_of);
@@ -205,7 +208,9 @@ struct Simulation::Engine {
     in.value(options.first_sample_time);
     in.value(options.samples_per_decade);
     in.value(now);
+    in.value(first_prediction_pending);
     in.value(counters);
+    scratch.node_pairs = counters.node_pairs;  // (the threads' scratches count from 0)
     in.vector(motion);
     forest.load(in);
     in.vector(cluster_of);
@@ -235,6 +240,7 @@ struct Simulation::Engine {
     in.value(since_contact);
     in.value(same_time);
     if (!in.at_end()) throw ArchiveError("trailing bytes after the state");
+    if (first_prediction_pending && queue.size() != 0) throw ArchiveError("events saved before the first prediction is whole");
     if (motion.size() != n || cluster_of.size() != n || next_member.size() != n || first_member.size() != n ||
         last_member.size() != n ||
         collisions_of.size() != (rule == CollisionRule::elastic ? n : 0) || live == 0 || live > n)
@@ -742,7 +748,11 @@ struct Simulation::Engine {
   // fixed chunks of clusters; the second's events are pushed in chunk order, in waves of
   // kInitialWave chunks, each pushed before the next is predicted, instead of holding every
   // initial event beside the queue at once.
+  // An interrupt (SimulationOptions::interrupt) stops it between two waves of either pass:
+  // the events pushed are dropped and first_prediction_pending stays set, so that the next
+  // phase (or the state saved, then loaded) predicts everything again, the same way.
   void predict_all() {
+    first_prediction_pending = true;
     for (std::uint32_t c = 0; c < n; ++c) open_window(c);
     const auto t0 = std::chrono::steady_clock::now();
     const std::size_t chunks = (n + kInitialChunk - 1) / kInitialChunk;
@@ -793,6 +803,7 @@ struct Simulation::Engine {
           window_end[a] = shortened_window_end(a, earliest);
         });
         report(1, wave_end);
+        if (interrupt_requested()) return;
       }
       for (std::uint32_t c = 0; c < n; ++c) motion[c].window_end = window_end[c];
     }
@@ -818,8 +829,13 @@ struct Simulation::Engine {
         for (const Event& e : events[chunk - wave]) queue.push(e);
       }
       report(2, wave_end);
+      if (interrupt_requested()) {
+        queue.clear();
+        return;
+      }
     }
     attach_initial_refreshes();
+    first_prediction_pending = false;
     counters.predictions += n;
     parallel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
@@ -1169,6 +1185,22 @@ struct Simulation::Engine {
   void require_predictions(const char* what) const {
     if (predictions_released) throw std::logic_error(std::string(what) + " after release_predictions()");
   }
+  // The first prediction, interrupted (see predict_all()): made again before any event.
+  // Whether it is whole now.
+  bool first_prediction_done() {
+    if (first_prediction_pending && !interrupt_requested()) predict_all();
+    return !first_prediction_pending;
+  }
+  // The narrow phase's node pairs: counted in the scratches (the serial one holds those of the
+  // run before a load).
+  std::uint64_t node_pairs_so_far() const {
+    std::uint64_t pairs = scratch.node_pairs;
+    for (const NarrowPhaseScratch& s : thread_scratch) pairs += s.node_pairs;
+    return pairs;
+  }
+  bool interrupt_requested() const {
+    return options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed);
+  }
 
   double box;
   CollisionRule rule;
@@ -1176,6 +1208,9 @@ struct Simulation::Engine {
   std::size_t n;
   Sizing sizing;
   bool predictions_released = false;
+  // predict_all() was interrupted: the queue is empty (the grid whole, as predict_all()
+  // leaves it between waves).
+  bool first_prediction_pending = false;
 
   ClusterForest forest;  // leaf centres are the particles' body offsets
   std::vector<std::uint32_t> cluster_of;
@@ -1352,6 +1387,7 @@ StopReason Simulation::thermalize(std::uint32_t collisions) {
   Engine& e = *engine_;
   e.require_predictions("thermalize");
   if (e.rule != CollisionRule::elastic) throw std::logic_error("thermalize needs the elastic rule");
+  if (!e.first_prediction_done()) return StopReason::interrupted;
   e.collision_target = collisions;
   e.below_target = 0;
   for (const std::uint32_t c : e.collisions_of) e.below_target += c < collisions ? 1 : 0;
@@ -1363,6 +1399,7 @@ StopReason Simulation::aggregate() {
   Engine& e = *engine_;
   e.require_predictions("aggregate");
   if (e.rule != CollisionRule::sticking) throw std::logic_error("aggregate needs the sticking rule");
+  if (!e.first_prediction_done()) return StopReason::interrupted;
   if (e.series.empty()) {
     e.record_sample(e.now);
     e.next_sample = e.now + e.options.first_sample_time;
@@ -1397,9 +1434,7 @@ std::size_t Simulation::snapshots_left() const {
   return (e.cluster_marks.size() - e.next_cluster_mark) + (e.time_marks.size() - e.next_time_mark);
 }
 const SimulationCounters& Simulation::counters() const {
-  std::uint64_t pairs = engine_->scratch.node_pairs;
-  for (const NarrowPhaseScratch& s : engine_->thread_scratch) pairs += s.node_pairs;
-  engine_->counters.node_pairs = pairs;
+  engine_->counters.node_pairs = engine_->node_pairs_so_far();
   return engine_->counters;
 }
 std::uint32_t Simulation::largest_cluster() const {
@@ -1419,6 +1454,7 @@ std::uint32_t Simulation::cluster_size(std::uint32_t cluster) const {
 void Simulation::repredict_cluster(std::uint32_t cluster) {
   Engine& e = *engine_;
   e.require_predictions("repredict_cluster");
+  if (e.first_prediction_pending) throw std::logic_error("repredict_cluster before the first prediction is whole");
   if (cluster >= e.n || e.motion[cluster].size == 0) throw std::invalid_argument("no such cluster");
   e.anchor(cluster);
   ++e.motion[cluster].version;
@@ -1431,6 +1467,7 @@ double Simulation::kinetic_energy() const { return engine_->kinetic_energy(); }
 Vec2 Simulation::momentum() const { return engine_->momentum(); }
 void Simulation::validate() const {
   engine_->require_predictions("validate");
+  if (engine_->first_prediction_pending) throw std::logic_error("validate before the first prediction is whole");
   engine_->validate();
 }
 
@@ -1456,7 +1493,8 @@ namespace {
 // three values).
 // 7: SimulationCounters gained near_lists_built and near_list_pairs.
 // 8: the stall checks' counts (Engine::since_contact, same_time) are saved.
-constexpr std::uint32_t kStateFormat = 8;
+// 9: whether the first prediction was interrupted (Engine::first_prediction_pending).
+constexpr std::uint32_t kStateFormat = 9;
 }
 
 std::string Simulation::save() const {

@@ -55,6 +55,30 @@ TEST(SaveLoad, ContinuingFromAnyStopGivesTheSameRun) {
   }
 }
 
+// The counters travel with the state, the narrow phase's node pairs included (they are
+// counted in the threads' scratches: until the forty-second session a load started them
+// from 0, and a resumed run reported only its own). On one thread, where the count does not
+// depend on how the threads met (README, determinism).
+TEST(SaveLoad, CountersTravelWithTheState) {
+  const tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+  const ParticleState start = scene(4000, 0.05);
+  Simulation whole(start, CollisionRule::sticking);
+  ASSERT_EQ(whole.aggregate(), StopReason::done);
+  SimulationOptions limited;
+  limited.max_events = whole.counters().events / 2;
+  Simulation first(start, CollisionRule::sticking, limited);
+  ASSERT_EQ(first.aggregate(), StopReason::max_events);
+  std::unique_ptr<Simulation> rest = Simulation::load(first.save(), SimulationOptions{});
+  ASSERT_EQ(rest->aggregate(), StopReason::done);
+  const SimulationCounters &a = whole.counters(), &b = rest->counters();
+  EXPECT_GT(a.node_pairs, 0u);
+  EXPECT_EQ(b.node_pairs, a.node_pairs);
+  EXPECT_EQ(b.candidate_pairs, a.candidate_pairs);
+  EXPECT_EQ(b.predictions, a.predictions);
+  EXPECT_EQ(b.events, a.events);
+  EXPECT_EQ(b.merges, a.merges);
+}
+
 // Runs whose stall checks end them, stopped part way (max_events) and continued from the
 // saved bytes, stop at the same event as without the break: the checks' counts travel with
 // the state (they started again at each load, so a resumed run stopped later, at another

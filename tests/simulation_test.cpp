@@ -7,6 +7,7 @@
 #include <tbb/global_control.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <numeric>
 #include <string>
@@ -398,6 +399,43 @@ TEST(Simulation, FirstPredictionReportsItsProgress) {
   Simulation quiet(start, CollisionRule::sticking, silent);
   EXPECT_EQ(quiet.aggregate(), StopReason::max_events);
   EXPECT_EQ(quiet.state_hash(), sim.state_hash());
+}
+
+// An interrupt stops the first prediction between two waves; the phase then stops before
+// any event, and the state saved then continues, once loaded, as the uninterrupted run.
+TEST(Simulation, AnInterruptedFirstPredictionIsMadeAgainBeforeTheFirstEvent) {
+  const ParticleState start = random_scene(140000, 0.0078, 3);
+  SimulationOptions limit;
+  limit.max_events = 20000;
+  Simulation straight(start, CollisionRule::sticking, limit);
+  ASSERT_EQ(straight.aggregate(), StopReason::max_events);
+
+  std::atomic<bool> stop{false};
+  std::size_t reports = 0;
+  SimulationOptions options = limit;
+  options.interrupt = &stop;
+  options.progress = [&](const Progress&) {
+    if (++reports == 1) stop = true;
+  };
+  Simulation interrupted(start, CollisionRule::sticking, options);
+  EXPECT_EQ(reports, 1u);  // the first wave of pass 1, then the interrupt
+  EXPECT_EQ(interrupted.aggregate(), StopReason::interrupted);
+  EXPECT_EQ(reports, 1u);  // not made again while the interrupt stands
+  EXPECT_EQ(interrupted.counters().events, 0u);
+  EXPECT_EQ(interrupted.counters().predictions, 0u);
+  EXPECT_THROW(interrupted.validate(), std::logic_error);
+  const std::string saved = interrupted.save();
+  const auto resumed = Simulation::load(saved, limit);
+  EXPECT_EQ(resumed->aggregate(), StopReason::max_events);
+  EXPECT_EQ(resumed->state_hash(), straight.state_hash());
+  EXPECT_EQ(resumed->counters().predictions, straight.counters().predictions);
+  EXPECT_EQ(resumed->counters().merges, straight.counters().merges);
+  EXPECT_EQ(resumed->time_series().size(), straight.time_series().size());
+  // The same engine, the interrupt withdrawn: its next phase predicts first.
+  stop = false;
+  EXPECT_EQ(interrupted.aggregate(), StopReason::max_events);
+  EXPECT_GT(reports, 6u);  // a whole first prediction's six, and the events' own
+  EXPECT_EQ(interrupted.state_hash(), straight.state_hash());
 }
 
 TEST(Simulation, SingleParticleIsAlreadyOneCluster) {
