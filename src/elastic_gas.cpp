@@ -2247,6 +2247,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     const auto next_sweep = in.value<double>();
     options.log_merges = in.value<std::uint8_t>() != 0;
     auto gas = std::make_unique<CellGasOf>(shape, std::move(options), cells);
+    shape = ParticleState{};  // (32 bytes a particle, not needed past the gas's sizes)
     // Sweeps as a run keeps them: none (the crowded gas, no margin or no motion), or every
     // positive interval with the next one not yet run.
     const bool sweeps = next_sweep != kNever;
@@ -2261,7 +2262,9 @@ struct CellGasOf final : ElasticGas::CellGas {
     gas->counters = counters;
     gas->since_contact = since_contact;
     gas->same_time = same_time;
-    std::vector<Disk> disks;
+    // Read into the gas's own arrays (a second array of disks beside them raised a resumed
+    // N = 10^6 run's peak by 64 MB).
+    std::vector<Disk>& disks = gas->disks;
     in.vector(disks);
     in.vector(gas->best);
     in.vector(gas->log);
@@ -2291,7 +2294,6 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
     }
     // The order within a cell's list never matters: contacts are compared under a total order.
-    gas->disks = std::move(disks);
     gas->relink_all();
     gas->rebuild_queue();
     gas->set_target(target);
@@ -2466,21 +2468,33 @@ void ElasticGas::validate() const {
 }
 
 std::string ElasticGas::save() const {
-  require_whole("save");
   ArchiveWriter out;
+  save(out);
+  return out.bytes();
+}
+
+void ElasticGas::save(ArchiveWriter& out) const {
+  require_whole("save");
   out.value(kFormat);
   if (cells_) {
     out.value(kCellListTag);
     cells_->save(out);
-    return out.bytes();
+    return;
   }
   out.value(kGeneralTag);
-  out.string(general_->save());
-  return out.bytes();
+  // As out.string(general_->save()) writes it, without the copy.
+  ArchiveWriter count = ArchiveWriter::counter();
+  general_->save(count);
+  out.value(count.size());
+  general_->save(out);
 }
 
 std::unique_ptr<ElasticGas> ElasticGas::load(std::string_view bytes, SimulationOptions options) {
   ArchiveReader in(bytes);
+  return load(in, std::move(options));
+}
+
+std::unique_ptr<ElasticGas> ElasticGas::load(ArchiveReader& in, SimulationOptions options) {
   const auto format = in.value<std::uint32_t>();
   if (format >= 0x47415332 && format <= 0x47415336) {
     const char name[5] = {'G', 'A', 'S', static_cast<char>(format & 0xff), '\0'};

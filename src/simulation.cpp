@@ -1498,15 +1498,23 @@ constexpr std::uint32_t kStateFormat = 9;
 }
 
 std::string Simulation::save() const {
-  engine_->require_predictions("save");
   ArchiveWriter out;
+  save(out);
+  return out.bytes();
+}
+
+void Simulation::save(ArchiveWriter& out) const {
+  engine_->require_predictions("save");
   out.value(kStateFormat);
   engine_->save(out);
-  return out.bytes();
 }
 
 std::unique_ptr<Simulation> Simulation::load(std::string_view bytes, SimulationOptions options) {
   ArchiveReader in(bytes);
+  return load(in, std::move(options));
+}
+
+std::unique_ptr<Simulation> Simulation::load(ArchiveReader& in, SimulationOptions options) {
   if (const auto format = in.value<std::uint32_t>(); format != kStateFormat) {
     throw ArchiveError("state format " + std::to_string(format) + ", this build reads format " +
                        std::to_string(kStateFormat) + " (saved by another version of fractal-ed?)");
@@ -1517,7 +1525,7 @@ std::unique_ptr<Simulation> Simulation::load(std::string_view bytes, SimulationO
   if (n == 0 || n >= kNull || !(box > 0.0) || !std::isfinite(box) ||
       (rule != CollisionRule::elastic && rule != CollisionRule::sticking))
     throw ArchiveError("bad header");
-  if (n > bytes.size()) throw ArchiveError("truncated (fewer bytes than particles)");
+  if (n > in.bytes_left()) throw ArchiveError("truncated (fewer bytes than particles)");
   std::unique_ptr<Simulation> sim(new Simulation());
   sim->engine_ = std::make_unique<Engine>(static_cast<std::size_t>(n), box, rule, std::move(options), Engine::Unpredicted{});
   sim->engine_->load(in);

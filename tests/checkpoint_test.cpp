@@ -335,6 +335,37 @@ TEST_F(CheckpointFile, RoundTrips) {
   EXPECT_EQ(c.extra, "order");
 }
 
+// A state written straight into the file (in pieces, some larger than the write buffer of
+// 1 MiB) makes the same file as the state saved in memory first: engines that save into
+// the checkpoint as they go (the aggregation's, the elastic gas's) hold no copy of it.
+TEST_F(CheckpointFile, AStateWrittenAsItIsSavedMakesTheSameFile) {
+  const std::string big(3 << 20, 'b');
+  const auto save = [&](ArchiveWriter& out) {
+    out.value(std::uint32_t{7});
+    out.string(big);
+    out.vector(std::vector<double>{1.5, -2.0});
+    out.raw("tail");
+  };
+  ArchiveWriter in_memory;
+  save(in_memory);
+  write_checkpoint(path_, {"{\"a\":1}", in_memory.bytes(), "order"});
+  const std::string saved_first = contents();
+  write_checkpoint(path_, "{\"a\":1}", save, "order");
+  EXPECT_EQ(contents(), saved_first);
+  EXPECT_EQ(read_checkpoint(path_).state, in_memory.bytes());
+  // And the engines' own: the aggregation's state and the gas's, with their saved bytes.
+  Simulation sim(scene(2000, 0.05), CollisionRule::sticking);
+  write_checkpoint(path_, "{}", [&](ArchiveWriter& out) { sim.save(out); }, "");
+  EXPECT_EQ(read_checkpoint(path_).state, sim.save());
+  ElasticGas gas(scene(2000, 0.05));
+  write_checkpoint(path_, "{}", [&](ArchiveWriter& out) { gas.save(out); }, "x");
+  EXPECT_EQ(read_checkpoint(path_).state, gas.save());
+  ElasticGas tiny(scene(12, 0.5));  // L about 4.3: on the general engine, its state nested in the gas's
+  ASSERT_FALSE(tiny.uses_cell_list());
+  write_checkpoint(path_, "{}", [&](ArchiveWriter& out) { tiny.save(out); }, "");
+  EXPECT_EQ(read_checkpoint(path_).state, tiny.save());
+}
+
 TEST_F(CheckpointFile, DamageIsDetected) {
   write_checkpoint(path_, {"{}", std::string(1000, 'x'), ""});
   const std::string good = contents();

@@ -5,7 +5,9 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
+#include <functional>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -19,32 +21,60 @@ struct ArchiveError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Into bytes(), or into a sink that takes each piece in order and keeps none of it (a
+// checkpoint file written as the state is saved; or nothing, to count the bytes first).
 class ArchiveWriter {
  public:
+  using Sink = std::function<void(const char* data, std::size_t size)>;
+  ArchiveWriter() = default;
+  explicit ArchiveWriter(Sink sink) : sink_(std::move(sink)) {}
+  // A writer that only counts (size()).
+  static ArchiveWriter counter() {
+    return ArchiveWriter([](const char*, std::size_t) {});
+  }
+
   template <class T>
   void value(const T& v) {
     static_assert(std::is_standard_layout_v<T>);
-    bytes_.append(reinterpret_cast<const char*>(&v), sizeof v);
+    put(reinterpret_cast<const char*>(&v), sizeof v);
   }
   template <class T>
   void vector(const std::vector<T>& v) {
     static_assert(std::is_standard_layout_v<T>);
     value<std::uint64_t>(v.size());
-    if (!v.empty()) bytes_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+    if (!v.empty()) put(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
   }
   void string(std::string_view s) {
     value<std::uint64_t>(s.size());
-    bytes_.append(s);
+    raw(s);
   }
+  // Bytes as they are, with no length before them.
+  void raw(std::string_view s) { put(s.data(), s.size()); }
+  // What was written (empty with a sink).
   const std::string& bytes() const { return bytes_; }
+  std::uint64_t size() const { return size_; }
 
  private:
+  void put(const char* data, std::size_t size) {
+    size_ += size;
+    if (sink_) {
+      sink_(data, size);
+    } else {
+      bytes_.append(data, size);
+    }
+  }
+  Sink sink_;
   std::string bytes_;
+  std::uint64_t size_ = 0;
 };
 
+// Reads what ArchiveWriter wrote: from bytes in memory, or from a file as it parses (a
+// checkpoint's state read straight into the engine, with no copy of it in memory).
 class ArchiveReader {
  public:
-  explicit ArchiveReader(std::string_view bytes) : bytes_(bytes) {}
+  explicit ArchiveReader(std::string_view bytes) : bytes_(bytes), size_(bytes.size()) {}
+  // The next `size` bytes of `file` (read through its own buffer).
+  ArchiveReader(std::FILE* file, std::uint64_t size) : file_(file), size_(size) {}
   template <class T>
   T value() {
     static_assert(std::is_standard_layout_v<T>);
@@ -55,7 +85,7 @@ class ArchiveReader {
       return byte == 1;
     } else {
       T v;
-      std::memcpy(static_cast<void*>(&v), take(sizeof v), sizeof v);
+      read(static_cast<void*>(&v), sizeof v);
       return v;
     }
   }
@@ -65,27 +95,41 @@ class ArchiveReader {
   void vector(std::vector<T>& v) {
     static_assert(std::is_standard_layout_v<T>);
     const auto count = value<std::uint64_t>();
-    if (count > (bytes_.size() - offset_) / sizeof(T)) throw ArchiveError("truncated (a vector runs past the end)");
+    if (count > bytes_left() / sizeof(T)) throw ArchiveError("truncated (a vector runs past the end)");
     v.resize(count);
-    if (count != 0) std::memcpy(static_cast<void*>(v.data()), take(count * sizeof(T)), count * sizeof(T));
+    if (count != 0) read(static_cast<void*>(v.data()), count * sizeof(T));
   }
   std::string string() {
     const auto count = value<std::uint64_t>();
-    if (count > bytes_.size() - offset_) throw ArchiveError("truncated (a string runs past the end)");
-    return std::string(take(count), count);
+    if (count > bytes_left()) throw ArchiveError("truncated (a string runs past the end)");
+    std::string s(count, '\0');
+    read(s.data(), count);
+    return s;
   }
-  bool at_end() const { return offset_ == bytes_.size(); }
-  std::size_t bytes_left() const { return bytes_.size() - offset_; }
+  bool at_end() const { return offset_ == size_; }
+  std::uint64_t bytes_left() const { return size_ - offset_; }
+  // Passes over n bytes.
+  void skip(std::uint64_t n) {
+    if (n > size_ - offset_) throw ArchiveError("truncated");
+    if (file_ != nullptr && n != 0 && std::fseek(file_, static_cast<long>(n), SEEK_CUR) != 0) throw ArchiveError("cannot seek");
+    offset_ += n;
+  }
 
  private:
-  const char* take(std::size_t n) {
-    if (n > bytes_.size() - offset_) throw ArchiveError("truncated");
-    const char* p = bytes_.data() + offset_;
+  void read(void* into, std::uint64_t n) {
+    if (n > size_ - offset_) throw ArchiveError("truncated");
+    if (n == 0) return;
+    if (file_ == nullptr) {
+      std::memcpy(into, bytes_.data() + offset_, n);
+    } else if (std::fread(into, 1, n, file_) != n) {
+      throw ArchiveError("truncated (the file ended early)");
+    }
     offset_ += n;
-    return p;
   }
   std::string_view bytes_;
-  std::size_t offset_ = 0;
+  std::FILE* file_ = nullptr;
+  std::uint64_t size_ = 0;
+  std::uint64_t offset_ = 0;
 };
 
 }  // namespace fractal

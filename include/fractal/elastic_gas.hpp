@@ -78,7 +78,11 @@ class ElasticGas {
   // Simulation::load(): sizes, indices, the particles' paths and speeds); a checkpoint file's
   // checksum is what proves bytes unchanged.
   std::string save() const;
+  // The same bytes, into `out` (checkpoint.hpp).
+  void save(ArchiveWriter& out) const;
   static std::unique_ptr<ElasticGas> load(std::string_view bytes, SimulationOptions options);
+  // The same from a reader (a checkpoint's state read straight from its file), to its end.
+  static std::unique_ptr<ElasticGas> load(ArchiveReader& in, SimulationOptions options);
 
   struct CellGas;
 

@@ -31,6 +31,9 @@ enum class StopReason : std::uint8_t {
 
 const char* to_string(StopReason reason);
 
+class ArchiveReader;
+class ArchiveWriter;
+
 struct SimulationCounters {
   std::uint64_t events = 0;            // popped, stale included
   std::uint64_t stale_events = 0;      // popped and dropped
@@ -193,6 +196,8 @@ class Simulation {
   // The whole state, from which load() continues exactly as this run would have: the same
   // events, the same bytes. Taken between events (after a phase stopped).
   std::string save() const;
+  // The same bytes, into `out` (a checkpoint file written as they come, checkpoint.hpp).
+  void save(ArchiveWriter& out) const;
   // Throws ArchiveError (archive.hpp) for bytes that are not a state saved by save() as far
   // as the checks reach: the format, sizes and every index the run follows, the trees' links
   // and heights, each cluster's members and leaves, the speeds and the sampling state. Bytes
@@ -202,6 +207,8 @@ class Simulation {
   // Run-time options (progress, interrupt, limits, validation) come from `options`;
   // log_merges and the sampling grid come from the saved state.
   static std::unique_ptr<Simulation> load(std::string_view bytes, SimulationOptions options);
+  // The same from a reader (a checkpoint's state read straight from its file), to its end.
+  static std::unique_ptr<Simulation> load(ArchiveReader& in, SimulationOptions options);
 
   struct Engine;
 

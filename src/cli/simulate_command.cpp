@@ -293,11 +293,14 @@ nlohmann::json context_of(const SimulateOptions& o, const SceneRun& r) {
 // once, or (commit_now = false, the one a run writes as it stops) with the run's outputs.
 // A checkpoint that cannot be written puts nothing in place.
 void save_checkpoint(const SimulateOptions& o, const SceneRun& r, bool commit_now = true) {
+  // The state straight into the file: a copy of it in memory beside the engine would
+  // double the run's memory (write_checkpoint()).
   if (r.sim) {
-    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.sim->save(), ""}, o.outputs);
+    write_checkpoint(o.checkpoint, context_of(o, r).dump(), [&](ArchiveWriter& out) { r.sim->save(out); }, "", o.outputs);
   } else if (r.gas) {
-    const std::string order(reinterpret_cast<const char*>(r.order.data()), r.order.size() * sizeof(std::uint32_t));
-    write_checkpoint(o.checkpoint, {context_of(o, r).dump(), r.gas->save(), order}, o.outputs);
+    const std::string_view order(reinterpret_cast<const char*>(r.order.data()), r.order.size() * sizeof(std::uint32_t));
+    write_checkpoint(o.checkpoint, context_of(o, r).dump(), [&](ArchiveWriter& out) { r.gas->save(out); }, order,
+                     o.outputs);
   }
   if (commit_now && o.outputs != nullptr) o.outputs->commit();
 }
@@ -645,7 +648,8 @@ int resume_run(const std::string& path, const Checkpoint& checkpoint, const std:
       if (p >= r.particles) throw InputError(path + ": malformed checkpoint order");
     }
     try {
-      r.gas = ElasticGas::load(checkpoint.state, phase_options(o, progress, r));
+      load_checkpoint_state(path, checkpoint,
+                            [&](ArchiveReader& in) { r.gas = ElasticGas::load(in, phase_options(o, progress, r)); });
     } catch (const ArchiveError& e) {
       throw InputError(path + ": malformed checkpoint state: " + e.what());
     }
@@ -662,7 +666,8 @@ int resume_run(const std::string& path, const Checkpoint& checkpoint, const std:
     return finish_run(o, r, seconds_since(start));
   }
   try {
-    r.sim = Simulation::load(checkpoint.state, aggregation_options(o, r, progress));
+    load_checkpoint_state(path, checkpoint,
+                          [&](ArchiveReader& in) { r.sim = Simulation::load(in, aggregation_options(o, r, progress)); });
   } catch (const ArchiveError& e) {
     throw InputError(path + ": malformed checkpoint state: " + e.what());
   }
@@ -680,7 +685,8 @@ int resume_run(const std::string& path, const Checkpoint& checkpoint, const std:
 
 int run_resume(const std::string& path, const ResumeOverrides& overrides) {
   const auto start = Clock::now();
-  const Checkpoint checkpoint = read_checkpoint(path);
+  // The state stays in the file until the engine loads it from there (resume_run()).
+  const Checkpoint checkpoint = read_checkpoint(path, false);
   SimulateOptions o;
   SceneRun r;
   r.started = start;
