@@ -190,6 +190,11 @@ Checkpoint read_checkpoint(const std::string& path, bool with_state) {
 }
 
 void load_checkpoint_state(const std::string& path, const Checkpoint& checkpoint, const std::function<void(ArchiveReader&)>& load) {
+  if (checkpoint.state_offset == 0) {  // read with its state: from memory
+    ArchiveReader reader(checkpoint.state);
+    load(reader);
+    return;
+  }
   OpenFile in(path);
   if (in.file == nullptr) throw InputError(path + ": cannot open checkpoint");
   if (in.size() < checkpoint.state_offset + checkpoint.state_size ||

@@ -366,6 +366,37 @@ TEST_F(CheckpointFile, AStateWrittenAsItIsSavedMakesTheSameFile) {
   EXPECT_EQ(read_checkpoint(path_).state, tiny.save());
 }
 
+// A resume leaves the state in the file until the engine reads it from there: the same
+// engine as from the bytes in memory.
+TEST_F(CheckpointFile, AStateLeftInTheFileLoadsFromThere) {
+  SimulationOptions limited;
+  limited.max_events = 3000;
+  Simulation first(scene(3000, 0.05), CollisionRule::sticking, limited);
+  ASSERT_EQ(first.aggregate(), StopReason::max_events);
+  const std::string saved = first.save();
+  write_checkpoint(path_, {"{\"b\":2}", saved, "order"});
+  const Checkpoint lazy = read_checkpoint(path_, false);
+  EXPECT_EQ(lazy.context, "{\"b\":2}");
+  EXPECT_EQ(lazy.extra, "order");
+  EXPECT_TRUE(lazy.state.empty());
+  EXPECT_EQ(lazy.state_size, saved.size());
+  std::unique_ptr<Simulation> from_file;
+  load_checkpoint_state(path_, lazy, [&](ArchiveReader& in) { from_file = Simulation::load(in, SimulationOptions{}); });
+  const auto from_memory = Simulation::load(saved, SimulationOptions{});
+  ASSERT_EQ(from_file->aggregate(), StopReason::done);
+  ASSERT_EQ(from_memory->aggregate(), StopReason::done);
+  EXPECT_EQ(from_file->state_hash(), from_memory->state_hash());
+  // Read with its state, the same call loads it from memory.
+  std::unique_ptr<Simulation> again;
+  load_checkpoint_state(path_, read_checkpoint(path_), [&](ArchiveReader& in) { again = Simulation::load(in, SimulationOptions{}); });
+  ASSERT_EQ(again->aggregate(), StopReason::done);
+  EXPECT_EQ(again->state_hash(), from_memory->state_hash());
+  // A reader over a file refuses to run past the state, as one over bytes does.
+  overwrite(contents().substr(0, 100));
+  EXPECT_THROW(load_checkpoint_state(path_, lazy, [&](ArchiveReader& in) { Simulation::load(in, SimulationOptions{}); }),
+               InputError);
+}
+
 TEST_F(CheckpointFile, DamageIsDetected) {
   write_checkpoint(path_, {"{}", std::string(1000, 'x'), ""});
   const std::string good = contents();
