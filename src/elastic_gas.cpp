@@ -130,7 +130,8 @@ constexpr std::uint64_t kSameTimeEventsPerParticle = 100;
 // "GAS6": the five-slot cells' best contacts keep their runner-ups (32 bytes each).
 // "GAS7": the two-slot cells' disks run a margin past their cells too (a "GAS6" crowded
 // gas's bests and crossings were made without it).
-constexpr std::uint32_t kFormat = 0x47415337;
+// "GAS8": whether the first prediction was interrupted (first_prediction_pending, last).
+constexpr std::uint32_t kFormat = 0x47415338;
 constexpr std::uint8_t kCellListTag = 1, kGeneralTag = 2;
 
 // One particle, 64 bytes (one cache line): its straight path since its last collision and
@@ -1184,16 +1185,31 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
   const Entry& earliest() const { return queues[earliest_strip()].top(); }
 
+  // An interrupt stops it between two reports: the counters are as before it, and
+  // first_prediction_pending stays set, so that thermalize() (or the state saved, then
+  // loaded) predicts every disk again, the same way.
   void predict_all() override {
+    first_prediction_pending = true;
+    const SimulationCounters before = counters;
     start_sweeps();
     for (std::uint32_t p = 0; p < n; ++p) {
       std::uint32_t near[9];  // (offer_cells() fetches nothing itself)
       neighbourhood_of(disks[p], near);
       for (const std::uint32_t c : near) prefetch_cell(c);
       predict_neighbourhood(serial, p);
-      if (options.progress && (p + 1) % kPredictedReportEvery == 0) report_predicted(p + 1);
+      if ((p + 1) % kPredictedReportEvery == 0) {
+        if (options.progress) report_predicted(p + 1);
+        if (interrupt_requested()) {
+          counters = before;
+          return;
+        }
+      }
     }
     rebuild_queue();
+    first_prediction_pending = false;
+  }
+  bool interrupt_requested() const {
+    return options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed);
   }
   // Progress while predict_all() runs (N = 10^7: several seconds before the first event).
   void report_predicted(std::size_t predicted) const {
@@ -2089,6 +2105,10 @@ struct CellGasOf final : ElasticGas::CellGas {
   }
 
   StopReason thermalize(std::uint32_t collisions) override {
+    if (first_prediction_pending) {  // (interrupted: made again unless the interrupt stands)
+      if (!interrupt_requested()) predict_all();
+      if (first_prediction_pending) return StopReason::interrupted;
+    }
     set_target(collisions);
     return run();
   }
@@ -2096,6 +2116,7 @@ struct CellGasOf final : ElasticGas::CellGas {
   // --- checks --------------------------------------------------------------------------
 
   void validate() const override {
+    if (first_prediction_pending) throw std::logic_error("validate before the first prediction is whole");
     for (const ParticleEventCalendar& q : queues) q.validate();
     std::size_t listed = 0;
     for (std::uint32_t c = 0; c < cells.size(); ++c) {
@@ -2228,6 +2249,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     out.vector(best);
     out.vector(log);
     out.vector(id_of);
+    out.value(first_prediction_pending);
   }
 
   // The rest of a saved gas, after its box and particle count (which chose the cells).
@@ -2269,6 +2291,7 @@ struct CellGasOf final : ElasticGas::CellGas {
     in.vector(gas->best);
     in.vector(gas->log);
     in.vector(gas->id_of);
+    in.value(gas->first_prediction_pending);
     if (disks.size() != particles || gas->best.size() != particles || gas->id_of.size() != particles) {
       throw ArchiveError("elastic gas: wrong particle count");
     }
@@ -2350,6 +2373,9 @@ struct CellGasOf final : ElasticGas::CellGas {
   // collision, and events in a row at the time `now`.
   std::uint64_t since_contact = 0;
   std::uint64_t same_time = 0;
+  // predict_all() was interrupted (see there): the best contacts and the calendar are not
+  // whole.
+  bool first_prediction_pending = false;
   std::uint64_t rounds = 0, undone_rounds = 0, round_events = 0, undone_events = 0;
   ElasticGas::StripRuns strip_runs() const override { return {strips, rounds, undone_rounds, round_events, undone_events}; }
   std::uint64_t crossings_since_collision() const override { return since_contact; }
@@ -2496,9 +2522,9 @@ std::unique_ptr<ElasticGas> ElasticGas::load(std::string_view bytes, SimulationO
 
 std::unique_ptr<ElasticGas> ElasticGas::load(ArchiveReader& in, SimulationOptions options) {
   const auto format = in.value<std::uint32_t>();
-  if (format >= 0x47415332 && format <= 0x47415336) {
+  if (format >= 0x47415332 && format <= 0x47415337) {
     const char name[5] = {'G', 'A', 'S', static_cast<char>(format & 0xff), '\0'};
-    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + name + "); this build reads GAS7");
+    throw ArchiveError(std::string("elastic-gas state of an earlier format (") + name + "); this build reads GAS8");
   }
   if (format != kFormat) throw ArchiveError("not an elastic-gas state (wrong format tag)");
   const auto tag = in.value<std::uint8_t>();

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <tuple>
@@ -13,6 +14,7 @@
 #include "fractal/contact_filter.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/initial_state.hpp"
+#include "interrupt_options.hpp"
 #include "campaign.hpp"
 
 namespace fractal {
@@ -394,10 +396,11 @@ TEST(ElasticGas, DamagedStatesAreErrors) {
   }
   // States of the formats before the cells depended on the packing fraction ("GAS2"),
   // before the stall counts were saved ("GAS3"), before the sweeps ("GAS4") and before the
-  // best contacts' runner-ups ("GAS5") and before the crowded gas's margins ("GAS6").
-  for (const char digit : {'2', '3', '4', '5', '6'}) {
+  // best contacts' runner-ups ("GAS5"), before the crowded gas's margins ("GAS6") and before
+  // an interrupted first prediction was saved ("GAS7").
+  for (const char digit : {'2', '3', '4', '5', '6', '7'}) {
     std::string earlier = saved;
-    earlier[0] = digit;  // the tag's low byte: 0x47415337 -> 0x4741533N
+    earlier[0] = digit;  // the tag's low byte: 0x47415338 -> 0x4741533N
     try {
       ElasticGas::load(earlier, {});
       ADD_FAILURE() << "a GAS" << digit << " state was loaded";
@@ -484,6 +487,42 @@ TEST(ElasticGas, FirstPredictionReportsItsProgress) {
   for (std::size_t p = 0; p < a.size(); ++p) {
     ASSERT_EQ(a.position[p], b.position[p]) << p;
     ASSERT_EQ(a.velocity[p], b.velocity[p]) << p;
+  }
+}
+
+// An interrupt stops the first prediction between two reports; thermalize() then stops
+// before any event, and the state saved then continues, once loaded, as the uninterrupted
+// gas (the counters too: the interrupted prediction's work is not counted).
+TEST(ElasticGas, AnInterruptedFirstPredictionIsMadeAgainBeforeTheFirstEvent) {
+  const ParticleState start = random_scene(140000, 0.0078, 3);
+  SimulationOptions limit;
+  limit.max_events = 10000;
+  ElasticGas straight(start, limit);
+  ASSERT_EQ(straight.thermalize(5), StopReason::max_events);
+
+  std::atomic<bool> stop{false};
+  std::size_t reports = 0;
+  const SimulationOptions options = testing_interrupt::at_first_report(limit, stop, reports);
+  ElasticGas interrupted(start, options);
+  EXPECT_EQ(reports, 1u);
+  EXPECT_EQ(interrupted.thermalize(5), StopReason::interrupted);
+  EXPECT_EQ(reports, 1u);  // not made again while the interrupt stands
+  EXPECT_EQ(interrupted.counters().events, 0u);
+  EXPECT_EQ(interrupted.counters().predictions, 0u);
+  EXPECT_THROW(interrupted.validate(), std::logic_error);
+  const auto resumed = ElasticGas::load(interrupted.save(), limit);
+  EXPECT_EQ(resumed->thermalize(5), StopReason::max_events);
+  stop = false;
+  EXPECT_EQ(interrupted.thermalize(5), StopReason::max_events);
+  for (const ElasticGas* gas : {resumed.get(), &interrupted}) {
+    EXPECT_EQ(gas->time(), straight.time());
+    EXPECT_EQ(gas->counters().predictions, straight.counters().predictions);
+    EXPECT_EQ(gas->counters().candidate_pairs, straight.counters().candidate_pairs);
+    const ParticleState a = straight.state(), b = gas->state();
+    for (std::size_t p = 0; p < a.size(); ++p) {
+      ASSERT_EQ(a.position[p], b.position[p]) << p;
+      ASSERT_EQ(a.velocity[p], b.velocity[p]) << p;
+    }
   }
 }
 

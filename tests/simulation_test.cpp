@@ -13,6 +13,7 @@
 #include <string>
 
 #include "fractal/initial_state.hpp"
+#include "interrupt_options.hpp"
 
 namespace fractal {
 namespace {
@@ -412,11 +413,7 @@ TEST(Simulation, AnInterruptedFirstPredictionIsMadeAgainBeforeTheFirstEvent) {
 
   std::atomic<bool> stop{false};
   std::size_t reports = 0;
-  SimulationOptions options = limit;
-  options.interrupt = &stop;
-  options.progress = [&](const Progress&) {
-    if (++reports == 1) stop = true;
-  };
+  const SimulationOptions options = testing_interrupt::at_first_report(limit, stop, reports);
   Simulation interrupted(start, CollisionRule::sticking, options);
   EXPECT_EQ(reports, 1u);  // the first wave of pass 1, then the interrupt
   EXPECT_EQ(interrupted.aggregate(), StopReason::interrupted);
