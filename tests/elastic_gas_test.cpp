@@ -14,7 +14,7 @@
 #include "fractal/contact_filter.hpp"
 #include "fractal/contact_time.hpp"
 #include "fractal/initial_state.hpp"
-#include "interrupt_options.hpp"
+#include "first_prediction.hpp"
 #include "campaign.hpp"
 
 namespace fractal {
@@ -462,25 +462,15 @@ TEST(ElasticGas, DiluteGasesChangeCellsInSweeps) {
 TEST(ElasticGas, FirstPredictionReportsItsProgress) {
   const ParticleState start = random_scene(140000, 0.0078, 3);
   std::vector<Progress> reports;
-  SimulationOptions options;
-  options.progress = [&](const Progress& p) { reports.push_back(p); };
-  options.max_events = 10000;
-  ElasticGas gas(start, options);
-  ASSERT_EQ(reports.size(), 2u);
-  for (std::size_t k = 0; k < reports.size(); ++k) {
-    EXPECT_STREQ(reports[k].phase, "thermalize");
-    EXPECT_EQ(reports[k].passes, 1);
-    EXPECT_EQ(reports[k].predicted, 65536u * (k + 1));
-    EXPECT_EQ(reports[k].clusters, 140000u);
-    EXPECT_EQ(reports[k].events, 0u);
-  }
+  SimulationOptions limit;
+  limit.max_events = 10000;
+  ElasticGas gas(start, testing_first_prediction::recording(limit, reports));
+  testing_first_prediction::expect_first_prediction(reports, "thermalize", 140000, 1, {65536, 131072});
   reports.clear();
   EXPECT_EQ(gas.thermalize(5), StopReason::max_events);
   ASSERT_FALSE(reports.empty());
   for (const Progress& p : reports) EXPECT_EQ(p.passes, 0);
-  SimulationOptions silent;
-  silent.max_events = 10000;
-  ElasticGas quiet(start, silent);
+  ElasticGas quiet(start, limit);
   EXPECT_EQ(quiet.thermalize(5), StopReason::max_events);
   const ParticleState a = gas.state(), b = quiet.state();
   EXPECT_EQ(gas.time(), quiet.time());
@@ -502,7 +492,7 @@ TEST(ElasticGas, AnInterruptedFirstPredictionIsMadeAgainBeforeTheFirstEvent) {
 
   std::atomic<bool> stop{false};
   std::size_t reports = 0;
-  const SimulationOptions options = testing_interrupt::at_first_report(limit, stop, reports);
+  const SimulationOptions options = testing_first_prediction::interrupted_at_first_report(limit, stop, reports);
   ElasticGas interrupted(start, options);
   EXPECT_EQ(reports, 1u);
   EXPECT_EQ(interrupted.thermalize(5), StopReason::interrupted);

@@ -13,7 +13,7 @@
 #include <string>
 
 #include "fractal/initial_state.hpp"
-#include "interrupt_options.hpp"
+#include "first_prediction.hpp"
 
 namespace fractal {
 namespace {
@@ -377,27 +377,16 @@ TEST(Snapshots, ALimitLeavesTheLaterOnesOut) {
 TEST(Simulation, FirstPredictionReportsItsProgress) {
   const ParticleState start = random_scene(140000, 0.0078, 3);
   std::vector<Progress> reports;
-  SimulationOptions options;
-  options.progress = [&](const Progress& p) { reports.push_back(p); };
-  options.max_events = 20000;
-  Simulation sim(start, CollisionRule::sticking, options);
-  ASSERT_EQ(reports.size(), 6u);  // 137 chunks of 1024 in waves of 64: three a pass
-  const std::size_t expected[3] = {65536, 131072, 140000};
-  for (std::size_t k = 0; k < reports.size(); ++k) {
-    EXPECT_STREQ(reports[k].phase, "aggregate");
-    EXPECT_EQ(reports[k].passes, 2);
-    EXPECT_EQ(reports[k].pass, k < 3 ? 1 : 2);
-    EXPECT_EQ(reports[k].predicted, expected[k % 3]);
-    EXPECT_EQ(reports[k].clusters, 140000u);
-    EXPECT_EQ(reports[k].events, 0u);
-  }
+  SimulationOptions limit;
+  limit.max_events = 20000;
+  Simulation sim(start, CollisionRule::sticking, testing_first_prediction::recording(limit, reports));
+  // 137 chunks of 1024 in waves of 64: three reports a pass.
+  testing_first_prediction::expect_first_prediction(reports, "aggregate", 140000, 2, {65536, 131072, 140000});
   reports.clear();
   EXPECT_EQ(sim.aggregate(), StopReason::max_events);
   ASSERT_FALSE(reports.empty());
   for (const Progress& p : reports) EXPECT_EQ(p.passes, 0);  // the events' own reports
-  SimulationOptions silent;
-  silent.max_events = 20000;
-  Simulation quiet(start, CollisionRule::sticking, silent);
+  Simulation quiet(start, CollisionRule::sticking, limit);
   EXPECT_EQ(quiet.aggregate(), StopReason::max_events);
   EXPECT_EQ(quiet.state_hash(), sim.state_hash());
 }
@@ -413,7 +402,7 @@ TEST(Simulation, AnInterruptedFirstPredictionIsMadeAgainBeforeTheFirstEvent) {
 
   std::atomic<bool> stop{false};
   std::size_t reports = 0;
-  const SimulationOptions options = testing_interrupt::at_first_report(limit, stop, reports);
+  const SimulationOptions options = testing_first_prediction::interrupted_at_first_report(limit, stop, reports);
   Simulation interrupted(start, CollisionRule::sticking, options);
   EXPECT_EQ(reports, 1u);  // the first wave of pass 1, then the interrupt
   EXPECT_EQ(interrupted.aggregate(), StopReason::interrupted);
