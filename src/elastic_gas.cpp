@@ -1199,7 +1199,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       predict_neighbourhood(serial, p);
       if ((p + 1) % kPredictedReportEvery == 0) {
         if (options.progress) report_predicted(p + 1);
-        if (interrupt_requested()) {
+        if (options.interrupt_requested()) {
           counters = before;
           return;
         }
@@ -1207,9 +1207,6 @@ struct CellGasOf final : ElasticGas::CellGas {
     }
     rebuild_queue();
     first_prediction_pending = false;
-  }
-  bool interrupt_requested() const {
-    return options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed);
   }
   // Progress while predict_all() runs (N = 10^7: several seconds before the first event).
   void report_predicted(std::size_t predicted) const {
@@ -1743,7 +1740,7 @@ struct CellGasOf final : ElasticGas::CellGas {
       }
       if (options.between_events && counters.events % kProgressEvery == 0) options.between_events();
       if (counters.events >= options.max_events) return StopReason::max_events;
-      if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
+      if (options.interrupt_requested()) {
         return StopReason::interrupted;
       }
       const Entry e = queue.top();
@@ -1800,7 +1797,7 @@ struct CellGasOf final : ElasticGas::CellGas {
         if (options.progress) options.progress({"thermalize", now, n, counters.events, counters.elastic_collisions});
       }
       if (counters.events >= options.max_events) return StopReason::max_events;
-      if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
+      if (options.interrupt_requested()) {
         return StopReason::interrupted;
       }
       // The earliest event serially, and those after it that are not interior.
@@ -2106,7 +2103,7 @@ struct CellGasOf final : ElasticGas::CellGas {
 
   StopReason thermalize(std::uint32_t collisions) override {
     if (first_prediction_pending) {  // (interrupted: made again unless the interrupt stands)
-      if (!interrupt_requested()) predict_all();
+      if (!options.interrupt_requested()) predict_all();
       if (first_prediction_pending) return StopReason::interrupted;
     }
     set_target(collisions);

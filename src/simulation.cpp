@@ -803,7 +803,7 @@ struct Simulation::Engine {
           window_end[a] = shortened_window_end(a, earliest);
         });
         report(1, wave_end);
-        if (interrupt_requested()) return;
+        if (options.interrupt_requested()) return;
       }
       for (std::uint32_t c = 0; c < n; ++c) motion[c].window_end = window_end[c];
     }
@@ -829,7 +829,7 @@ struct Simulation::Engine {
         for (const Event& e : events[chunk - wave]) queue.push(e);
       }
       report(2, wave_end);
-      if (interrupt_requested()) {
+      if (options.interrupt_requested()) {
         queue.clear();
         return;
       }
@@ -1069,7 +1069,7 @@ struct Simulation::Engine {
       if (options.between_events && counters.events % kProgressEvery == 0) options.between_events();
       if (queue.empty()) return StopReason::no_more_events;
       if (counters.events >= options.max_events) return StopReason::max_events;
-      if (options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed)) {
+      if (options.interrupt_requested()) {
         return StopReason::interrupted;
       }
       if (queue.top().time > time_threshold) take_time_snapshots(queue.top().time);
@@ -1188,7 +1188,7 @@ struct Simulation::Engine {
   // The first prediction, interrupted (see predict_all()): made again before any event.
   // Whether it is whole now.
   bool first_prediction_done() {
-    if (first_prediction_pending && !interrupt_requested()) predict_all();
+    if (first_prediction_pending && !options.interrupt_requested()) predict_all();
     return !first_prediction_pending;
   }
   // The narrow phase's node pairs: counted in the scratches (the serial one holds those of the
@@ -1197,9 +1197,6 @@ struct Simulation::Engine {
     std::uint64_t pairs = scratch.node_pairs;
     for (const NarrowPhaseScratch& s : thread_scratch) pairs += s.node_pairs;
     return pairs;
-  }
-  bool interrupt_requested() const {
-    return options.interrupt != nullptr && options.interrupt->load(std::memory_order_relaxed);
   }
 
   double box;

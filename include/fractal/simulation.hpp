@@ -102,6 +102,8 @@ struct SimulationOptions {
   double max_time = std::numeric_limits<double>::infinity();
   // Checked before every event: when it becomes true the phase stops after the current one.
   const std::atomic<bool>* interrupt = nullptr;
+  // Whether `interrupt` is set now.
+  bool interrupt_requested() const { return interrupt != nullptr && interrupt->load(std::memory_order_relaxed); }
   // Aggregation stops as soon as a cluster has this many particles (0: never).
   std::uint32_t stop_at_cluster_size = 0;
   // Validation mode: run validate() every this many events (0: never). O(N) each time.
