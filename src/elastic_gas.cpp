@@ -1390,6 +1390,11 @@ struct CellGasOf final : ElasticGas::CellGas {
         for (const std::uint32_t p : found_overflows) prefetch_disk(p);
       }
       if (tile < kSweepLag) continue;
+      // The next tile's disks fetched again, a tile before their steps: fetched only at their
+      // scan, two tiles before, a fifth of the sweep's own samples waited at their first loads
+      // (the disk's and its best contact's; bench/RESULTS.md, forty-third session). Without
+      // the fetch at the scan, 2 % slower than both.
+      for (const std::uint32_t p : sweep_found[(tile - kSweepLag + 1) % (kSweepLag + 1)]) prefetch_disk(p);
       std::vector<std::uint32_t>& swept = sweep_found[(tile - kSweepLag) % (kSweepLag + 1)];
       for (const std::uint32_t first : sweep_overflows[(tile - kSweepLag) % (kSweepLag + 1)]) {
         for (std::uint32_t q = first; q != kNone; q = disks[q].next) swept.push_back(q);
